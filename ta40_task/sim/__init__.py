@@ -1,0 +1,1 @@
+"""Simulation: the URDF generator (pure Python) and the PyBullet adapter (``bullet``)."""

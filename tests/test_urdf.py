@@ -1,0 +1,224 @@
+"""The generated TA-40 URDF: up to date, loadable, and frame-exact against the DH model."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ta40_task.assets import envs_dir, urdf_path
+from ta40_task.kinematics.fk import fk, fk_frames
+from ta40_task.kinematics.robot import TA40
+from ta40_task.sim.bullet import (
+    BASE_LINK_INDEX,
+    BulletClient,
+    BulletClientClosedError,
+    TA40Arm,
+    matrix_to_quat_xyzw,
+    quat_xyzw_to_matrix,
+)
+from ta40_task.sim.urdf import make_ta40_urdf, matrix_to_rpy, rpy_to_matrix
+
+REPO = Path(__file__).resolve().parents[1]
+N_SAMPLES = 1000
+FRAME_TOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def client():
+    c = BulletClient()
+    try:
+        yield c
+    finally:
+        c.close()
+
+
+@pytest.fixture(scope="module")
+def arm(client):
+    return TA40Arm(client, TA40)
+
+
+@pytest.fixture(scope="module")
+def sampled(arm):
+    """Random in-limit configurations and the PyBullet frames base_link, link_1..6, tool."""
+    rng = np.random.default_rng(20240601)
+    q = rng.uniform(TA40.q_min, TA40.q_max, size=(N_SAMPLES, 6))
+    frames = np.empty((N_SAMPLES, 8, 4, 4))
+    for k in range(N_SAMPLES):
+        frames[k, :7] = arm.link_frames(q[k])
+        frames[k, 7] = arm.tool_pose()
+    return q, frames
+
+
+@pytest.fixture(scope="module")
+def urdf_xml():
+    return ET.fromstring(urdf_path().read_bytes())
+
+
+def test_checked_in_urdf_is_generated_output():
+    text = make_ta40_urdf(TA40)
+    assert urdf_path().read_bytes() == text.encode("utf-8")
+    assert make_ta40_urdf(TA40) == text  # deterministic
+    assert "scripts/make_urdf.py" in text.splitlines()[1]
+    assert "Do not edit by hand" in text
+
+
+def test_make_urdf_check_passes():
+    script = REPO / "scripts" / "make_urdf.py"
+    done = subprocess.run(
+        [sys.executable, str(script), "--check"], capture_output=True, text=True, check=False
+    )
+    assert done.returncode == 0, done.stderr
+
+
+def test_assets_paths():
+    assert urdf_path().is_file()
+    assert urdf_path().parent.name == "urdf"
+    assert envs_dir().is_dir()
+
+
+def test_loads_in_direct(client, arm):
+    joints = client.joint_indices_by_name(arm.body)
+    links = client.link_indices_by_name(arm.body)
+    assert {f"joint_{i}" for i in range(1, 7)} <= joints.keys()
+    assert links["base_link"] == BASE_LINK_INDEX
+    assert {"tool", *(f"link_{i}" for i in range(1, 7))} <= links.keys()
+    assert len(client.movable_joint_indices(arm.body)) == 6
+
+
+def test_link_frames_equal_dh_frames(sampled):
+    q, frames = sampled
+    expected = fk_frames(q)
+    pos_err = np.abs(frames[:, :7, :3, 3] - expected[..., :3, 3]).max()
+    rot_err = np.abs(frames[:, :7, :3, :3] - expected[..., :3, :3]).max()
+    assert pos_err < FRAME_TOL
+    assert rot_err < FRAME_TOL
+    tool_err = np.abs(frames[:, 7] - fk(q) @ TA40.tool).max()
+    assert tool_err < FRAME_TOL
+
+
+def test_link_frames_follow_base_pose(client):
+    T_world_base = np.eye(4)
+    T_world_base[:3, :3] = quat_xyzw_to_matrix([0.1, -0.2, 0.3, 0.9])
+    T_world_base[:3, 3] = [1.0, -2.0, 0.5]
+    moved = TA40Arm(client, TA40, base_T_world=T_world_base)
+    q = np.array([0.3, 0.4, -0.5, 1.0, 0.7, -2.0])
+    assert np.abs(moved.link_frames(q) - T_world_base @ fk_frames(q)).max() < FRAME_TOL
+    assert np.abs(moved.base_frames(q) - fk_frames(q)).max() < FRAME_TOL
+
+
+def test_joint_limits_match_description(client, arm, urdf_xml):
+    for i, j in enumerate(arm.joint_indices):
+        info = client.joint_info(arm.body, j)
+        assert info["lower"] == pytest.approx(TA40.q_min_rad[i], abs=1e-12)
+        assert info["upper"] == pytest.approx(TA40.q_max_rad[i], abs=1e-12)
+        assert info["velocity"] == pytest.approx(TA40.qd_max_rad_s[i], abs=1e-12)
+        assert info["effort"] == pytest.approx(TA40.torque_max_nm[i], abs=1e-9)
+    for i in range(6):
+        joint = urdf_xml.find(f"joint[@name='joint_{i + 1}']")
+        assert joint.get("type") == "revolute"
+        limit = joint.find("limit")
+        assert float(limit.get("lower")) == TA40.q_min_rad[i]  # written exactly
+        assert float(limit.get("upper")) == TA40.q_max_rad[i]
+        assert float(limit.get("velocity")) == TA40.qd_max_rad_s[i]
+        assert float(limit.get("effort")) == TA40.torque_max_nm[i]
+
+
+def test_masses_and_inertias_are_physical(client, arm, urdf_xml):
+    total = 0.0
+    links = urdf_xml.findall("link")
+    assert len(links) == 1 + 6 + 6 + 1  # base, rotors, DH links, tool
+    for link in links:
+        inertial = link.find("inertial")
+        assert inertial is not None, link.get("name")
+        mass = float(inertial.find("mass").get("value"))
+        a = {k: float(v) for k, v in inertial.find("inertia").attrib.items()}
+        inertia = np.array(
+            [
+                [a["ixx"], a["ixy"], a["ixz"]],
+                [a["ixy"], a["iyy"], a["iyz"]],
+                [a["ixz"], a["iyz"], a["izz"]],
+            ]
+        )
+        eig = np.linalg.eigvalsh(inertia)
+        assert mass > 0.0, link.get("name")
+        assert eig.min() > 0.0, link.get("name")
+        # Triangle inequality of principal moments: a real rigid body.
+        assert eig[2] <= eig[0] + eig[1] + 1e-12, link.get("name")
+        total += mass
+    assert 100.0 < total < 1000.0
+    # PyBullet read the same masses (a fixed base reports 0, so links only).
+    for name, k in client.link_indices_by_name(arm.body).items():
+        if k != BASE_LINK_INDEX:
+            xml_mass = float(urdf_xml.find(f"link[@name='{name}']/inertial/mass").get("value"))
+            assert client.link_mass(arm.body, k) == pytest.approx(xml_mass, rel=1e-12)
+
+
+def test_reach(sampled):
+    _, frames = sampled
+    base_z = frames[:, 0, :3, 2]  # joint-1 axis, through the base_link origin
+    r = frames[:, 6, :3, 3] - frames[:, 0, :3, 3]
+    radial = np.linalg.norm(r - np.sum(r * base_z, axis=-1, keepdims=True) * base_z, axis=-1)
+    assert 1.9 < radial.max() < 2.0
+
+
+def test_client_close_is_idempotent_and_final():
+    c = BulletClient()
+    assert c.id >= 0
+    c.close()
+    c.close()
+    assert c.closed
+    with pytest.raises(BulletClientClosedError):
+        _ = c.id
+    with pytest.raises(BulletClientClosedError):
+        c.load_urdf(urdf_path())
+    with BulletClient() as d:
+        assert not d.closed
+    assert d.closed
+    d.close()
+
+
+def test_flange_ik_reaches_fk_pose(client, arm):
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q = rng.uniform(TA40.q_min + 0.2, TA40.q_max - 0.2)
+        T = fk(q)
+        q_seeded = arm.flange_ik(T, q_seed=q + 0.05, max_iterations=200, residual_threshold=1e-10)
+        arm.set_q(q - 0.05)
+        q_state = arm.flange_ik(T, max_iterations=200, residual_threshold=1e-10)
+        assert np.abs(arm.q() - (q - 0.05)).max() < 1e-12  # IK leaves the state alone
+        for q_ik in (q_seeded, q_state):
+            assert np.abs(fk(q_ik) - T).max() < 1e-5
+
+
+@pytest.mark.parametrize(
+    "rpy",
+    [
+        (0.0, 0.0, 0.0),
+        (0.3, -0.4, 2.9),
+        (math.pi, 0.0, 0.0),
+        (0.7, math.pi / 2, 0.0),
+        (0.7, -math.pi / 2, 0.0),
+        (0.2, math.pi / 2 - 1e-9, -1.1),
+        (-2.0, -math.pi / 2 + 1e-13, 0.5),
+    ],
+)
+def test_rpy_round_trip(rpy):
+    R = rpy_to_matrix(rpy)
+    assert np.abs(rpy_to_matrix(matrix_to_rpy(R)) - R).max() < 1e-15 * 8
+
+
+def test_quaternion_round_trip():
+    rng = np.random.default_rng(3)
+    quats = rng.normal(size=(200, 4))
+    quats /= np.linalg.norm(quats, axis=1, keepdims=True)
+    R = quat_xyzw_to_matrix(quats)
+    assert np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max() < 1e-14
+    for q, r in zip(quats, R, strict=True):
+        back = matrix_to_quat_xyzw(r)
+        assert np.abs(back - np.copysign(1.0, q[3]) * q).max() < 1e-14
