@@ -79,7 +79,7 @@ def test_make_urdf_check_passes():
 def test_assets_paths():
     assert urdf_path().is_file()
     assert urdf_path().parent.name == "urdf"
-    assert envs_dir().is_dir()
+    assert envs_dir().name == "envs" and envs_dir().parent == urdf_path().parent.parent
 
 
 def test_loads_in_direct(client, arm):
