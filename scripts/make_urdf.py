@@ -1,4 +1,4 @@
-"""Write ``ta40_task/urdf/ta40.urdf`` from the TA-40 DH table, or check that it is up to date.
+"""Write the TA-40 URDFs (bare, and with each tool) from the DH table, or check them.
 
 Usage:
     python scripts/make_urdf.py           # (re)write the file
@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ta40_task.assets import urdf_path
 from ta40_task.kinematics.robot import TA40
-from ta40_task.sim.urdf import make_ta40_urdf
+from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,16 +33,17 @@ def main(argv: list[str] | None = None) -> int:
         "--check", action="store_true", help="do not write; exit 1 if the file on disk differs"
     )
     args = parser.parse_args(argv)
-    path = urdf_path("ta40.urdf")
-    expected = make_ta40_urdf(TA40).encode("utf-8")
-    if args.check:
-        if not path.is_file() or path.read_bytes() != expected:
-            print(f"{path} is out of date: run python scripts/make_urdf.py", file=sys.stderr)
-            return 1
-        return 0
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(expected)
-    print(f"wrote {path}")
+    for kind, name in TOOL_URDF_NAMES.items():
+        path = urdf_path(name)
+        expected = make_urdf_for_tool(kind, TA40).encode("utf-8")
+        if args.check:
+            if not path.is_file() or path.read_bytes() != expected:
+                print(f"{path} is out of date: run python scripts/make_urdf.py", file=sys.stderr)
+                return 1
+            continue
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(expected)
+        print(f"wrote {path}")
     return 0
 
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from ta40_task.kinematics._arrays import snap
 from ta40_task.kinematics.robot import N_JOINTS, TA40, RobotDescription
+from ta40_task.sim.interfaces import Box, HotStabSpec, Solid, ToolKind, ValveClass4Spec
 
 DENSITY_KG_M3 = 1500.0
 """Effective density of the arm's solids: steel tube, actuators and hydraulic oil, averaged."""
@@ -284,7 +285,60 @@ def _joint(name: str, kind: str, parent: str, child: str, T: np.ndarray, extra=(
     return [f'<joint name="{name}" type="{kind}">', *(f"  {line}" for line in body), "</joint>"]
 
 
-def make_ta40_urdf(robot: RobotDescription = TA40) -> str:
+TOOL_DENSITY_KG_M3 = 2500.0
+"""Effective density of tool solids (steel shells, hydraulics, voids)."""
+
+
+def _solid_mass_properties(solids: Sequence[Solid]) -> tuple[float, np.ndarray, np.ndarray]:
+    """Mass, COM (3,) and COM inertia (3, 3) of boxes and cylinders in one frame."""
+    masses, centres, inertias = [], [], []
+    for sol in solids:
+        R = sol.T[:3, :3]
+        if isinstance(sol, Box):
+            a, b, c = (2 * h for h in sol.half_extents_m)
+            m = TOOL_DENSITY_KG_M3 * a * b * c
+            local = m / 12 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
+        else:
+            r, h = sol.radius_m, sol.length_m
+            m = TOOL_DENSITY_KG_M3 * math.pi * r * r * h
+            side = m * (3 * r * r + h * h) / 12
+            local = np.diag([side, side, m * r * r / 2])
+        masses.append(m)
+        centres.append(sol.T[:3, 3])
+        inertias.append(R @ local @ R.T)
+    masses_a = np.array(masses)
+    mass = float(masses_a.sum())
+    com = masses_a @ np.array(centres) / mass
+    inertia = np.zeros((3, 3))
+    for m, p, i_c in zip(masses, centres, inertias, strict=True):
+        r = p - com
+        inertia += i_c + m * (r @ r * np.eye(3) - np.outer(r, r))
+    return mass, com, (inertia + inertia.T) / 2
+
+
+def _solid_link(name: str, solids: Sequence[Solid]) -> list[str]:
+    """A link made of boxes and cylinders, each with its own colour."""
+    if not solids:
+        return _link(name, [])
+    body = _inertial(*_solid_mass_properties(solids))
+    for k, sol in enumerate(solids):
+        if isinstance(sol, Box):
+            geometry = f'<box size="{_vec([2 * h for h in sol.half_extents_m])}"/>'
+        else:
+            geometry = f'<cylinder radius="{_f(sol.radius_m)}" length="{_f(sol.length_m)}"/>'
+        T = np.array(sol.T, dtype=float)
+        T[:3, 3] = _clean(T[:3, 3])
+        body += ["<visual>", f"  {_origin(T)}", f"  <geometry>{geometry}</geometry>"]
+        body += [
+            f'  <material name="{name}_{k}"><color rgba="{_vec(sol.rgba)}"/></material>',
+            "</visual>",
+        ]
+        body += ["<collision>", f"  {_origin(T)}", f"  <geometry>{geometry}</geometry>"]
+        body.append("</collision>")
+    return [f'<link name="{name}">', *(f"  {line}" for line in body), "</link>"]
+
+
+def make_ta40_urdf(robot: RobotDescription = TA40, tool_solids: Sequence[Solid] = ()) -> str:
     """The URDF text of the arm, deterministic: the same description gives the same bytes.
 
     Floats are printed with ``repr``, which round-trips doubles exactly, so the URDF link frames
@@ -292,6 +346,8 @@ def make_ta40_urdf(robot: RobotDescription = TA40) -> str:
 
     Args:
         robot: The arm: DH table, joint limits, speed and torque limits, tool.
+        tool_solids: Boxes and cylinders of the tool, in the tool frame (``robot.tool`` places it
+            on the flange); none gives a bare flange.
 
     Returns:
         The URDF XML, ending in a newline. Link ``link_i`` is DH frame i; joint ``joint_i`` is
@@ -346,7 +402,35 @@ def make_ta40_urdf(robot: RobotDescription = TA40) -> str:
         ]
         body += _link(f"link_{i}", cylinders[f"link_{i}"])
     body += _joint("tool_joint", "fixed", "link_6", "tool", robot.tool)
-    body += _link("tool", [])
+    body += _solid_link("tool", tool_solids)
     lines += [f"  {line}" for line in body]
     lines.append("</robot>")
     return "\n".join(lines) + "\n"
+
+
+TOOL_URDF_NAMES = {
+    None: "ta40.urdf",
+    ToolKind.HOT_STAB: "ta40_hot_stab.urdf",
+    ToolKind.TORQUE_TOOL: "ta40_torque_tool.urdf",
+}
+"""The packaged URDF of the arm with each tool (``None``: the bare flange)."""
+
+
+def tool_spec(kind: ToolKind | None) -> HotStabSpec | ValveClass4Spec | None:
+    """The default interface spec that defines a tool's geometry."""
+    if kind is None:
+        return None
+    return HotStabSpec() if kind is ToolKind.HOT_STAB else ValveClass4Spec()
+
+
+def robot_with_tool(kind: ToolKind | None, robot: RobotDescription = TA40) -> RobotDescription:
+    """The robot description carrying a tool: its ``T_flange_tool`` is the tool's TCP."""
+    spec = tool_spec(kind)
+    return robot if spec is None else robot.with_tool(spec.T_flange_tool)
+
+
+def make_urdf_for_tool(kind: ToolKind | None, robot: RobotDescription = TA40) -> str:
+    """The URDF text of the arm with a tool (see ``TOOL_URDF_NAMES`` for the file names)."""
+    spec = tool_spec(kind)
+    solids = () if spec is None else spec.tool_solids()
+    return make_ta40_urdf(robot_with_tool(kind, robot), solids)

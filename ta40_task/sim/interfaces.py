@@ -1,0 +1,329 @@
+"""ROV tooling interfaces in the style of API 17H / ISO 13628-8: the tools and their receptacles.
+
+Each interface is a matched pair: a tool carried on the flange and a receptacle on the panel. The
+clearances here are the problem the loop must solve; they are never enlarged to make a task pass.
+
+Frames:
+- ``tool``: the tool centre point (TCP) on the tool axis at the tool's tip, z pointing out of the
+  tool (along the flange z); ``T_flange_tool`` places it.
+- ``iface``: the interface frame on the panel, at the centre of the receptacle mouth, z pointing
+  out of the panel (towards the ROV). A tool is aligned when its z is ``-z_iface``.
+
+Pure Python and NumPy: the simulator builds PyBullet shapes from these solids.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+import numpy as np
+
+
+class ToolKind(enum.Enum):
+    """The tools the arm can carry."""
+
+    HOT_STAB = "hot_stab"
+    TORQUE_TOOL = "torque_tool"
+
+
+class InterfaceKind(enum.Enum):
+    """The receptacles a panel can carry."""
+
+    HOT_STAB = "hot_stab"
+    VALVE_CLASS4 = "valve_class4"
+
+
+@dataclasses.dataclass(frozen=True)
+class Cyl:
+    """A solid cylinder along its local z, centred at its local origin.
+
+    Attributes:
+        T: Pose of the cylinder in its parent frame, shape (4, 4), metres.
+        radius_m: Radius.
+        length_m: Length along the axis.
+        rgba: Colour.
+    """
+
+    T: np.ndarray
+    radius_m: float
+    length_m: float
+    rgba: tuple[float, float, float, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class Box:
+    """A solid box centred at its local origin.
+
+    Attributes:
+        T: Pose of the box in its parent frame, shape (4, 4), metres.
+        half_extents_m: Half sizes along the local axes, shape (3,).
+        rgba: Colour.
+    """
+
+    T: np.ndarray
+    half_extents_m: tuple[float, float, float]
+    rgba: tuple[float, float, float, float]
+
+
+Solid = Cyl | Box
+
+STEEL = (0.62, 0.64, 0.66, 1.0)
+DARK = (0.18, 0.18, 0.2, 1.0)
+ORANGE = (0.95, 0.45, 0.08, 1.0)
+RECEPTACLE_GREY = (0.45, 0.47, 0.5, 1.0)
+
+
+def translate(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
+    """A pure translation, shape (4, 4), metres."""
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def rot_z(angle_rad: float) -> np.ndarray:
+    """A rotation about z, shape (4, 4)."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    T = np.eye(4)
+    T[:2, :2] = ((c, -s), (s, c))
+    return T
+
+
+def rot_x(angle_rad: float) -> np.ndarray:
+    """A rotation about x, shape (4, 4)."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    T = np.eye(4)
+    T[1:3, 1:3] = ((c, -s), (s, c))
+    return T
+
+
+# --- hot stab ------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class HotStabSpec:
+    """A single-port hot stab and its receptacle (API 17H style proportions).
+
+    Attributes:
+        stab_radius_m: Radius of the stab body.
+        nose_radius_m: Radius of the chamfered nose tip.
+        nose_length_m: Length of the nose taper.
+        stab_length_m: Length of the stab from the flange face to the nose tip.
+        radial_clearance_m: Bore radius minus stab radius.
+        insertion_depth_m: Full insertion depth, from the mouth to the bore bottom.
+        capture_m: Lateral error the guide funnel catches, at the nose tip.
+        funnel_depth_m: Axial length of the conical guide funnel at the mouth.
+        wall_m: Wall thickness of the receptacle housing.
+        segments: Number of flat staves that approximate the round bore and funnel.
+    """
+
+    stab_radius_m: float = 0.019
+    nose_radius_m: float = 0.015
+    nose_length_m: float = 0.012
+    stab_length_m: float = 0.30
+    radial_clearance_m: float = 0.0015
+    insertion_depth_m: float = 0.100
+    capture_m: float = 0.010
+    funnel_depth_m: float = 0.018
+    wall_m: float = 0.030
+    segments: int = 24
+
+    def __post_init__(self) -> None:
+        if not 0 < self.radial_clearance_m <= 0.0015:
+            raise ValueError("radial_clearance_m: expected 0 < clearance <= 1.5 mm")
+        if not 0 < self.nose_radius_m <= self.stab_radius_m:
+            raise ValueError("nose_radius_m: expected 0 < nose radius <= stab radius")
+        if self.insertion_depth_m <= self.funnel_depth_m:
+            raise ValueError("insertion_depth_m: expected more than funnel_depth_m")
+
+    @property
+    def bore_radius_m(self) -> float:
+        """Radius of the bore (inscribed radius of the stave polygon)."""
+        return self.stab_radius_m + self.radial_clearance_m
+
+    @property
+    def mouth_radius_m(self) -> float:
+        """Radius of the funnel mouth: the nose tip lands inside it up to ``capture_m`` off axis."""
+        return self.nose_radius_m + self.capture_m + 0.001
+
+    @property
+    def T_flange_tool(self) -> np.ndarray:
+        """The TCP at the nose tip, shape (4, 4), metres."""
+        return translate(z=self.stab_length_m)
+
+    def tool_solids(self) -> list[Solid]:
+        """The stab in the tool frame: a handle block, the stab body and the nose."""
+        L, r = self.stab_length_m, self.stab_radius_m
+        body_len = L - 0.08 - self.nose_length_m
+        return [
+            Cyl(translate(z=-L + 0.04), 0.055, 0.08, ORANGE),  # handle / hose block
+            Cyl(translate(z=-self.nose_length_m - body_len / 2), r, body_len, STEEL),
+            Cyl(
+                translate(z=-self.nose_length_m / 2), self.nose_radius_m, self.nose_length_m, STEEL
+            ),
+        ]
+
+    def receptacle_solids(self) -> list[Solid]:
+        """The receptacle in the interface frame: bore staves, funnel staves, bottom, housing.
+
+        The mouth is at z = 0 and the bore runs to z = -insertion_depth.
+        """
+        solids: list[Solid] = []
+        n, w = self.segments, self.wall_m
+        depth = self.insertion_depth_m
+        bore_len = depth - self.funnel_depth_m
+        half_angle = math.pi / n
+        for k in range(n):
+            phi = 2 * math.pi * k / n
+            # Bore stave: inner face tangent to the bore radius.
+            r_c = self.bore_radius_m + w / 2
+            width = 2 * (self.bore_radius_m + w) * math.tan(half_angle)
+            T = rot_z(phi) @ translate(x=r_c, z=-self.funnel_depth_m - bore_len / 2)
+            solids.append(Box(T, (w / 2, width / 2, bore_len / 2), RECEPTACLE_GREY))
+            # Funnel stave: inner face on the cone from the mouth radius down to the bore radius.
+            r0, r1 = self.mouth_radius_m, self.bore_radius_m
+            slope = math.atan2(r0 - r1, self.funnel_depth_m)
+            length = math.hypot(r0 - r1, self.funnel_depth_m)
+            r_mid = (r0 + r1) / 2 + (w / 2) * math.cos(slope)
+            z_mid = -self.funnel_depth_m / 2 + (w / 2) * math.sin(slope)
+            width_f = 2 * (r0 + w) * math.tan(half_angle)
+            # Tilt about the stave's tangent (y) so that its inner face follows the cone.
+            tilt = np.eye(4)
+            c, s = math.cos(slope), math.sin(slope)
+            tilt[:3, :3] = ((c, 0, s), (0, 1, 0), (-s, 0, c))
+            T = rot_z(phi) @ translate(x=r_mid, z=z_mid) @ tilt
+            solids.append(Box(T, (w / 2, width_f / 2, length / 2), RECEPTACLE_GREY))
+        outer = self.mouth_radius_m + w
+        solids.append(Cyl(translate(z=-depth - 0.01), outer, 0.02, DARK))  # bore bottom
+        # Face flange around the mouth, flush with it: stops a stab that misses the funnel.
+        ring_r = self.mouth_radius_m + w + 0.03
+        for k in range(n):
+            phi = 2 * math.pi * k / n
+            width_r = 2 * ring_r * math.tan(half_angle)
+            T = rot_z(phi) @ translate(x=(self.mouth_radius_m + ring_r) / 2, z=-0.015)
+            half = ((ring_r - self.mouth_radius_m) / 2, width_r / 2, 0.015)
+            solids.append(Box(T, half, RECEPTACLE_GREY))
+        return solids
+
+    @property
+    def outer_radius_m(self) -> float:
+        """Radius of the face flange around the mouth."""
+        return self.mouth_radius_m + self.wall_m + 0.03
+
+
+# --- class-4 rotary valve -----------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class ValveClass4Spec:
+    """A class-4 rotary torque-tool bucket with its paddle, and the matching torque tool.
+
+    Attributes:
+        bucket_radius_m: Inner radius of the outer guide.
+        tool_radius_m: Radius of the torque tool nose; the difference is the lateral capture.
+        bucket_depth_m: Depth of the guide from its mouth to the paddle's top.
+        paddle_width_m: Paddle width (across the slot).
+        paddle_thickness_m: Paddle thickness.
+        paddle_height_m: Paddle height along the axis.
+        slot_width_m: Width of the tool's slot.
+        engage_tol_deg: Slot-to-paddle angle within which the tool can drop over the paddle.
+        breakout_torque_nm: Torque needed to start the paddle turning.
+        running_torque_nm: Friction torque once it turns.
+        wall_m: Wall thickness of the guide.
+        segments: Staves approximating the round guide.
+    """
+
+    bucket_radius_m: float = 0.060
+    tool_radius_m: float = 0.050
+    bucket_depth_m: float = 0.080
+    paddle_width_m: float = 0.070
+    paddle_thickness_m: float = 0.016
+    paddle_height_m: float = 0.040
+    slot_width_m: float = 0.0196
+    engage_tol_deg: float = 3.0
+    breakout_torque_nm: float = 150.0
+    running_torque_nm: float = 80.0
+    wall_m: float = 0.030
+    segments: int = 24
+
+    def __post_init__(self) -> None:
+        if self.tool_radius_m >= self.bucket_radius_m:
+            raise ValueError("tool_radius_m: expected less than bucket_radius_m")
+        if self.slot_width_m <= self.paddle_thickness_m:
+            raise ValueError("slot_width_m: expected wider than paddle_thickness_m")
+        if self.running_torque_nm > self.breakout_torque_nm:
+            raise ValueError("running_torque_nm: expected at most breakout_torque_nm")
+
+    @property
+    def capture_m(self) -> float:
+        """Lateral error the guide catches."""
+        return self.bucket_radius_m - self.tool_radius_m
+
+    @property
+    def slot_play_deg(self) -> float:
+        """Rotational play of the paddle in the slot: the engage tolerance the geometry gives."""
+        gap = (self.slot_width_m - self.paddle_thickness_m) / 2
+        return math.degrees(math.atan2(gap, self.paddle_width_m / 2))
+
+    @property
+    def T_flange_tool(self) -> np.ndarray:
+        """The TCP on the tool axis at the jaw tips, shape (4, 4), metres."""
+        return translate(z=0.30)
+
+    def tool_solids(self) -> list[Solid]:
+        """The torque tool in the tool frame: motor body, nose disc and two jaws forming the slot.
+
+        The jaws reach from z = -jaw length to the TCP at z = 0; the slot runs along the tool's x.
+        """
+        jaw_len = self.paddle_height_m + 0.005
+        # Jaws sized so that their corners stay inside the nose radius (and so clear the guide).
+        jaw_t = 0.020
+        half_w = 0.037
+        solids: list[Solid] = [
+            Cyl(translate(z=-0.30 + 0.09), 0.075, 0.18, ORANGE),  # motor and gearbox
+            Cyl(translate(z=-jaw_len - 0.035), self.tool_radius_m, 0.07, STEEL),  # nose
+        ]
+        for sign in (-1.0, 1.0):
+            y = sign * (self.slot_width_m / 2 + jaw_t / 2)
+            solids.append(
+                Box(translate(y=y, z=-jaw_len / 2), (half_w, jaw_t / 2, jaw_len / 2), DARK)
+            )
+        return solids
+
+    def bucket_solids(self) -> list[Solid]:
+        """The guide bucket in the interface frame: staves from the mouth (z = 0) to the floor."""
+        solids: list[Solid] = []
+        n, w = self.segments, self.wall_m
+        depth = self.bucket_depth_m + self.paddle_height_m + 0.01
+        half_angle = math.pi / n
+        for k in range(n):
+            phi = 2 * math.pi * k / n
+            width = 2 * (self.bucket_radius_m + w) * math.tan(half_angle)
+            T = rot_z(phi) @ translate(x=self.bucket_radius_m + w / 2, z=-depth / 2)
+            solids.append(Box(T, (w / 2, width / 2, depth / 2), RECEPTACLE_GREY))
+        solids.append(Cyl(translate(z=-depth - 0.01), self.bucket_radius_m + w, 0.02, DARK))
+        return solids
+
+    def paddle_solids(self) -> list[Solid]:
+        """The paddle in its own joint frame (on the bucket axis at the paddle's base), whose
+        z is the valve axis; the paddle's long side lies along x at zero valve angle."""
+        h = self.paddle_height_m
+        return [
+            Box(
+                translate(z=h / 2),
+                (self.paddle_width_m / 2, self.paddle_thickness_m / 2, h / 2),
+                ORANGE,
+            ),
+            Cyl(translate(z=-0.005), 0.025, 0.01, DARK),  # stem collar
+        ]
+
+    @property
+    def T_iface_paddle_joint(self) -> np.ndarray:
+        """The paddle joint frame in the interface frame, shape (4, 4), metres."""
+        return translate(z=-self.bucket_depth_m - self.paddle_height_m)
+
+    @property
+    def outer_radius_m(self) -> float:
+        """Outer radius of the guide."""
+        return self.bucket_radius_m + self.wall_m
