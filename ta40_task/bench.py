@@ -139,3 +139,44 @@ def bench_ik(
         "threads": 1,
         "versions": package_versions("ta40_task", "numpy", "pybullet"),
     }
+
+
+def bench_sim(env: str = "subsea_panel", seed: int = 0, steps: int = 2400, pairs: int = 10) -> dict:
+    """Physics and rendering speed of a work site.
+
+    Physics: ``steps`` steps while the arm swings through a wide joint move (servos, drift,
+    contact watching and all). Rendering: ``pairs`` stereo pairs at the survey pose, without and
+    with the water model (median per pair).
+
+    Returns:
+        The JSON-ready summary.
+    """
+    from ta40_task.config import load_env
+    from ta40_task.sim.world import SubseaWorld
+
+    cfg = load_env(env)
+    with SubseaWorld(cfg, seed) as world:
+        pair_clear = _median_time(lambda: world.capture_stereo(water=False), pairs)
+        pair_water = _median_time(lambda: world.capture_stereo(water=True), pairs)
+        q0 = world.q_survey
+        goal = q0 + np.radians([20.0, -15.0, 20.0, 40.0, -30.0, 60.0])
+        world.command_joints(goal)
+        t0 = time.perf_counter()
+        world.step(steps)
+        dt = time.perf_counter() - t0
+        moved = float(np.abs(world.true_q() - q0).max())
+    return {
+        "benchmark": "sim",
+        "env": cfg.id,
+        "seed": seed,
+        "physics_steps": steps,
+        "physics_steps_per_s": steps / dt,
+        "real_time_factor": steps * cfg.physics.time_step_s / dt,
+        "arm_moved_rad": moved,
+        "stereo_pairs": pairs,
+        "stereo_pair_ms": 1e3 * pair_clear,
+        "stereo_pair_water_ms": 1e3 * pair_water,
+        "image_size_px": [cfg.cameras.left.width_px, cfg.cameras.left.height_px],
+        "water": cfg.water.type.value,
+        "versions": package_versions("ta40_task", "numpy", "pybullet", "opencv-python-headless"),
+    }

@@ -70,7 +70,68 @@ def build_parser() -> argparse.ArgumentParser:
     b_ik.add_argument("--repeats", type=_positive_int, default=5, help="timed batch runs")
     b_ik.add_argument("--json", action="store_true", help="print the summary as JSON")
     b_ik.set_defaults(func=_cmd_bench_ik)
+
+    b_sim = bench_sub.add_parser("sim", help="physics steps per second and stereo render time")
+    b_sim.add_argument("--env", default="subsea_panel", help="environment id, name or YAML path")
+    b_sim.add_argument("--seed", type=_non_negative_int, default=0)
+    b_sim.add_argument("--steps", type=_positive_int, default=2400, help="physics steps timed")
+    b_sim.add_argument("--pairs", type=_positive_int, default=10, help="stereo pairs timed")
+    b_sim.add_argument("--json", action="store_true", help="print the summary as JSON")
+    b_sim.set_defaults(func=_cmd_bench_sim)
+
+    render = sub.add_parser("render", help="render the wrist cameras of an environment")
+    render.add_argument("--env", required=True, help="environment id, name or YAML path")
+    render.add_argument("--seed", type=_non_negative_int, default=0)
+    render.add_argument("--out", required=True, help="output directory")
+    render.add_argument(
+        "--joints", type=_joints, default=None,
+        help="q1,...,q6 in radians (default: the survey pose)",
+    )  # fmt: skip
+    render.add_argument("--no-water", action="store_true", help="skip the underwater model")
+    render.add_argument("--json", action="store_true", help="print the meta data as JSON")
+    render.set_defaults(func=_cmd_render)
     return parser
+
+
+def _joints(text: str):
+    import math
+
+    parts = text.split(",")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected 6 comma-separated radians, got {text!r}"
+        ) from None
+    if len(values) != 6 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected 6 comma-separated radians, got {text!r}")
+    return values
+
+
+def _cmd_bench_sim(args: argparse.Namespace) -> int:
+    from ta40_task.bench import bench_sim
+
+    result = bench_sim(args.env, args.seed, args.steps, args.pairs)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for key in ("physics_steps_per_s", "real_time_factor", "stereo_pair_ms",
+                    "stereo_pair_water_ms"):  # fmt: skip
+            print(f"{key:<22}  {result[key]:.1f}")
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from ta40_task.render import render_to_dir
+
+    meta = render_to_dir(args.env, args.seed, args.out, args.joints, water=not args.no_water)
+    if args.json:
+        print(json.dumps(meta, indent=2))
+    else:
+        print(
+            f"wrote left.png, right.png, left_depth.npy, right_depth.npy, meta.json to {args.out}"
+        )
+    return 0
 
 
 def _cmd_bench_ik(args: argparse.Namespace) -> int:

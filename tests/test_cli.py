@@ -38,7 +38,7 @@ def test_bench_ik_json_contract():
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
-    assert IK_KEYS <= result.keys()
+    assert result.keys() >= IK_KEYS
     assert result["n"] == 3000 and result["seed"] == 7 and result["pybullet_n"] == 30
     assert result["all_solutions_exact"] is True
     assert result["max_pose_error_m"] <= 1e-9

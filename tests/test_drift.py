@@ -56,9 +56,7 @@ def _acf(x: np.ndarray, max_lag: int) -> np.ndarray:
     return ac / ac[0]
 
 
-def _tau_from_acf(
-    x: np.ndarray, tau_s: np.ndarray, dt_s: float, smoothing_s: float
-) -> np.ndarray:
+def _tau_from_acf(x: np.ndarray, tau_s: np.ndarray, dt_s: float, smoothing_s: float) -> np.ndarray:
     """Per-axis correlation time from a least-squares line fit of log ACF against lag.
 
     The fit starts at five vehicle response times (where the low-pass no longer shapes the ACF;

@@ -22,6 +22,7 @@ from ta40_task.sim.bullet import (
     matrix_to_quat_xyzw,
     quat_xyzw_to_matrix,
 )
+from ta40_task.sim.interfaces import ToolKind
 from ta40_task.sim.urdf import make_ta40_urdf, matrix_to_rpy, rpy_to_matrix
 
 REPO = Path(__file__).resolve().parents[1]
@@ -222,3 +223,19 @@ def test_quaternion_round_trip():
     for q, r in zip(quats, R, strict=True):
         back = matrix_to_quat_xyzw(r)
         assert np.abs(back - np.copysign(1.0, q[3]) * q).max() < 1e-14
+
+
+@pytest.mark.parametrize("kind", [ToolKind.HOT_STAB, ToolKind.TORQUE_TOOL])
+def test_tool_urdfs_match_the_generator_and_fk(kind):
+    from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool
+
+    path = urdf_path(TOOL_URDF_NAMES[kind])
+    assert path.read_text() == make_urdf_for_tool(kind)
+    robot = robot_with_tool(kind)
+    rng = np.random.default_rng(31)
+    with BulletClient() as c:
+        arm = TA40Arm(c, robot, urdf=path)
+        assert c.link_mass(arm.body, arm.tool_index) > 1.0  # the tool has real mass
+        for q in rng.uniform(robot.q_min, robot.q_max, size=(50, 6)):
+            arm.set_q(q)
+            np.testing.assert_allclose(arm.tool_pose(), fk(q) @ robot.tool, atol=FRAME_TOL)

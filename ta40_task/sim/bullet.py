@@ -21,6 +21,7 @@ from ta40_task.assets import urdf_path
 from ta40_task.errors import RobotDescriptionError, TA40Error
 from ta40_task.kinematics.fk import fk_frames
 from ta40_task.kinematics.robot import N_JOINTS, TA40, RobotDescription
+from ta40_task.sim.interfaces import Box, Solid
 
 # Fields of PyBullet's result tuples, by name.
 _JOINT_INDEX, _JOINT_NAME, _JOINT_TYPE = 0, 1, 2
@@ -41,6 +42,11 @@ _PER_JOINT_IK_ARGS = (
     "joint_damping",
     "current_positions",
 )
+
+AMBIENT_LIGHT = 0.75
+"""The renderer's ambient light coefficient (the water model adds the lamps)."""
+DIFFUSE_LIGHT = 0.35
+"""The renderer's diffuse coefficient, for light from straight above."""
 
 BASE_LINK_INDEX = -1
 """PyBullet's index of a body's base link."""
@@ -138,6 +144,12 @@ def matrix_to_pose(T: np.ndarray) -> tuple[list[float], list[float]]:
     return T[:3, 3].tolist(), matrix_to_quat_xyzw(T).tolist()
 
 
+def _translation(x: float, y: float, z: float) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
 def _inverse_pose(T: np.ndarray) -> np.ndarray:
     inv = np.eye(4)
     inv[:3, :3] = T[:3, :3].T
@@ -159,6 +171,7 @@ class BulletClient:
     """
 
     def __init__(self, gui: bool = False) -> None:
+        self._base_com_offsets: dict[int, np.ndarray] = {}
         self._id: int | None = None
         client_id = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         if client_id < 0:
@@ -356,6 +369,338 @@ class BulletClient:
                 state[_LINK_LOCAL_INERTIAL_POSITION], state[_LINK_LOCAL_INERTIAL_ORIENTATION]
             )
         return T_world_com @ _inverse_pose(T_link_com)
+
+    # --- world building and stepping ---------------------------------------------------------
+
+    def configure(
+        self, time_step_s: float, gravity_m_s2: float, solver_iterations: int = 50
+    ) -> None:
+        """Fixed time step, gravity along -z and deterministic contact ordering.
+
+        Args:
+            time_step_s: Physics time step, seconds.
+            gravity_m_s2: Magnitude of the (net of buoyancy) gravity, m/s^2.
+            solver_iterations: Constraint solver iterations per step.
+        """
+        pybullet.setTimeStep(time_step_s, physicsClientId=self.id)
+        pybullet.setGravity(0.0, 0.0, -gravity_m_s2, physicsClientId=self.id)
+        pybullet.setPhysicsEngineParameter(
+            deterministicOverlappingPairs=1,
+            numSolverIterations=solver_iterations,
+            physicsClientId=self.id,
+        )
+
+    def step(self) -> None:
+        """Advance the physics by one time step."""
+        pybullet.stepSimulation(physicsClientId=self.id)
+
+    def _collision_array(self, solids: Sequence[Solid]) -> int:
+        kinds, half, radii, lengths, pos, orn = [], [], [], [], [], []
+        for sol in solids:
+            p, q = matrix_to_pose(sol.T)
+            pos.append(p)
+            orn.append(q)
+            if isinstance(sol, Box):
+                kinds.append(pybullet.GEOM_BOX)
+                half.append(list(sol.half_extents_m))
+                radii.append(0.0)
+                lengths.append(0.0)
+            else:
+                kinds.append(pybullet.GEOM_CYLINDER)
+                half.append([0.0, 0.0, 0.0])
+                radii.append(sol.radius_m)
+                lengths.append(sol.length_m)
+        return pybullet.createCollisionShapeArray(
+            shapeTypes=kinds, halfExtents=half, radii=radii, lengths=lengths,
+            collisionFramePositions=pos, collisionFrameOrientations=orn,
+            physicsClientId=self.id,
+        )  # fmt: skip
+
+    def _visual_array(self, solids: Sequence[Solid]) -> int:
+        kinds = [
+            pybullet.GEOM_BOX if isinstance(x, Box) else pybullet.GEOM_CYLINDER for x in solids
+        ]
+        poses = [matrix_to_pose(x.T) for x in solids]
+        return pybullet.createVisualShapeArray(
+            shapeTypes=kinds,
+            halfExtents=[
+                list(x.half_extents_m) if isinstance(x, Box) else [0, 0, 0] for x in solids
+            ],
+            radii=[0.0 if isinstance(x, Box) else x.radius_m for x in solids],
+            lengths=[0.0 if isinstance(x, Box) else x.length_m for x in solids],
+            visualFramePositions=[p for p, _ in poses],
+            visualFrameOrientations=[o for _, o in poses],
+            physicsClientId=self.id,
+        )
+
+    def create_static_body(self, solids: Sequence[Solid], T_world_body: np.ndarray) -> list[int]:
+        """Fixed compound bodies of boxes and cylinders, visible and colliding.
+
+        One base-only body is made per colour (a visual shape array has one colour), so that the
+        physics step pays for no links.
+
+        Args:
+            solids: Boxes and cylinders in the body frame.
+            T_world_body: Pose of the body frame in the world, shape (4, 4), metres.
+
+        Returns:
+            The body ids, one per colour.
+        """
+        groups: dict[tuple[float, ...], list[Solid]] = {}
+        for sol in solids:
+            groups.setdefault(tuple(sol.rgba), []).append(sol)
+        pos, orn = matrix_to_pose(T_world_body)
+        bodies = []
+        for rgba, group in groups.items():
+            body = pybullet.createMultiBody(
+                baseMass=0.0,
+                baseCollisionShapeIndex=self._collision_array(group),
+                baseVisualShapeIndex=self._visual_array(group),
+                basePosition=pos,
+                baseOrientation=orn,
+                physicsClientId=self.id,
+            )
+            pybullet.changeVisualShape(
+                body, BASE_LINK_INDEX, rgbaColor=list(rgba), physicsClientId=self.id
+            )
+            bodies.append(body)
+        return bodies
+
+    def create_plate(
+        self,
+        T_world_face: np.ndarray,
+        size_m: tuple[float, float],
+        thickness_m: float,
+        texture_png: Path | None,
+        rgba_edges: tuple[float, float, float, float] = (0.35, 0.36, 0.38, 1.0),
+    ) -> int:
+        """A fixed plate: a box collision shape behind its front face, visible edges, and
+        optionally the face itself carrying an image.
+
+        The face is left out when the caller composites it itself (``TexturedPlane``), which
+        is much faster with the CPU renderer. With it, image row 0 is the face's +y edge and
+        column 0 its -x edge, seen from the front (+z).
+
+        Args:
+            T_world_face: Pose of the face centre in the world, z out of the face, (4, 4), m.
+            size_m: Face width (along x) and height (along y), metres.
+            thickness_m: Plate thickness behind the face, metres.
+            texture_png: The face image; None draws no face.
+            rgba_edges: Colour of the plate's edges.
+
+        Returns:
+            The body id.
+        """
+        w, h = size_m
+        t = thickness_m
+        rim = 0.004
+        edges = [
+            Box(
+                _translation(0, h / 2 - rim / 2, -t / 2 - 1e-4), (w / 2, rim / 2, t / 2), rgba_edges
+            ),
+            Box(
+                _translation(0, -h / 2 + rim / 2, -t / 2 - 1e-4),
+                (w / 2, rim / 2, t / 2),
+                rgba_edges,
+            ),
+            Box(
+                _translation(w / 2 - rim / 2, 0, -t / 2 - 1e-4), (rim / 2, h / 2, t / 2), rgba_edges
+            ),
+            Box(
+                _translation(-w / 2 + rim / 2, 0, -t / 2 - 1e-4),
+                (rim / 2, h / 2, t / 2),
+                rgba_edges,
+            ),
+        ]
+        col = pybullet.createCollisionShape(
+            pybullet.GEOM_BOX, halfExtents=[w / 2, h / 2, t / 2],
+            collisionFramePosition=[0, 0, -t / 2], physicsClientId=self.id,
+        )  # fmt: skip
+        # Without a base visual PyBullet draws the collision box, which costs the CPU renderer
+        # as much as the face itself: give it a speck hidden inside the plate instead.
+        face = pybullet.createVisualShape(
+            pybullet.GEOM_BOX, halfExtents=[1e-4] * 3, visualFramePosition=[0, 0, -t / 2],
+            physicsClientId=self.id,
+        )  # fmt: skip
+        if texture_png is not None:
+            verts = [[-w / 2, -h / 2, 0.0], [w / 2, -h / 2, 0.0], [w / 2, h / 2, 0.0],
+                     [-w / 2, h / 2, 0.0]]  # fmt: skip
+            # TinyRenderer's texture v runs from the image's last row (v = 0) to its first.
+            face = pybullet.createVisualShape(
+                pybullet.GEOM_MESH, vertices=verts, indices=[0, 1, 2, 0, 2, 3],
+                uvs=[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+                normals=[[0.0, 0.0, 1.0]] * 4, rgbaColor=[1, 1, 1, 1], physicsClientId=self.id,
+            )  # fmt: skip
+        pos, orn = matrix_to_pose(T_world_face)
+        body = pybullet.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=col, baseVisualShapeIndex=face,
+            basePosition=pos, baseOrientation=orn, linkMasses=[0.0],
+            linkCollisionShapeIndices=[-1], linkVisualShapeIndices=[self._visual_array(edges)],
+            linkPositions=[[0, 0, 0]], linkOrientations=[[0, 0, 0, 1]],
+            linkInertialFramePositions=[[0, 0, 0]], linkInertialFrameOrientations=[[0, 0, 0, 1]],
+            linkParentIndices=[0], linkJointTypes=[pybullet.JOINT_FIXED],
+            linkJointAxis=[[0, 0, 1]], physicsClientId=self.id,
+        )  # fmt: skip
+        pybullet.changeVisualShape(body, 0, rgbaColor=list(rgba_edges), physicsClientId=self.id)
+        if texture_png is not None:
+            tex = pybullet.loadTexture(str(texture_png), physicsClientId=self.id)
+            if tex < 0:
+                raise BulletError(f"PyBullet could not load the texture {texture_png}")
+            pybullet.changeVisualShape(
+                body, BASE_LINK_INDEX, textureUniqueId=tex, physicsClientId=self.id
+            )
+        return body
+
+    def create_revolute_body(
+        self, T_world_joint: np.ndarray, solids: Sequence[Solid], mass_kg: float
+    ) -> int:
+        """A fixed base with one link turning about the base's z axis (e.g. a valve paddle).
+
+        Args:
+            T_world_joint: Pose of the joint frame in the world, z the axis, (4, 4), metres.
+            solids: The link's boxes and cylinders, in the joint frame; drawn in the first
+                solid's colour.
+            mass_kg: Link mass (PyBullet derives its inertia from the collision shapes).
+
+        Returns:
+            The body id; its joint has index 0.
+        """
+        col = self._collision_array(solids)
+        visual = self._visual_array(solids)
+        pos, orn = matrix_to_pose(T_world_joint)
+        body = pybullet.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=-1,
+            basePosition=pos, baseOrientation=orn, linkMasses=[mass_kg],
+            linkCollisionShapeIndices=[col], linkVisualShapeIndices=[visual],
+            linkPositions=[[0, 0, 0]], linkOrientations=[[0, 0, 0, 1]],
+            linkInertialFramePositions=[[0, 0, 0]], linkInertialFrameOrientations=[[0, 0, 0, 1]],
+            linkParentIndices=[0], linkJointTypes=[pybullet.JOINT_REVOLUTE],
+            linkJointAxis=[[0, 0, 1]], physicsClientId=self.id,
+        )  # fmt: skip
+        pybullet.changeVisualShape(body, 0, rgbaColor=list(solids[0].rgba), physicsClientId=self.id)
+        return body
+
+    def joint_state(self, body: int, joint: int) -> tuple[float, float]:
+        """Position (rad) and velocity (rad/s) of one joint."""
+        s = pybullet.getJointState(body, joint, physicsClientId=self.id)
+        return float(s[0]), float(s[1])
+
+    def joint_states(self, body: int, joint_idx: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (rad) and velocities (rad/s) of several joints, each shape (n,)."""
+        states = pybullet.getJointStates(body, list(joint_idx), physicsClientId=self.id)
+        return (
+            np.array([s[0] for s in states], dtype=float),
+            np.array([s[1] for s in states], dtype=float),
+        )
+
+    def set_joint_friction(self, body: int, joint: int, torque_nm: float) -> None:
+        """Dry friction on a joint: a velocity motor held at zero speed with limited torque."""
+        pybullet.setJointMotorControl2(
+            body, joint, pybullet.VELOCITY_CONTROL, targetVelocity=0.0, force=torque_nm,
+            physicsClientId=self.id,
+        )  # fmt: skip
+
+    def servo_joints(
+        self,
+        body: int,
+        joint_idx: Sequence[int],
+        q: np.ndarray,
+        qd: np.ndarray,
+        position_gain: float,
+        velocity_gain: float,
+        max_torque: Sequence[float],
+    ) -> None:
+        """PD position servo with torque limits on several joints (PyBullet's motors)."""
+        n = len(joint_idx)
+        pybullet.setJointMotorControlArray(
+            body, list(joint_idx), pybullet.POSITION_CONTROL,
+            targetPositions=np.asarray(q, dtype=float).tolist(),
+            targetVelocities=np.asarray(qd, dtype=float).tolist(),
+            positionGains=[position_gain] * n, velocityGains=[velocity_gain] * n,
+            forces=list(max_torque), physicsClientId=self.id,
+        )  # fmt: skip
+
+    def remove_body(self, body: int) -> None:
+        """Remove a body from the world."""
+        pybullet.removeBody(body, physicsClientId=self.id)
+
+    def disable_collision(self, body_a: int, link_a: int, body_b: int, link_b: int) -> None:
+        """Never collide these two links."""
+        pybullet.setCollisionFilterPair(
+            body_a, body_b, link_a, link_b, enableCollision=0, physicsClientId=self.id
+        )
+
+    # --- bodies and rendering -----------------------------------------------------------------
+
+    def set_base_pose(self, body: int, T_world_base: np.ndarray) -> None:
+        """Teleport a body so that its URDF base link frame is at a pose (the COM offset of the
+        base link, which PyBullet's base pose refers to, is accounted for).
+
+        Args:
+            body: Body id.
+            T_world_base: Pose of the base link frame in the world, shape (4, 4), metres.
+        """
+        T_link_com = self._base_com_offsets.get(body)
+        if T_link_com is None:  # fixed per body: look it up once
+            dyn = pybullet.getDynamicsInfo(body, BASE_LINK_INDEX, physicsClientId=self.id)
+            T_link_com = pose_to_matrix(
+                dyn[_DYNAMICS_LOCAL_INERTIAL_POSITION], dyn[_DYNAMICS_LOCAL_INERTIAL_ORIENTATION]
+            )
+            self._base_com_offsets[body] = T_link_com
+        pos, orn = matrix_to_pose(np.asarray(T_world_base, dtype=float) @ T_link_com)
+        pybullet.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.id)
+
+    def contact_forces(self, body: int) -> dict[int, float]:
+        """Sum of the normal contact forces between a body and each body it touches, newtons,
+        at the last step."""
+        out: dict[int, float] = {}
+        for pt in pybullet.getContactPoints(bodyA=body, physicsClientId=self.id):
+            out[pt[2]] = out.get(pt[2], 0.0) + pt[9]
+        return out
+
+    def render(
+        self,
+        view: np.ndarray,
+        projection: np.ndarray,
+        width_px: int,
+        height_px: int,
+        *,
+        segmentation: bool = False,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Render with the CPU TinyRenderer.
+
+        Args:
+            view: OpenGL view matrix, row-major, shape (4, 4).
+            projection: OpenGL projection matrix, row-major, shape (4, 4).
+            width_px: Image width.
+            height_px: Image height.
+            segmentation: Also return the body id of each pixel.
+
+        Returns:
+            ``(rgb (H, W, 3) uint8, depth_buffer (H, W) float32 in [0, 1], segmentation (H, W)
+            int32 body ids or None)``.
+        """
+        flags = 0 if segmentation else pybullet.ER_NO_SEGMENTATION_MASK
+        _, _, rgba, depth, seg = pybullet.getCameraImage(
+            width_px,
+            height_px,
+            viewMatrix=np.asarray(view, dtype=float).T.reshape(-1).tolist(),
+            projectionMatrix=np.asarray(projection, dtype=float).T.reshape(-1).tolist(),
+            renderer=pybullet.ER_TINY_RENDERER,
+            shadow=0,
+            lightDirection=[0.0, 0.0, 1.0],
+            lightAmbientCoeff=AMBIENT_LIGHT,
+            lightDiffuseCoeff=DIFFUSE_LIGHT,
+            lightSpecularCoeff=0.02,
+            flags=flags,
+            physicsClientId=self.id,
+        )
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(height_px, width_px, 4)[..., :3].copy()
+        depth = np.asarray(depth, dtype=np.float32).reshape(height_px, width_px)
+        seg_arr = (
+            np.asarray(seg, dtype=np.int32).reshape(height_px, width_px) if segmentation else None
+        )
+        return rgb, depth, seg_arr
 
     # --- inverse kinematics ----------------------------------------------------------------
 

@@ -1,0 +1,192 @@
+"""Rendering the wrist cameras with PyBullet so that images obey OpenCV's pinhole model exactly.
+
+The OpenGL projection is built from K (principal point, aspect and the y flip included), so a
+world point ``X`` appears at ``K [R|t] X`` in the rendered image, with OpenCV's pixel convention
+(the centre of the top-left pixel is (0, 0)). Depth is returned linearised: metres along the
+optical axis.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+
+from ta40_task.vision.camera import PinholeCamera
+
+# OpenCV camera axes (x right, y down, z forward) to OpenGL's (x right, y up, z backward).
+_CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+def gl_projection_from_K(camera: PinholeCamera, near_m: float, far_m: float) -> np.ndarray:
+    """OpenGL projection matrix that reproduces a pinhole camera.
+
+    Args:
+        camera: Intrinsics and image size.
+        near_m: Near clipping distance, metres.
+        far_m: Far clipping distance, metres.
+
+    Returns:
+        The 4x4 projection matrix (row-major; OpenGL wants its transpose flattened).
+    """
+    W, H = camera.width_px, camera.height_px
+    n, f = near_m, far_m
+    # TinyRenderer samples pixel (i, j) at window coordinates (i, H - 1 - j): so NDC x maps to
+    # 2 u / W - 1 and NDC y to 1 - 2 (v + 1) / H for OpenCV pixel coordinates (u, v). The image
+    # test in tests/test_cameras.py measures this.
+    return np.array(
+        [
+            [2 * camera.fx / W, -2 * camera.skew / W, 1 - 2 * camera.cx / W, 0.0],
+            [0.0, 2 * camera.fy / H, 2 * (camera.cy + 1.0) / H - 1, 0.0],
+            [0.0, 0.0, -(f + n) / (f - n), -2 * f * n / (f - n)],
+            [0.0, 0.0, -1.0, 0.0],
+        ]
+    )
+
+
+def gl_view_from_pose(T_world_cam: np.ndarray) -> np.ndarray:
+    """OpenGL view matrix (world to GL eye coordinates) for a camera pose in OpenCV axes.
+
+    Args:
+        T_world_cam: Pose of the camera in the world, OpenCV axes, shape (4, 4), metres.
+
+    Returns:
+        The 4x4 view matrix (row-major).
+    """
+    return _CV_TO_GL @ np.linalg.inv(T_world_cam)
+
+
+def linearise_depth(depth_buffer: np.ndarray, near_m: float, far_m: float) -> np.ndarray:
+    """Metres along the optical axis from an OpenGL depth buffer in [0, 1].
+
+    Args:
+        depth_buffer: Non-linear depth, shape (H, W).
+        near_m: Near clipping distance used when rendering.
+        far_m: Far clipping distance used when rendering.
+
+    Returns:
+        Depth, shape (H, W), float32, metres; ``far_m`` where nothing was hit.
+    """
+    z_ndc = 2.0 * depth_buffer.astype(np.float64) - 1.0
+    depth = 2.0 * far_m * near_m / (far_m + near_m - z_ndc * (far_m - near_m))
+    return depth.astype(np.float32)
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraImage:
+    """One rendered view.
+
+    Attributes:
+        rgb: Colour image, shape (H, W, 3), uint8.
+        depth_m: Depth along the optical axis, shape (H, W), float32, metres.
+        segmentation: PyBullet body id per pixel (-1 for none), shape (H, W), int32, or None when
+            not requested.
+    """
+
+    rgb: np.ndarray
+    depth_m: np.ndarray
+    segmentation: np.ndarray | None
+
+
+class TexturedPlane:
+    """A textured rectangle drawn by exact perspective warping, composited over a render.
+
+    TinyRenderer pays about 0.25 us for every pixel it shades, so a panel face filling the view
+    costs ~70 ms an image. Warping the face texture with its homography costs ~2 ms, filters it
+    (a mip level matched to the on-screen scale, then bilinear), and the plane's depth is exact.
+    The face is composited wherever it is nearer than what the renderer drew.
+
+    Args:
+        texture: Face image, shape (H, W, 3), uint8 RGB; row 0 is the face's +y edge and column 0
+            its -x edge, seen from the front (+z).
+        size_m: Face width (along x) and height (along y), metres.
+        T_world_face: Pose of the face centre, z out of the face, (4, 4), metres.
+        shade: Brightness factor of the face (the renderer's ambient plus diffuse light).
+        body_id: Segmentation id written on the face's pixels.
+    """
+
+    def __init__(
+        self,
+        texture: np.ndarray,
+        size_m: tuple[float, float],
+        T_world_face: np.ndarray,
+        shade: float,
+        body_id: int,
+    ) -> None:
+        import cv2
+
+        self.size_m = (float(size_m[0]), float(size_m[1]))
+        self.T_world_face = np.asarray(T_world_face, dtype=float)
+        self.body_id = int(body_id)
+        levels = [np.ascontiguousarray(texture)]
+        while min(levels[-1].shape[:2]) > 128:
+            levels.append(cv2.pyrDown(levels[-1]))
+        self._levels = [
+            np.clip(lv.astype(np.float32) * shade, 0, 255).astype(np.uint8) for lv in levels
+        ]
+
+    def composite(
+        self,
+        cam: PinholeCamera,
+        T_world_cam: np.ndarray,
+        rgb: np.ndarray,
+        depth_m: np.ndarray,
+        segmentation: np.ndarray | None,
+    ) -> None:
+        """Draw the face into a render, in place, where it is nearer than the render.
+
+        Args:
+            cam: Intrinsics of the render.
+            T_world_cam: Camera pose, OpenCV axes, (4, 4), metres.
+            rgb: The render, (H, W, 3) uint8, modified.
+            depth_m: Its depth along the optical axis, (H, W) float32, modified.
+            segmentation: Its body ids, (H, W) int32, modified; or None.
+        """
+        import cv2
+
+        T_cam_face = np.linalg.inv(T_world_cam) @ self.T_world_face
+        R, t = T_cam_face[:3, :3], T_cam_face[:3, 3]
+        n = R[:, 2]
+        if n @ t >= 0:  # seen from behind, or edge on
+            return
+        w, h = self.size_m
+        # Mip level: the smallest texture still at least as dense as the screen at the face.
+        screen_px_per_m = cam.fx * abs(n @ t) / (t @ t) ** 0.5 / max(t[2], 1e-6)
+        level = 0
+        while (
+            level + 1 < len(self._levels)
+            and self._levels[level + 1].shape[1] / w >= screen_px_per_m
+        ):
+            level += 1
+        tex = self._levels[level]
+        th, tw = tex.shape[:2]
+        # Texture pixel (c, r) -> face (x, y, 1) -> image, as one homography.
+        A = np.array([[w / tw, 0.0, -w / 2 + 0.5 * w / tw], [0.0, -h / th, h / 2 - 0.5 * h / th],
+                      [0.0, 0.0, 1.0]])  # fmt: skip
+        H = cam.K @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
+        warped = cv2.warpPerspective(tex, H, (cam.width_px, cam.height_px), flags=cv2.INTER_LINEAR)
+        # Per-pixel ray hits on the face plane: depth and whether inside the rectangle.
+        u, v = _pixel_grid(cam.width_px, cam.height_px)
+        ray_x = (u - cam.cx - cam.skew * (v - cam.cy) / cam.fy) / cam.fx
+        ray_y = (v - cam.cy) / cam.fy
+        denom = n[0] * ray_x + n[1] * ray_y + n[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = (n @ t) / denom
+        px, py, pz = z * ray_x - t[0], z * ray_y - t[1], z - t[2]
+        fx_ = R[0, 0] * px + R[1, 0] * py + R[2, 0] * pz
+        fy_ = R[0, 1] * px + R[1, 1] * py + R[2, 1] * pz
+        visible = (z > 0) & (np.abs(fx_) <= w / 2) & (np.abs(fy_) <= h / 2) & (z < depth_m)
+        rgb[visible] = warped[visible]
+        depth_m[visible] = z[visible]
+        if segmentation is not None:
+            segmentation[visible] = self.body_id
+
+
+@functools.lru_cache(maxsize=8)
+def _pixel_grid(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel coordinate arrays (u, v), each (H, W) float32 and read-only, one per image size."""
+    u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    u.setflags(write=False)
+    v.setflags(write=False)
+    return u, v

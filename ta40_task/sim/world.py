@@ -1,0 +1,608 @@
+"""The simulated work site: a TA-40 on a drifting ROV in front of a subsea panel.
+
+``SubseaWorld`` owns one PyBullet client (DIRECT by default) and everything in it: the sea floor,
+the ROV, the arm with its tool, the panel with its interfaces, and the wrist cameras. It exposes
+two faces:
+
+- the robot's: ``read_joints`` (encoders), ``command_joints``, ``capture_stereo`` and ``step``, the
+  only things a controller may use (see ``SimRobot``);
+- the simulator's ground truth, for scoring and diagnostics only: methods and properties named
+  ``true_...``, and the task outcomes.
+
+The arm's reaction forces on the vehicle are ignored: the ROV's motion is prescribed by the drift
+model and the arm's base is moved with it at every physics step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ta40_task.config import EnvConfig, InterfaceKindName, TaskName
+from ta40_task.errors import TA40Error
+from ta40_task.kinematics import TA40, RobotDescription, ik
+from ta40_task.sim import drift as drift_mod
+from ta40_task.sim.bullet import (
+    AMBIENT_LIGHT,
+    BASE_LINK_INDEX,
+    DIFFUSE_LIGHT,
+    BulletClient,
+    TA40Arm,
+)
+from ta40_task.sim.cameras import (
+    CameraImage,
+    TexturedPlane,
+    gl_projection_from_K,
+    gl_view_from_pose,
+    linearise_depth,
+)
+from ta40_task.sim.interfaces import (
+    Box,
+    HotStabSpec,
+    InterfaceKind,
+    ToolKind,
+    ValveClass4Spec,
+    translate,
+)
+from ta40_task.sim.texture import MarkKind, PanelMark, PanelTextureSpec, ensure_texture_png
+from ta40_task.sim.urdf import TOOL_URDF_NAMES, robot_with_tool
+from ta40_task.vision.camera import PinholeCamera
+from ta40_task.vision.underwater import WaterModel, WaterType, degrade
+
+MOVING_SPEED_RAD_S = 1e-3
+"""A valve paddle turning slower than this is at rest (static friction applies)."""
+
+
+class SimulationError(TA40Error, RuntimeError):
+    """The world was used wrongly (e.g. after close) or could not be built."""
+
+
+def default_cache_dir() -> Path:
+    """Where generated textures are cached: ``$XDG_CACHE_HOME/ta40_task`` or ``~/.cache``."""
+    root = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(root) / "ta40_task"
+
+
+@dataclasses.dataclass(frozen=True)
+class StereoRig:
+    """The wrist stereo pair: left camera on the flange, right one ``baseline_m`` along its x.
+
+    Attributes:
+        left: Left camera intrinsics.
+        right: Right camera intrinsics.
+        T_flange_left: Pose of the left camera (OpenCV axes) in the flange frame, (4, 4), metres.
+        baseline_m: Distance between the optical centres, along the left camera's x.
+        near_m: Near clipping distance for rendering.
+        far_m: Far clipping distance (open water beyond).
+    """
+
+    left: PinholeCamera
+    right: PinholeCamera
+    T_flange_left: np.ndarray
+    baseline_m: float
+    near_m: float = 0.05
+    far_m: float = 20.0
+
+    @property
+    def T_left_right(self) -> np.ndarray:
+        """Pose of the right camera in the left camera's frame (parallel axes), (4, 4)."""
+        return translate(x=self.baseline_m)
+
+    @property
+    def T_flange_right(self) -> np.ndarray:
+        """Pose of the right camera in the flange frame, (4, 4), metres."""
+        return self.T_flange_left @ self.T_left_right
+
+    @classmethod
+    def from_config(cls, cfg: EnvConfig) -> StereoRig:
+        """The true rig of an environment."""
+        c = cfg.cameras
+        return cls(
+            left=PinholeCamera(**c.left.model_dump()),
+            right=PinholeCamera(**c.right.model_dump()),
+            T_flange_left=c.T_flange_left.T,
+            baseline_m=c.baseline_m,
+            near_m=c.near_m,
+            far_m=c.far_m,
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class StereoFrame:
+    """A stereo capture.
+
+    Attributes:
+        left: Left image (after the water model).
+        right: Right image.
+        time_s: Simulation time of the capture.
+    """
+
+    left: CameraImage
+    right: CameraImage
+    time_s: float
+
+
+@dataclasses.dataclass(frozen=True)
+class HotStabOutcome:
+    """Ground-truth state of a hot-stab insertion.
+
+    Attributes:
+        interface: Receptacle name.
+        depth_m: Insertion depth of the stab nose past the receptacle mouth.
+        depth_fraction: ``depth_m`` over the full insertion depth.
+        lateral_error_m: Distance of the nose from the bore axis.
+        misalignment_rad: Angle between the stab axis and the bore axis.
+        max_force_n: Largest tool-to-site contact force seen in the episode.
+        seated: Depth at least 95 % of full and no damage.
+        damaged: A contact force exceeded the damage threshold.
+    """
+
+    interface: str
+    depth_m: float
+    depth_fraction: float
+    lateral_error_m: float
+    misalignment_rad: float
+    max_force_n: float
+    seated: bool
+    damaged: bool
+
+    @property
+    def success(self) -> bool:
+        """The stab is seated without damage."""
+        return self.seated
+
+
+@dataclasses.dataclass(frozen=True)
+class ValveOutcome:
+    """Ground-truth state of a valve turn.
+
+    Attributes:
+        interface: Bucket name.
+        angle_rad: Paddle angle reached (positive counter-clockwise seen from the ROV).
+        commanded_rad: Commanded turn.
+        max_force_n: Largest tool-to-site contact force seen in the episode.
+        damaged: A contact force exceeded the damage threshold.
+    """
+
+    interface: str
+    angle_rad: float
+    commanded_rad: float
+    max_force_n: float
+    damaged: bool
+
+    @property
+    def success(self) -> bool:
+        """At least 85 % of the commanded turn was reached, in its direction, without damage."""
+        if self.commanded_rad == 0.0:
+            return False
+        return (self.angle_rad / self.commanded_rad) >= 0.85 and not self.damaged
+
+
+class _Servo:
+    """Hydraulic joint servo: a rate limiter within the robot's speed and acceleration limits
+    feeding PyBullet's PD motors, whose torque limits give the tracking lag."""
+
+    def __init__(self, robot: RobotDescription, dt_s: float, q0: np.ndarray) -> None:
+        self.vmax = np.array(robot.qd_max_rad_s)
+        self.amax = np.array(robot.qdd_max_rad_s2)
+        self.q_min, self.q_max = robot.q_min, robot.q_max
+        self.dt = dt_s
+        self.q_ref = np.array(q0, dtype=float)
+        self.qd_ref = np.zeros(6)
+        self.q_goal = self.q_ref.copy()
+        self.qd_goal = np.zeros(6)
+
+    def set_goal(self, q: np.ndarray, qd: np.ndarray | None) -> None:
+        self.q_goal = np.clip(np.asarray(q, dtype=float), self.q_min, self.q_max)
+        self.qd_goal = np.zeros(6) if qd is None else np.asarray(qd, dtype=float).copy()
+
+    def advance(self) -> None:
+        e = self.q_goal - self.q_ref
+        # Fastest approach that can still stop at the goal, then the speed and accel limits.
+        approach = np.sign(e) * np.minimum(np.abs(e) / self.dt, np.sqrt(2 * self.amax * np.abs(e)))
+        v_des = np.clip(self.qd_goal + approach, -self.vmax, self.vmax)
+        dv = np.clip(v_des - self.qd_ref, -self.amax * self.dt, self.amax * self.dt)
+        self.qd_ref = self.qd_ref + dv
+        self.q_ref = np.clip(self.q_ref + self.qd_ref * self.dt, self.q_min, self.q_max)
+
+
+class SubseaWorld:
+    """The work site of one episode.
+
+    Args:
+        config: The environment.
+        seed: Seeds the docking offset, the drift, the encoder noise and the image noise.
+        tool: Tool on the flange; ``None`` takes the one the environment's task needs.
+        gui: Open PyBullet's GUI instead of running headless.
+        q0: Initial joint positions, shape (6,), radians; ``None`` is the survey pose.
+        cache_dir: Where generated textures are kept; ``None`` is ``default_cache_dir()``.
+
+    The world is a context manager; ``close()`` is idempotent.
+    """
+
+    def __init__(
+        self,
+        config: EnvConfig,
+        seed: int,
+        *,
+        tool: ToolKind | None = None,
+        gui: bool = False,
+        q0: np.ndarray | None = None,
+        cache_dir: Path | None = None,
+    ) -> None:
+        self.config = config
+        self.seed = int(seed)
+        if tool is None:
+            tool = ToolKind.HOT_STAB if config.task is TaskName.HOT_STAB else ToolKind.TORQUE_TOOL
+        self.tool = tool
+        self.robot = robot_with_tool(tool, TA40)
+        """The arm model a controller knows (nominal DH, this tool)."""
+        self.rig = StereoRig.from_config(config)
+        self.dt_s = config.physics.time_step_s
+        root = np.random.default_rng(self.seed)
+        self._rng_base, self._rng_encoder, self._rng_image = root.spawn(3)
+        self._client = BulletClient(gui=gui)
+        try:
+            self._build(q0, cache_dir or default_cache_dir(), gui)
+        except BaseException:
+            self._client.close()
+            raise
+
+    # --- construction ---------------------------------------------------------------------------
+
+    def _build(self, q0: np.ndarray | None, cache_dir: Path, gui: bool) -> None:
+        cfg = self.config
+        c = self._client
+        c.configure(self.dt_s, cfg.physics.gravity_m_s2)
+        self._time_s = 0.0
+        self._steps = 0
+
+        d = cfg.drift
+        self.envelope = drift_mod.DockingEnvelope(
+            pos_mm=d.envelope.pos_mm,
+            roll_deg=d.envelope.roll_deg,
+            pitch_deg=d.envelope.pitch_deg,
+            yaw_deg=d.envelope.yaw_deg,
+        )
+        profile = drift_mod.DriftProfile(d.profile.value)
+        self.drift_params = drift_mod.DriftParams(
+            profile=profile,
+            sigma_mm=d.sigma_mm,
+            sigma_deg=d.sigma_deg,
+            tau_s=d.tau_s,
+            gust_rate_per_min=d.gust_rate_per_min,
+            gust_amplitude_mm=d.gust_amplitude_mm,
+            gust_duration_s=d.gust_duration_s,
+        )
+        offset = self.envelope.sample(self._rng_base)
+        self.docking_offset = np.zeros(6) if profile is drift_mod.DriftProfile.NONE else offset
+        self._drift = drift_mod.DriftProcess(self.drift_params, self.dt_s, self._rng_base)
+        self.T_world_dock = cfg.rov.T_world_dock.T
+        self._drift_now = np.zeros(6)
+        self._base_log_t: list[float] = []
+        self._base_log_T: list[np.ndarray] = []
+
+        # Tiles, not one huge box: the CPU renderer is slow on triangles far larger than the view.
+        floor = [
+            Box(translate(x, y, -0.05), (1.0, 1.0, 0.05), (0.32, 0.3, 0.24, 1.0))
+            for x in np.arange(-3.0, 5.0, 2.0) + 1.0
+            for y in np.arange(-4.0, 4.0, 2.0) + 1.0
+        ]
+        (self.floor_body,) = c.create_static_body(floor, translate(z=cfg.site.seafloor_z_m))
+
+        p = cfg.site.panel
+        self.T_world_panel = p.T_world_panel.T
+        self.interfaces: dict[str, dict] = {}
+        marks = []
+        for iface in p.interfaces:
+            if iface.kind is InterfaceKindName.HOT_STAB:
+                spec = HotStabSpec()
+                marks.append(
+                    PanelMark(iface.name, iface.center_m, spec.outer_radius_m, MarkKind.HOT_STAB)
+                )
+            else:
+                spec = ValveClass4Spec(
+                    breakout_torque_nm=iface.breakout_torque_nm
+                    or ValveClass4Spec.breakout_torque_nm,
+                    running_torque_nm=iface.running_torque_nm or ValveClass4Spec.running_torque_nm,
+                )
+                marks.append(
+                    PanelMark(iface.name, iface.center_m, spec.outer_radius_m, MarkKind.VALVE)
+                )
+            self.interfaces[iface.name] = {"spec": spec, "center_m": iface.center_m}
+        self.texture_spec: PanelTextureSpec | None = None
+        if p.texture.file is not None:
+            texture_png = (Path(cfg.source).parent / p.texture.file).resolve()
+        else:
+            spec_tex = PanelTextureSpec(
+                width_m=p.size_m[0], height_m=p.size_m[1], px_per_mm=p.texture.px_per_mm,
+                seed=p.texture.seed, marks=tuple(marks), grime=p.texture.grime,
+            )  # fmt: skip
+            texture_png = ensure_texture_png(spec_tex, cache_dir / "textures")
+            self.texture_spec = spec_tex
+        # Headless, the face is composited by warping (TexturedPlane); the GUI draws it too.
+        self.panel_body = c.create_plate(
+            self.T_world_panel, p.size_m, p.thickness_m, texture_png if gui else None
+        )
+        texture = cv2.cvtColor(cv2.imread(str(texture_png), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        normal_z = float(self.T_world_panel[2, 2])
+        self._panel_face = TexturedPlane(
+            texture, p.size_m, self.T_world_panel,
+            shade=AMBIENT_LIGHT + DIFFUSE_LIGHT * max(0.0, normal_z), body_id=self.panel_body,
+        )  # fmt: skip
+        self.site_bodies = [self.panel_body]
+        for entry in self.interfaces.values():
+            spec, (x, y) = entry["spec"], entry["center_m"]
+            if isinstance(spec, HotStabSpec):
+                protrusion = spec.insertion_depth_m + 0.02
+                T_world_iface = self.T_world_panel @ translate(x, y, protrusion)
+                bodies = c.create_static_body(spec.receptacle_solids(), T_world_iface)
+                entry.update(kind=InterfaceKind.HOT_STAB, T_world_iface=T_world_iface)
+                self.site_bodies += bodies
+            else:
+                protrusion = spec.bucket_depth_m + spec.paddle_height_m + 0.03
+                T_world_iface = self.T_world_panel @ translate(x, y, protrusion)
+                bodies = c.create_static_body(spec.bucket_solids(), T_world_iface)
+                paddle = c.create_revolute_body(
+                    T_world_iface @ spec.T_iface_paddle_joint, spec.paddle_solids(), 2.0
+                )
+                entry.update(
+                    kind=InterfaceKind.VALVE_CLASS4, T_world_iface=T_world_iface, paddle=paddle
+                )
+                self.site_bodies += [*bodies, paddle]
+
+        T_world_base = self._T_world_base(0.0)
+        self.arm = TA40Arm(c, self.robot, urdf=self._urdf_file(), base_T_world=T_world_base)
+        rov = cfg.rov
+        half = tuple(s / 2 for s in rov.body_size_m)
+        self._T_base_body = rov.T_base_body.T
+        (self.rov_body,) = c.create_static_body(
+            [Box(np.eye(4), half, (0.9, 0.9, 0.85, 1.0))], T_world_base @ self._T_base_body
+        )
+        # The arm's mount sits in the vehicle's frame; the links that move may still hit it.
+        for link in (BASE_LINK_INDEX, self.arm.link_indices[1]):
+            c.disable_collision(self.arm.body, link, self.rov_body, BASE_LINK_INDEX)
+        self.q_survey = self.survey_configuration()
+        start = self.q_survey if q0 is None else np.asarray(q0, dtype=float)
+        self.arm.set_q(start)
+        self._servo = _Servo(self.robot, self.dt_s, start)
+        self._max_force = {b: 0.0 for b in self.site_bodies + [self.rov_body, self.floor_body]}
+        self._record_base(T_world_base)
+
+    def _urdf_file(self) -> Path:
+        from ta40_task.assets import urdf_path
+
+        return urdf_path(TOOL_URDF_NAMES[self.tool])
+
+    # --- the base -----------------------------------------------------------------------------
+
+    def _T_world_base(self, t_s: float) -> np.ndarray:
+        del t_s  # the drift state advances with step(); the time is for the record
+        return (
+            self.T_world_dock
+            @ drift_mod.offset_to_transform(self.docking_offset)
+            @ drift_mod.offset_to_transform(self._drift_now)
+        )
+
+    def _record_base(self, T_world_base: np.ndarray) -> None:
+        self._base_log_t.append(self._time_s)
+        self._base_log_T.append(T_world_base)
+
+    # --- the robot's face ---------------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        """Simulation time since the episode started, seconds."""
+        return self._time_s
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` physics steps: drift the base, servo, integrate and watch contacts."""
+        c = self._check_open()
+        arm = self.arm
+        for _ in range(n):
+            self._drift_now = self._drift.step()
+            self._time_s += self.dt_s
+            self._steps += 1
+            T_world_base = self._T_world_base(self._time_s)
+            c.set_base_pose(arm.body, T_world_base)
+            c.set_base_pose(self.rov_body, T_world_base @ self._T_base_body)
+            self._record_base(T_world_base)
+            self._servo.advance()
+            c.servo_joints(
+                arm.body, arm.joint_indices, self._servo.q_ref, self._servo.qd_ref,
+                self.config.arm.position_gain, self.config.arm.velocity_gain,
+                self.robot.torque_max_nm,
+            )  # fmt: skip
+            for entry in self.interfaces.values():
+                if "paddle" in entry:
+                    spec = entry["spec"]
+                    _, w = c.joint_state(entry["paddle"], 0)
+                    static = abs(w) < MOVING_SPEED_RAD_S
+                    torque = spec.breakout_torque_nm if static else spec.running_torque_nm
+                    c.set_joint_friction(entry["paddle"], 0, torque)
+            c.step()
+            for body, f in c.contact_forces(arm.body).items():
+                if f > self._max_force.get(body, 0.0):
+                    self._max_force[body] = f
+
+    def read_joints(self) -> np.ndarray:
+        """Joint encoder readings: true positions plus noise, quantised, shape (6,), radians."""
+        q, _ = self._check_open().joint_states(self.arm.body, self.arm.joint_indices)
+        a = self.config.arm
+        q = q + self._rng_encoder.normal(0.0, a.encoder_noise_rad, 6)
+        if a.encoder_resolution_rad > 0:
+            q = np.round(q / a.encoder_resolution_rad) * a.encoder_resolution_rad
+        return q
+
+    def command_joints(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Set the servo goal; the servos move towards it within the speed and accel limits.
+
+        Args:
+            q: Goal joint positions, shape (6,), radians (clipped to the limits).
+            qd: Joint velocities at the goal, shape (6,), rad/s, for streaming a trajectory;
+                ``None`` is zero (come to rest at the goal).
+        """
+        self._check_open()
+        self._servo.set_goal(q, qd)
+
+    def capture_stereo(self, *, water: bool = True, segmentation: bool = False) -> StereoFrame:
+        """Render both wrist cameras at the arm's true pose and apply the water model.
+
+        Args:
+            water: Apply the environment's underwater image model.
+            segmentation: Also return per-pixel body ids.
+
+        Returns:
+            The stereo frame (depth and segmentation are simulator truth, for diagnostics).
+        """
+        T_world_flange = self.true_T_world_flange()
+        rig = self.rig
+        left = self.render_view(rig.left, T_world_flange @ rig.T_flange_left, water, segmentation)
+        right = self.render_view(
+            rig.right, T_world_flange @ rig.T_flange_right, water, segmentation
+        )
+        return StereoFrame(left, right, self._time_s)
+
+    def render_view(
+        self, cam: PinholeCamera, T_world_cam: np.ndarray, water: bool = True, seg: bool = False
+    ) -> CameraImage:
+        """Render any camera pose (diagnostics and tests; not part of the robot's face).
+
+        Args:
+            cam: Intrinsics.
+            T_world_cam: Camera pose in the world, OpenCV axes, (4, 4), metres.
+            water: Apply the underwater image model.
+            seg: Also return per-pixel body ids.
+        """
+        c = self._check_open()
+        proj = gl_projection_from_K(cam, self.rig.near_m, self.rig.far_m)
+        rgb, buf, seg_ids = c.render(
+            gl_view_from_pose(T_world_cam), proj, cam.width_px, cam.height_px, segmentation=seg
+        )
+        depth = linearise_depth(buf, self.rig.near_m, self.rig.far_m)
+        self._panel_face.composite(cam, T_world_cam, rgb, depth, seg_ids)
+        if water:
+            rgb = degrade(rgb, depth, cam.K, self.water_model, self._rng_image)
+        return CameraImage(rgb, depth, seg_ids)
+
+    @property
+    def water_model(self) -> WaterModel:
+        """The environment's underwater image model."""
+        w = self.config.water
+        return WaterModel(water=WaterType(w.type.value), turbidity=w.turbidity)
+
+    # --- geometry a controller may know (from the panel CAD and the nominal model) -------------
+
+    def survey_configuration(self) -> np.ndarray:
+        """Joint positions that put the stereo rig square in front of the panel centre, at the
+        configured survey distance, when the ROV sits at its nominal dock (nominal model).
+
+        Returns:
+            Joint positions, shape (6,), radians.
+        """
+        D = self.config.cameras.survey_distance_m
+        T_panel_left = translate(-self.rig.baseline_m / 2, 0.0, D) @ np.diag([1.0, -1.0, -1.0, 1.0])
+        T_world_flange = self.T_world_panel @ T_panel_left @ np.linalg.inv(self.rig.T_flange_left)
+        T_base_flange = np.linalg.inv(self.T_world_dock) @ T_world_flange
+        sol = ik(T_base_flange, np.radians([40.0, 40.0, 0.0, 0.0, 60.0, 0.0]), self.robot)
+        if not sol.ok:
+            raise SimulationError(f"{self.config.source}: the survey pose is {sol.reason}")
+        return sol.q
+
+    # --- ground truth (scoring and diagnostics only) ------------------------------------------
+
+    def true_T_world_base(self) -> np.ndarray:
+        """True pose of the arm base (DH frame 0) in the world now, (4, 4), metres."""
+        return self._base_log_T[-1].copy()
+
+    def true_base_trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """The true base pose over the episode: times (n,) s and poses (n, 4, 4) m."""
+        return np.array(self._base_log_t), np.array(self._base_log_T)
+
+    def true_q(self) -> np.ndarray:
+        """True joint positions, shape (6,), radians."""
+        return self._check_open().joint_states(self.arm.body, self.arm.joint_indices)[0]
+
+    def true_T_world_flange(self) -> np.ndarray:
+        """True pose of the flange (URDF link_6) in the world, (4, 4), metres."""
+        return self._check_open().link_pose(self.arm.body, self.arm.link_indices[-1])
+
+    def true_T_world_tool(self) -> np.ndarray:
+        """True pose of the tool TCP in the world, (4, 4), metres."""
+        return self._check_open().link_pose(self.arm.body, self.arm.tool_index)
+
+    def true_T_world_cameras(self) -> tuple[np.ndarray, np.ndarray]:
+        """True poses of the left and right cameras (OpenCV axes) in the world, (4, 4) each."""
+        T = self.true_T_world_flange()
+        return T @ self.rig.T_flange_left, T @ self.rig.T_flange_right
+
+    def T_world_interface(self, name: str) -> np.ndarray:
+        """Pose of an interface frame (mouth centre, z out of the panel) in the world."""
+        return self.interfaces[self._iface(name)]["T_world_iface"].copy()
+
+    def _iface(self, name: str) -> str:
+        if name not in self.interfaces:
+            raise SimulationError(f"no interface named {name!r}; have {sorted(self.interfaces)}")
+        return name
+
+    @property
+    def max_contact_force_n(self) -> float:
+        """Largest contact force between the arm (with its tool) and anything, this episode."""
+        return max(self._max_force.values())
+
+    def hot_stab_outcome(self, name: str) -> HotStabOutcome:
+        """Score a hot-stab insertion from simulator state."""
+        entry = self.interfaces[self._iface(name)]
+        spec: HotStabSpec = entry["spec"]
+        T_iface_tool = np.linalg.inv(entry["T_world_iface"]) @ self.true_T_world_tool()
+        depth = float(-T_iface_tool[2, 3])
+        lateral = float(math.hypot(T_iface_tool[0, 3], T_iface_tool[1, 3]))
+        cos_mis = float(np.clip(-T_iface_tool[2, 2], -1.0, 1.0))
+        damage = self.config.site.damage_force_n
+        max_force = self.max_contact_force_n
+        damaged = max_force > damage
+        frac = depth / spec.insertion_depth_m
+        return HotStabOutcome(
+            interface=name, depth_m=depth, depth_fraction=frac, lateral_error_m=lateral,
+            misalignment_rad=math.acos(cos_mis), max_force_n=max_force,
+            seated=frac >= 0.95 and not damaged, damaged=damaged,
+        )  # fmt: skip
+
+    def valve_outcome(self, name: str, commanded_rad: float) -> ValveOutcome:
+        """Score a valve turn from simulator state."""
+        entry = self.interfaces[self._iface(name)]
+        if "paddle" not in entry:
+            raise SimulationError(f"interface {name!r} is not a valve")
+        angle, _ = self._check_open().joint_state(entry["paddle"], 0)
+        max_force = self.max_contact_force_n
+        return ValveOutcome(
+            interface=name, angle_rad=angle, commanded_rad=float(commanded_rad),
+            max_force_n=max_force, damaged=max_force > self.config.site.damage_force_n,
+        )  # fmt: skip
+
+    # --- lifetime -----------------------------------------------------------------------------
+
+    def _check_open(self) -> BulletClient:
+        if self._client.closed:
+            raise SimulationError("the world is closed")
+        return self._client
+
+    @property
+    def client(self) -> BulletClient:
+        """The PyBullet adapter (simulator side only)."""
+        return self._check_open()
+
+    def close(self) -> None:
+        """Release the physics client; safe to call twice."""
+        self._client.close()
+
+    def __enter__(self) -> SubseaWorld:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

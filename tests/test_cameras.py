@@ -1,0 +1,115 @@
+"""Wrist camera rendering obeys OpenCV's pinhole model; the panel texture maps without mirroring."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from ta40_task.config import load_env
+from ta40_task.sim.interfaces import Box, translate
+from ta40_task.sim.texture import make_panel_texture
+from ta40_task.sim.world import SubseaWorld
+from ta40_task.vision.camera import APPENDIX_B_LEFT, APPENDIX_B_RIGHT
+
+ENV = load_env("subsea_panel")
+FLIP = np.diag([1.0, -1.0, -1.0, 1.0])  # camera looking at the panel face: z into it
+
+
+@pytest.fixture(scope="module")
+def world():
+    w = SubseaWorld(ENV, seed=0)
+    try:
+        yield w
+    finally:
+        w.close()
+
+
+def test_rig_uses_the_appendix_b_intrinsics(world):
+    np.testing.assert_allclose(world.rig.left.K, APPENDIX_B_LEFT.K)
+    np.testing.assert_allclose(world.rig.right.K, APPENDIX_B_RIGHT.K)
+    np.testing.assert_allclose(world.rig.T_left_right[:3, 3], (0.05, 0.0, 0.0))
+    frame = world.capture_stereo(water=False)
+    assert frame.left.rgb.shape == (480, 640, 3) and frame.left.rgb.dtype == np.uint8
+    assert frame.left.depth_m.shape == (480, 640) and frame.left.depth_m.dtype == np.float32
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_markers_project_with_K_to_half_a_pixel(world, side):
+    rng = np.random.default_rng(4)
+    T_world_left, T_world_right = world.true_T_world_cameras()
+    T_world_cam = T_world_left if side == "left" else T_world_right
+    cam = world.rig.left if side == "left" else world.rig.right
+    markers = {}
+    for _ in range(12):
+        z = rng.uniform(0.35, 0.6)
+        u, v = rng.uniform(60, 580), rng.uniform(60, 300)  # above the tool in view
+        p_cam = z * np.linalg.inv(cam.K) @ np.array([u, v, 1.0])
+        T_world_marker = T_world_cam @ translate(*p_cam)
+        (body,) = world.client.create_static_body(
+            [Box(np.eye(4), (0.004, 0.004, 0.0005), (1.0, 1.0, 1.0, 1.0))], T_world_marker
+        )
+        markers[body] = p_cam
+    try:
+        img = world.render_view(cam, T_world_cam, water=False, seg=True)
+        errors = []
+        for body, p_cam in markers.items():
+            vv, uu = np.nonzero(img.segmentation == body)
+            assert uu.size > 20
+            errors.append(
+                np.hypot(uu.mean() - cam.project(p_cam)[0], vv.mean() - cam.project(p_cam)[1])
+            )
+            depth = img.depth_m[vv, uu]
+            assert np.abs(depth - (p_cam[2] - 0.0005)).max() < 1e-3
+        assert max(errors) <= 0.5, errors
+    finally:
+        for body in markers:
+            world.client.remove_body(body)
+
+
+def test_panel_texture_is_mapped_without_stretch_or_mirror(world):
+    """Render the panel square on, warp the texture by the homography of its corners, compare."""
+    cam = world.rig.left
+    T_world_cam = world.T_world_panel @ translate(0.0, 0.0, 1.3) @ FLIP
+    img = world.render_view(cam, T_world_cam, water=False, seg=True)
+    w, h = ENV.site.panel.size_m
+    corners_panel = np.array([[-w / 2, h / 2, 0, 1], [w / 2, h / 2, 0, 1], [w / 2, -h / 2, 0, 1],
+                              [-w / 2, -h / 2, 0, 1.0]])  # fmt: skip
+    p_cam = (np.linalg.inv(T_world_cam) @ world.T_world_panel @ corners_panel.T).T[:, :3]
+    uv = cam.project(p_cam).astype(np.float32)
+    tex = make_panel_texture(world.texture_spec)
+    H_px, W_px = tex.shape[:2]
+    src = np.array([[0, 0], [W_px, 0], [W_px, H_px], [0, H_px]], np.float32) - 0.5
+    gray = cv2.cvtColor(img.rgb, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    face = img.segmentation == world.panel_body
+    face &= cv2.erode(face.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+
+    def corr(texture: np.ndarray) -> float:
+        warped = cv2.warpPerspective(
+            cv2.cvtColor(texture, cv2.COLOR_RGB2GRAY), cv2.getPerspectiveTransform(src, uv),
+            (cam.width_px, cam.height_px), flags=cv2.INTER_AREA,
+        ).astype(np.float32)  # fmt: skip
+        a, b = gray[face] - gray[face].mean(), warped[face] - warped[face].mean()
+        return float(a @ b / np.sqrt((a @ a) * (b @ b)))
+
+    assert face.sum() > 50_000
+    assert corr(tex) > 0.8
+    assert corr(tex[:, ::-1]) < 0.3  # mirrored left-right
+    assert corr(tex[::-1]) < 0.3  # mirrored top-bottom
+
+
+def test_sift_finds_500_features_at_1m_in_the_sites_water(world):
+    T_world_cam = world.T_world_panel @ translate(0.0, 0.05, 1.0) @ FLIP
+    img = world.render_view(world.rig.left, T_world_cam, water=True)
+    keypoints = cv2.SIFT_create().detect(cv2.cvtColor(img.rgb, cv2.COLOR_RGB2GRAY), None)
+    assert len(keypoints) >= 500
+
+
+def test_segmentation_and_depth_of_a_stereo_frame(world):
+    frame = world.capture_stereo(water=False, segmentation=True)
+    ids = set(np.unique(frame.left.segmentation).tolist())
+    assert world.panel_body in ids
+    panel = frame.left.segmentation == world.panel_body
+    d = frame.left.depth_m[panel]
+    survey = ENV.cameras.survey_distance_m
+    assert 0.7 * survey < np.median(d) < 1.3 * survey

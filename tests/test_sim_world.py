@@ -1,0 +1,188 @@
+"""The simulated work site: lifetime, determinism, servos, encoders, drift, and task scoring."""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+
+import numpy as np
+import pytest
+from sim_oracle import T_iface_tool, line, move_to
+
+from ta40_task.config import load_env
+from ta40_task.sim.drift import transform_to_offset
+from ta40_task.sim.interfaces import HotStabSpec, ToolKind, ValveClass4Spec
+from ta40_task.sim.world import SimulationError, SubseaWorld
+
+ENV = load_env("subsea_panel")
+DOCKED = load_env("subsea_panel_docked")
+
+
+@pytest.fixture
+def world():
+    w = SubseaWorld(ENV, seed=5)
+    try:
+        yield w
+    finally:
+        w.close()
+
+
+def test_close_is_idempotent_and_use_after_close_fails():
+    w = SubseaWorld(ENV, seed=0)
+    w.close()
+    w.close()
+    with pytest.raises(SimulationError, match="closed"):
+        w.step()
+
+
+def test_several_worlds_in_one_process_are_independent():
+    with SubseaWorld(ENV, seed=1) as a, SubseaWorld(ENV, seed=1) as b:
+        a.command_joints(a.q_survey + 0.1)
+        a.step(120)
+        b.step(120)
+        assert np.abs(a.true_q() - b.true_q()).max() > 0.05
+        assert a.client.id != b.client.id
+
+
+def _episode_digest(seed: int) -> tuple:
+    with SubseaWorld(ENV, seed=seed) as w:
+        w.command_joints(w.q_survey + np.radians([5, -5, 5, 10, -10, 20]))
+        w.step(240)
+        frame = w.capture_stereo()
+        return (w.docking_offset.tolist(), w.true_T_world_base().tolist(),
+                w.read_joints().tolist(), int(frame.left.rgb.astype(np.int64).sum()))  # fmt: skip
+
+
+def test_world_in_a_spawned_worker_process_matches_this_one():
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(1) as pool:
+        remote = pool.apply(_episode_digest, (9,))
+    assert remote == _episode_digest(9)
+
+
+def test_same_seed_same_episode_different_seed_different():
+    assert _episode_digest(3) == _episode_digest(3)
+    assert _episode_digest(3) != _episode_digest(4)
+
+
+def test_docking_offset_stays_in_the_envelope():
+    half = np.array([0.15, 0.15, 0.15, math.radians(2), math.radians(2), math.radians(5)])
+    for seed in range(20):
+        with SubseaWorld(DOCKED, seed=seed) as w:
+            assert np.all(np.abs(w.docking_offset) <= half + 1e-12)
+
+
+def test_servo_respects_speed_and_acceleration_limits_and_lags(world):
+    robot = world.robot
+    goal = np.clip(
+        world.q_survey + np.radians([30, -25, 30, 60, -50, 90]), robot.q_min, robot.q_max
+    )
+    world.command_joints(goal)
+    q_prev = world.true_q()
+    qd_prev = np.zeros(6)
+    lag = 0.0
+    dt = world.dt_s
+    for _ in range(int(2.0 / dt)):
+        world.step()
+        q = world.true_q()
+        qd = (q - q_prev) / dt
+        assert np.all(np.abs(qd) <= np.array(robot.qd_max_rad_s) * 1.05 + 1e-3)
+        qdd = (qd - qd_prev) / dt
+        assert np.all(np.abs(qdd) <= np.array(robot.qdd_max_rad_s2) * 1.5 + 0.5)
+        lag = max(lag, float(np.abs(world._servo.q_ref - q).max()))
+        q_prev, qd_prev = q, qd
+    assert lag > 1e-4  # the PD servo trails its reference: hydraulic tracking lag
+    world.step(int(8.0 / dt))
+    assert np.abs(world.true_q() - goal).max() < math.radians(0.1)
+
+
+def test_encoders_are_noisy_and_quantised(world):
+    res = ENV.arm.encoder_resolution_rad
+    readings = np.array([world.read_joints() for _ in range(400)])
+    np.testing.assert_allclose(readings / res, np.round(readings / res), atol=1e-6)
+    err = readings - world.true_q()
+    assert 0.5 * ENV.arm.encoder_noise_rad < err.std() < 2.0 * ENV.arm.encoder_noise_rad
+
+
+@pytest.mark.parametrize("env, moves", [("subsea_panel", True), ("subsea_panel_docked", False)])
+def test_base_motion_follows_the_drift_profile(env, moves):
+    cfg = load_env(env)
+    with SubseaWorld(cfg, seed=2) as w:
+        w.step(int(5.0 / w.dt_s))
+        t, T = w.true_base_trajectory()
+        assert len(t) == len(T) == int(5.0 / w.dt_s) + 1
+        rel = transform_to_offset(np.linalg.inv(T[0]) @ T)
+        spread = np.abs(rel[:, :3]).max()
+        assert (spread > 1e-4) == moves
+        # The base never leaves the docking envelope by more than the drift allows.
+        dock = transform_to_offset(np.linalg.inv(w.T_world_dock) @ T[-1])
+        assert np.all(np.abs(dock[:3]) < 0.15 + 0.08)
+
+
+def test_no_drift_profile_puts_the_base_at_the_nominal_dock():
+    cfg = ENV.with_overrides({"drift": {"profile": "none"}})
+    with SubseaWorld(cfg, seed=3) as w:
+        w.step(100)
+        np.testing.assert_allclose(w.true_T_world_base(), w.T_world_dock, atol=1e-12)
+
+
+# --- interfaces and scoring, driven by an oracle that reads the true base pose ------------------
+
+
+def test_interface_proportions():
+    hs = HotStabSpec()
+    assert hs.radial_clearance_m <= 0.0015
+    assert hs.insertion_depth_m == pytest.approx(0.100)
+    assert hs.mouth_radius_m - hs.nose_radius_m >= 0.010  # catches +-10 mm at the nose
+    assert hs.mouth_radius_m - hs.nose_radius_m < 0.015  # but not 15 mm
+    v = ValveClass4Spec()
+    assert v.capture_m == pytest.approx(0.010)
+    assert v.slot_play_deg <= v.engage_tol_deg
+    with pytest.raises(ValueError, match="radial_clearance_m"):
+        HotStabSpec(radial_clearance_m=0.003)
+
+
+@pytest.mark.parametrize("env", [ENV, DOCKED], ids=["station_keeping", "docked"])
+def test_oracle_inserts_the_hot_stab(env):
+    with SubseaWorld(env, seed=3, tool=ToolKind.HOT_STAB) as w:
+        move_to(w, "HS-1", T_iface_tool(z=0.06))
+        line(w, "HS-1", lambda s: T_iface_tool(z=0.06 - s * (0.06 + 0.097)), 10.0)
+        out = w.hot_stab_outcome("HS-1")
+    assert out.success and out.seated and not out.damaged, out
+    assert out.depth_fraction >= 0.95
+    assert out.lateral_error_m < HotStabSpec().radial_clearance_m
+    assert out.max_force_n < ENV.site.damage_force_n
+
+
+def test_stab_outside_the_funnel_capture_collides_and_fails():
+    with SubseaWorld(ENV, seed=3, tool=ToolKind.HOT_STAB) as w:
+        move_to(w, "HS-1", T_iface_tool(x=0.015, z=0.06))
+        line(w, "HS-1", lambda s: T_iface_tool(x=0.015, z=0.06 - s * (0.06 + 0.097)), 10.0)
+        out = w.hot_stab_outcome("HS-1")
+    assert not out.success
+    assert out.depth_fraction < 0.5  # stopped on the face, not through the wall
+    assert out.damaged and out.max_force_n > ENV.site.damage_force_n
+
+
+def _turn_valve(slot_deg: float):
+    spec = ValveClass4Spec()
+    seat = -(spec.bucket_depth_m + spec.paddle_height_m) + 0.003
+    a0 = math.radians(slot_deg)
+    with SubseaWorld(ENV, seed=3, tool=ToolKind.TORQUE_TOOL) as w:
+        move_to(w, "V-101", T_iface_tool(z=0.05, turn_rad=a0))
+        line(w, "V-101", lambda s: T_iface_tool(z=0.05 + s * (seat - 0.05), turn_rad=a0), 8.0)
+        line(w, "V-101", lambda s: T_iface_tool(z=seat, turn_rad=a0 + s * math.pi / 2), 12.0)
+        return w.valve_outcome("V-101", math.pi / 2)
+
+
+def test_oracle_turns_the_valve():
+    out = _turn_valve(0.0)
+    assert out.success, out
+    assert math.degrees(out.angle_rad) >= 0.85 * 90.0
+    assert not out.damaged
+
+
+def test_torque_tool_outside_the_engage_tolerance_cannot_seat():
+    out = _turn_valve(10.0)
+    assert not out.success
+    assert out.damaged  # it lands on the paddle and the arm drives into it
