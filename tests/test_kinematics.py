@@ -392,3 +392,24 @@ def test_ta40_description_values():
 def test_robot_description_validation(change, match):
     with pytest.raises(RobotDescriptionError, match=match):
         dataclasses.replace(TA40, **change)
+
+
+def test_generalized_error_transform_is_rigid_and_first_order_eq_2_4_2(rng):
+    from ta40_task.kinematics.gec import error_transform
+
+    eps = rng.uniform(-3e-3, 3e-3, size=(100, 6))
+    E = error_transform(eps)
+    R = E[:, :3, :3]
+    np.testing.assert_allclose(
+        R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-14
+    )
+    x, y, z, s, r, p = eps.T
+    first_order = np.zeros_like(E)
+    first_order[:, 0] = np.stack([np.ones(100), -r, s, x], -1)
+    first_order[:, 1] = np.stack([r, np.ones(100), -p, y], -1)
+    first_order[:, 2] = np.stack([-s, p, np.ones(100), z], -1)
+    first_order[:, 3, 3] = 1.0
+    np.testing.assert_allclose(E, first_order, atol=1e-5)  # second order in 3 mrad
+    np.testing.assert_array_equal(error_transform(np.zeros(6)), np.eye(4))
+    with pytest.raises(KinematicsInputError, match="eps"):
+        error_transform(np.zeros(5))

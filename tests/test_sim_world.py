@@ -186,3 +186,50 @@ def test_torque_tool_outside_the_engage_tolerance_cannot_seat():
     out = _turn_valve(10.0)
     assert not out.success
     assert out.damaged  # it lands on the paddle and the arm drives into it
+
+
+def test_velocity_control_tracks_and_brakes_at_the_limits(world):
+    robot = world.robot
+    qd = np.zeros(6)
+    qd[0] = 0.2
+    world.command_velocities(qd)
+    world.step(int(1.0 / world.dt_s))
+    q_a = world.true_q()
+    world.step(int(0.5 / world.dt_s))
+    rate = (world.true_q()[0] - q_a[0]) / 0.5
+    assert rate == pytest.approx(0.2, rel=0.05)
+    qd[0] = 5.0  # above the speed limit: clipped, then stops at the joint limit
+    world.command_velocities(qd)
+    world.step(int(8.0 / world.dt_s))
+    assert world.true_q()[0] == pytest.approx(robot.q_max[0], abs=0.01)
+    with pytest.raises(SimulationError, match="qd"):
+        world.command_velocities(np.zeros(5))
+
+
+def test_true_geometry_with_generalized_errors():
+    from ta40_task.kinematics import fk
+    from ta40_task.kinematics.gec import error_transform
+
+    rng = np.random.default_rng(8)
+    eps = np.hstack([rng.uniform(-2e-3, 2e-3, (7, 3)), rng.uniform(-2e-3, 2e-3, (7, 3))])
+    with SubseaWorld(DOCKED, seed=1, true_frame_errors=eps) as w:
+        E = error_transform(eps)
+        for _ in range(5):
+            q = rng.uniform(w.robot.q_min, w.robot.q_max)
+            w.arm.set_q(q)
+            T = E[0]
+            for i in range(6):
+                A = fk_frames_step(w.robot, q, i)
+                T = T @ A @ E[i + 1]
+            T_true = np.linalg.inv(w.true_T_world_base()) @ w.true_T_world_flange()
+            np.testing.assert_allclose(T_true, T, atol=1e-9)
+            nominal = fk(q, w.robot)
+            assert np.linalg.norm(T_true[:3, 3] - nominal[:3, 3]) > 1e-3  # mm-level differences
+
+
+def fk_frames_step(robot, q, i):
+    """DH transform A_{i+1}(q_{i+1}) on its own."""
+    from ta40_task.kinematics import fk_frames
+
+    frames = fk_frames(q, robot)
+    return np.linalg.inv(frames[i]) @ frames[i + 1]

@@ -803,6 +803,8 @@ class TA40Arm:
         urdf: URDF file; ``None`` is the packaged ``ta40.urdf``.
         base_T_world: Pose of DH frame 0 (``base_link``) in the world, shape (4, 4), metres;
             ``None`` is the identity.
+        check_frames: Check the URDF's link frames against ``robot``'s DH frames (off for a
+            "true" arm built with generalized errors, which differs on purpose).
 
     Raises:
         BulletError: If the URDF lacks a joint or link named here.
@@ -820,6 +822,7 @@ class TA40Arm:
         *,
         urdf: str | os.PathLike[str] | None = None,
         base_T_world: np.ndarray | None = None,
+        check_frames: bool = True,
     ) -> None:
         self.client = client
         self.robot = robot
@@ -839,10 +842,10 @@ class TA40Arm:
             raise BulletError(f"URDF has movable joints {movable}, expected only joint_1..6")
         # Position of each of joint_1..6 in PyBullet's IK vector.
         self._ik_order = [movable.index(j) for j in self.joint_indices]
-        self._check_against(robot)
+        self._check_against(robot, check_frames)
         self.set_q(np.clip(np.zeros(N_JOINTS), robot.q_min, robot.q_max))
 
-    def _check_against(self, robot: RobotDescription) -> None:
+    def _check_against(self, robot: RobotDescription, check_frames: bool) -> None:
         for i, j in enumerate(self.joint_indices):
             info = self.client.joint_info(self.body, j)
             if (
@@ -853,6 +856,8 @@ class TA40Arm:
                     f"URDF joint_{i + 1} limits [{info['lower']}, {info['upper']}] differ from "
                     f"{robot.name}'s [{robot.q_min_rad[i]}, {robot.q_max_rad[i]}]"
                 )
+        if not check_frames:
+            return
         # A generic configuration: every DH parameter shows in the frames.
         q = robot.q_min + (robot.q_max - robot.q_min) * np.linspace(0.3, 0.7, N_JOINTS)
         err = np.abs(self.base_frames(q) - fk_frames(q, robot)).max()

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ta40_task.kinematics._arrays import snap
+from ta40_task.kinematics.gec import error_transform
 from ta40_task.kinematics.robot import N_JOINTS, TA40, RobotDescription
 from ta40_task.sim.interfaces import Box, HotStabSpec, Solid, ToolKind, ValveClass4Spec
 
@@ -338,7 +339,18 @@ def _solid_link(name: str, solids: Sequence[Solid]) -> list[str]:
     return [f'<link name="{name}">', *(f"  {line}" for line in body), "</link>"]
 
 
-def make_ta40_urdf(robot: RobotDescription = TA40, tool_solids: Sequence[Solid] = ()) -> str:
+def _frame_errors(frame_errors: np.ndarray) -> np.ndarray:
+    arr = np.asarray(frame_errors, dtype=float)
+    if arr.shape != (7, 6) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"frame_errors: expected finite values of shape (7, 6), got {arr.shape}")
+    return arr
+
+
+def make_ta40_urdf(
+    robot: RobotDescription = TA40,
+    tool_solids: Sequence[Solid] = (),
+    frame_errors: np.ndarray | None = None,
+) -> str:
     """The URDF text of the arm, deterministic: the same description gives the same bytes.
 
     Floats are printed with ``repr``, which round-trips doubles exactly, so the URDF link frames
@@ -348,6 +360,10 @@ def make_ta40_urdf(robot: RobotDescription = TA40, tool_solids: Sequence[Solid] 
         robot: The arm: DH table, joint limits, speed and torque limits, tool.
         tool_solids: Boxes and cylinders of the tool, in the tool frame (``robot.tool`` places it
             on the flange); none gives a bare flange.
+        frame_errors: Generalized errors of DH frames 0..6, shape (7, 6) (see
+            ``ta40_task.kinematics.gec``), for a "true" arm that differs from its DH table:
+            ``E0`` precedes joint 1 and ``E_i`` follows ``A_i``, so link ``link_i`` is the frame
+            ``E0 A1 E1 ... A_i E_i``. None is the nominal arm.
 
     Returns:
         The URDF XML, ending in a newline. Link ``link_i`` is DH frame i; joint ``joint_i`` is
@@ -367,6 +383,7 @@ def make_ta40_urdf(robot: RobotDescription = TA40, tool_solids: Sequence[Solid] 
     for name, rgba in MATERIALS.items():
         body += [f'<material name="{name}">', f'  <color rgba="{_vec(rgba)}"/>', "</material>"]
     cylinders = link_cylinders(robot)
+    errors = None if frame_errors is None else error_transform(_frame_errors(frame_errors))
     body += _link("base_link", cylinders["base_link"])
     for i in range(1, N_JOINTS + 1):
         parent = "base_link" if i == 1 else f"link_{i - 1}"
@@ -380,12 +397,25 @@ def make_ta40_urdf(robot: RobotDescription = TA40, tool_solids: Sequence[Solid] 
             limits,
             f'<dynamics damping="{_f(JOINT_DAMPING_NM_S_RAD)}" friction="0.0"/>',
         )
-        # The rotor origin is written directly so that rpy is exactly (0, 0, theta_offset).
+        if errors is None:
+            # Written directly so that rpy is exactly (0, 0, theta_offset) and (alpha, 0, 0).
+            rotor_origin = (
+                f'<origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 {_f(robot.theta_offset_rad[i - 1])}"/>'
+            )
+            dh_origin = (
+                f'<origin xyz="{_vec((robot.a_m[i - 1], 0.0, robot.d_m[i - 1]))}"'
+                f' rpy="{_f(robot.alpha_rad[i - 1])} 0.0 0.0"/>'
+            )
+        else:
+            c, s = math.cos(robot.theta_offset_rad[i - 1]), math.sin(robot.theta_offset_rad[i - 1])
+            rz = np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+            rotor_origin = _origin((errors[0] if i == 1 else np.eye(4)) @ rz)
+            dh_origin = _origin(dh_fixed_part(robot, i) @ errors[i])
         body += [
             f'<joint name="joint_{i}" type="revolute">',
             f'  <parent link="{parent}"/>',
             f'  <child link="link_{i}_rotor"/>',
-            f'  <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 {_f(robot.theta_offset_rad[i - 1])}"/>',
+            f"  {rotor_origin}",
             *(f"  {line}" for line in extra),
             "</joint>",
         ]
@@ -394,10 +424,7 @@ def make_ta40_urdf(robot: RobotDescription = TA40, tool_solids: Sequence[Solid] 
             f'<joint name="link_{i}_dh" type="fixed">',
             f'  <parent link="link_{i}_rotor"/>',
             f'  <child link="link_{i}"/>',
-            (
-                f'  <origin xyz="{_vec((robot.a_m[i - 1], 0.0, robot.d_m[i - 1]))}"'
-                f' rpy="{_f(robot.alpha_rad[i - 1])} 0.0 0.0"/>'
-            ),
+            f"  {dh_origin}",
             "</joint>",
         ]
         body += _link(f"link_{i}", cylinders[f"link_{i}"])
@@ -429,8 +456,11 @@ def robot_with_tool(kind: ToolKind | None, robot: RobotDescription = TA40) -> Ro
     return robot if spec is None else robot.with_tool(spec.T_flange_tool)
 
 
-def make_urdf_for_tool(kind: ToolKind | None, robot: RobotDescription = TA40) -> str:
-    """The URDF text of the arm with a tool (see ``TOOL_URDF_NAMES`` for the file names)."""
+def make_urdf_for_tool(
+    kind: ToolKind | None, robot: RobotDescription = TA40, frame_errors: np.ndarray | None = None
+) -> str:
+    """The URDF text of the arm with a tool (see ``TOOL_URDF_NAMES`` for the packaged files),
+    optionally with generalized frame errors (see ``make_ta40_urdf``)."""
     spec = tool_spec(kind)
     solids = () if spec is None else spec.tool_solids()
-    return make_ta40_urdf(robot_with_tool(kind, robot), solids)
+    return make_ta40_urdf(robot_with_tool(kind, robot), solids, frame_errors)

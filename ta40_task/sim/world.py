@@ -16,13 +16,17 @@ model and the arm's base is moved with it at every physics step.
 from __future__ import annotations
 
 import dataclasses
+import enum
+import hashlib
 import math
 import os
+import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from ta40_task.assets import urdf_path
 from ta40_task.config import EnvConfig, InterfaceKindName, TaskName
 from ta40_task.errors import TA40Error
 from ta40_task.kinematics import TA40, RobotDescription, ik
@@ -50,7 +54,7 @@ from ta40_task.sim.interfaces import (
     translate,
 )
 from ta40_task.sim.texture import MarkKind, PanelMark, PanelTextureSpec, ensure_texture_png
-from ta40_task.sim.urdf import TOOL_URDF_NAMES, robot_with_tool
+from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool
 from ta40_task.vision.camera import PinholeCamera
 from ta40_task.vision.underwater import WaterModel, WaterType, degrade
 
@@ -183,6 +187,15 @@ class ValveOutcome:
         return (self.angle_rad / self.commanded_rad) >= 0.85 and not self.damaged
 
 
+class ServoMode(enum.Enum):
+    """How the joint servo goal is given."""
+
+    POSITION = "position"
+    """Move to a goal position (with an optional velocity at the goal)."""
+    VELOCITY = "velocity"
+    """Track a joint velocity."""
+
+
 class _Servo:
     """Hydraulic joint servo: a rate limiter within the robot's speed and acceleration limits
     feeding PyBullet's PD motors, whose torque limits give the tracking lag."""
@@ -196,16 +209,31 @@ class _Servo:
         self.qd_ref = np.zeros(6)
         self.q_goal = self.q_ref.copy()
         self.qd_goal = np.zeros(6)
+        self.mode = ServoMode.POSITION
 
     def set_goal(self, q: np.ndarray, qd: np.ndarray | None) -> None:
+        self.mode = ServoMode.POSITION
         self.q_goal = np.clip(np.asarray(q, dtype=float), self.q_min, self.q_max)
         self.qd_goal = np.zeros(6) if qd is None else np.asarray(qd, dtype=float).copy()
 
+    def set_velocity(self, qd: np.ndarray) -> None:
+        self.mode = ServoMode.VELOCITY
+        self.qd_goal = np.asarray(qd, dtype=float).copy()
+
     def advance(self) -> None:
-        e = self.q_goal - self.q_ref
-        # Fastest approach that can still stop at the goal, then the speed and accel limits.
-        approach = np.sign(e) * np.minimum(np.abs(e) / self.dt, np.sqrt(2 * self.amax * np.abs(e)))
-        v_des = np.clip(self.qd_goal + approach, -self.vmax, self.vmax)
+        if self.mode is ServoMode.VELOCITY:
+            v_des = np.clip(self.qd_goal, -self.vmax, self.vmax)
+            # Brake so as to stop at a joint limit rather than hit it.
+            room_hi = np.sqrt(2 * self.amax * np.maximum(self.q_max - self.q_ref, 0.0))
+            room_lo = -np.sqrt(2 * self.amax * np.maximum(self.q_ref - self.q_min, 0.0))
+            v_des = np.clip(v_des, room_lo, room_hi)
+        else:
+            e = self.q_goal - self.q_ref
+            # Fastest approach that can still stop at the goal, then the speed and accel limits.
+            approach = np.sign(e) * np.minimum(
+                np.abs(e) / self.dt, np.sqrt(2 * self.amax * np.abs(e))
+            )
+            v_des = np.clip(self.qd_goal + approach, -self.vmax, self.vmax)
         dv = np.clip(v_des - self.qd_ref, -self.amax * self.dt, self.amax * self.dt)
         self.qd_ref = self.qd_ref + dv
         self.q_ref = np.clip(self.q_ref + self.qd_ref * self.dt, self.q_min, self.q_max)
@@ -221,6 +249,9 @@ class SubseaWorld:
         gui: Open PyBullet's GUI instead of running headless.
         q0: Initial joint positions, shape (6,), radians; ``None`` is the survey pose.
         cache_dir: Where generated textures are kept; ``None`` is ``default_cache_dir()``.
+        true_frame_errors: Generalized errors of DH frames 0..6, shape (7, 6), metres and
+            radians (``ta40_task.kinematics.gec``): the simulated arm's true geometry. ``None``
+            is the nominal arm. A controller still knows only ``robot``, the nominal model.
 
     The world is a context manager; ``close()`` is idempotent.
     """
@@ -234,6 +265,7 @@ class SubseaWorld:
         gui: bool = False,
         q0: np.ndarray | None = None,
         cache_dir: Path | None = None,
+        true_frame_errors: np.ndarray | None = None,
     ) -> None:
         self.config = config
         self.seed = int(seed)
@@ -243,6 +275,9 @@ class SubseaWorld:
         self.robot = robot_with_tool(tool, TA40)
         """The arm model a controller knows (nominal DH, this tool)."""
         self.rig = StereoRig.from_config(config)
+        self.true_frame_errors = (
+            None if true_frame_errors is None else np.array(true_frame_errors, dtype=float)
+        )
         self.dt_s = config.physics.time_step_s
         root = np.random.default_rng(self.seed)
         self._rng_base, self._rng_encoder, self._rng_image = root.spawn(3)
@@ -357,7 +392,10 @@ class SubseaWorld:
                 self.site_bodies += [*bodies, paddle]
 
         T_world_base = self._T_world_base(0.0)
-        self.arm = TA40Arm(c, self.robot, urdf=self._urdf_file(), base_T_world=T_world_base)
+        self.arm = TA40Arm(
+            c, self.robot, urdf=self._urdf_file(cache_dir), base_T_world=T_world_base,
+            check_frames=self.true_frame_errors is None,
+        )  # fmt: skip
         rov = cfg.rov
         half = tuple(s / 2 for s in rov.body_size_m)
         self._T_base_body = rov.T_base_body.T
@@ -374,10 +412,19 @@ class SubseaWorld:
         self._max_force = {b: 0.0 for b in self.site_bodies + [self.rov_body, self.floor_body]}
         self._record_base(T_world_base)
 
-    def _urdf_file(self) -> Path:
-        from ta40_task.assets import urdf_path
-
-        return urdf_path(TOOL_URDF_NAMES[self.tool])
+    def _urdf_file(self, cache_dir: Path) -> Path:
+        if self.true_frame_errors is None:
+            return urdf_path(TOOL_URDF_NAMES[self.tool])
+        text = make_urdf_for_tool(self.tool, TA40, self.true_frame_errors)
+        name = hashlib.sha256(text.encode()).hexdigest()[:20]
+        path = cache_dir / "urdf" / f"ta40_true_{name}.urdf"
+        if not path.is_file():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".urdf")
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            os.replace(tmp, path)
+        return path
 
     # --- the base -----------------------------------------------------------------------------
 
@@ -449,6 +496,18 @@ class SubseaWorld:
         """
         self._check_open()
         self._servo.set_goal(q, qd)
+
+    def command_velocities(self, qd: np.ndarray) -> None:
+        """Track joint velocities, within the speed and accel limits, braking at joint limits.
+
+        Args:
+            qd: Joint velocities, shape (6,), rad/s.
+        """
+        self._check_open()
+        qd = np.asarray(qd, dtype=float)
+        if qd.shape != (6,) or not np.all(np.isfinite(qd)):
+            raise SimulationError(f"qd: expected 6 finite joint velocities, got shape {qd.shape}")
+        self._servo.set_velocity(qd)
 
     def capture_stereo(self, *, water: bool = True, segmentation: bool = False) -> StereoFrame:
         """Render both wrist cameras at the arm's true pose and apply the water model.
