@@ -36,7 +36,7 @@ cameras:
   right: {fx: 622.00, fy: 621.91, cx: 319.85, cy: 239.64, width_px: 640, height_px: 480}
   near_m: 0.05
   far_m: 20.0
-  survey_distance_m: 0.8                 # nearer would fold the arm past q2 = 100 deg
+  survey_distance_m: 1.0
 drift:
   profile: station_keeping
   envelope: {pos_mm: [150.0, 150.0, 150.0], roll_deg: 2.0, pitch_deg: 2.0, yaw_deg: 5.0}

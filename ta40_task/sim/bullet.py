@@ -48,6 +48,9 @@ AMBIENT_LIGHT = 0.75
 DIFFUSE_LIGHT = 0.35
 """The renderer's diffuse coefficient, for light from straight above."""
 
+MAX_COMPOUND = 16
+"""Most shapes PyBullet keeps in one collision or visual shape array (it drops the rest)."""
+
 BASE_LINK_INDEX = -1
 """PyBullet's index of a body's base link."""
 
@@ -395,6 +398,10 @@ class BulletClient:
         pybullet.stepSimulation(physicsClientId=self.id)
 
     def _collision_array(self, solids: Sequence[Solid]) -> int:
+        if len(solids) > MAX_COMPOUND:
+            raise BulletError(
+                f"a shape array holds at most {MAX_COMPOUND} solids, got {len(solids)}"
+            )
         kinds, half, radii, lengths, pos, orn = [], [], [], [], [], []
         for sol in solids:
             p, q = matrix_to_pose(sol.T)
@@ -417,6 +424,10 @@ class BulletClient:
         )  # fmt: skip
 
     def _visual_array(self, solids: Sequence[Solid]) -> int:
+        if len(solids) > MAX_COMPOUND:
+            raise BulletError(
+                f"a shape array holds at most {MAX_COMPOUND} solids, got {len(solids)}"
+            )
         kinds = [
             pybullet.GEOM_BOX if isinstance(x, Box) else pybullet.GEOM_CYLINDER for x in solids
         ]
@@ -436,8 +447,9 @@ class BulletClient:
     def create_static_body(self, solids: Sequence[Solid], T_world_body: np.ndarray) -> list[int]:
         """Fixed compound bodies of boxes and cylinders, visible and colliding.
 
-        One base-only body is made per colour (a visual shape array has one colour), so that the
-        physics step pays for no links.
+        Base-only bodies are made, one per colour (a visual shape array has one colour) and per
+        ``MAX_COMPOUND`` solids (PyBullet silently drops the rest of a larger shape array), so
+        that the physics step pays for no links.
 
         Args:
             solids: Boxes and cylinders in the body frame.
@@ -451,7 +463,12 @@ class BulletClient:
             groups.setdefault(tuple(sol.rgba), []).append(sol)
         pos, orn = matrix_to_pose(T_world_body)
         bodies = []
-        for rgba, group in groups.items():
+        chunks = [
+            (rgba, group[k : k + MAX_COMPOUND])
+            for rgba, group in groups.items()
+            for k in range(0, len(group), MAX_COMPOUND)
+        ]
+        for rgba, group in chunks:
             body = pybullet.createMultiBody(
                 baseMass=0.0,
                 baseCollisionShapeIndex=self._collision_array(group),

@@ -69,6 +69,9 @@ class Box:
 
 Solid = Cyl | Box
 
+FUNNEL_STAVE_M = 0.006
+"""Thickness of the hot-stab funnel's staves."""
+
 STEEL = (0.62, 0.64, 0.66, 1.0)
 DARK = (0.18, 0.18, 0.2, 1.0)
 ORANGE = (0.95, 0.45, 0.08, 1.0)
@@ -181,19 +184,22 @@ class HotStabSpec:
             width = 2 * (self.bore_radius_m + w) * math.tan(half_angle)
             T = rot_z(phi) @ translate(x=r_c, z=-self.funnel_depth_m - bore_len / 2)
             solids.append(Box(T, (w / 2, width / 2, bore_len / 2), RECEPTACLE_GREY))
-            # Funnel stave: inner face on the cone from the mouth radius down to the bore radius.
+            # Funnel stave: inner face on the cone from the mouth radius down to the bore radius;
+            # thin, and lowered so that its outer top edge stays at the mouth plane (the face
+            # ring behind it carries the load).
             r0, r1 = self.mouth_radius_m, self.bore_radius_m
+            wf = FUNNEL_STAVE_M
             slope = math.atan2(r0 - r1, self.funnel_depth_m)
             length = math.hypot(r0 - r1, self.funnel_depth_m)
-            r_mid = (r0 + r1) / 2 + (w / 2) * math.cos(slope)
-            z_mid = -self.funnel_depth_m / 2 + (w / 2) * math.sin(slope)
-            width_f = 2 * (r0 + w) * math.tan(half_angle)
+            r_mid = (r0 + r1) / 2 + (wf / 2) * math.cos(slope)
+            z_mid = -self.funnel_depth_m / 2 + (wf / 2) * math.sin(slope) - wf * math.sin(slope)
+            width_f = 2 * (r0 + wf) * math.tan(half_angle)
             # Tilt about the stave's tangent (y) so that its inner face follows the cone.
             tilt = np.eye(4)
             c, s = math.cos(slope), math.sin(slope)
             tilt[:3, :3] = ((c, 0, s), (0, 1, 0), (-s, 0, c))
             T = rot_z(phi) @ translate(x=r_mid, z=z_mid) @ tilt
-            solids.append(Box(T, (w / 2, width_f / 2, length / 2), RECEPTACLE_GREY))
+            solids.append(Box(T, (wf / 2, width_f / 2, length / 2), RECEPTACLE_GREY))
         outer = self.mouth_radius_m + w
         solids.append(Cyl(translate(z=-depth - 0.01), outer, 0.02, DARK))  # bore bottom
         # Face flange around the mouth, flush with it: stops a stab that misses the funnel.
