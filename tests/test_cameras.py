@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ta40_task.config import load_env
-from ta40_task.sim.interfaces import Box, translate
+from ta40_task.sim.interfaces import Cyl, translate
 from ta40_task.sim.texture import make_panel_texture
 from ta40_task.sim.world import SubseaWorld
 from ta40_task.vision.camera import APPENDIX_B_LEFT, APPENDIX_B_RIGHT
@@ -41,13 +41,16 @@ def test_markers_project_with_K_to_half_a_pixel(world, side):
     T_world_cam = T_world_left if side == "left" else T_world_right
     cam = world.rig.left if side == "left" else world.rig.right
     markers = {}
-    for _ in range(12):
+    # Discs facing the camera on a jittered grid above the tool: many-sided, so that the
+    # renderer's whole-pixel vertex snapping averages out of their centroids.
+    for k in range(32):
         z = rng.uniform(0.35, 0.6)
-        u, v = rng.uniform(60, 580), rng.uniform(60, 300)  # above the tool in view
+        u = 80 + (k % 8) * 68 + rng.uniform(-15, 15)
+        v = 70 + (k // 8) * 65 + rng.uniform(-15, 15)
         p_cam = z * np.linalg.inv(cam.K) @ np.array([u, v, 1.0])
         T_world_marker = T_world_cam @ translate(*p_cam)
         (body,) = world.client.create_static_body(
-            [Box(np.eye(4), (0.004, 0.004, 0.0005), (1.0, 1.0, 1.0, 1.0))], T_world_marker
+            [Cyl(np.eye(4), 0.006, 0.001, (1.0, 1.0, 1.0, 1.0))], T_world_marker
         )
         markers[body] = p_cam
     try:
@@ -60,7 +63,9 @@ def test_markers_project_with_K_to_half_a_pixel(world, side):
                 np.hypot(uu.mean() - cam.project(p_cam)[0], vv.mean() - cam.project(p_cam)[1])
             )
             depth = img.depth_m[vv, uu]
-            assert np.abs(depth - (p_cam[2] - 0.0005)).max() < 1e-3
+            # The disc's front face (its rim pixels show the 1 mm thick side).
+            assert abs(np.median(depth) - (p_cam[2] - 0.0005)) < 2e-4
+            assert np.abs(depth - p_cam[2]).max() < 2e-3
         assert max(errors) <= 0.5, errors
     finally:
         for body in markers:
