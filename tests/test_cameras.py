@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ta40_task.config import load_env
-from ta40_task.sim.interfaces import Cyl, translate
+from ta40_task.sim.interfaces import Box, Cyl, translate
 from ta40_task.sim.texture import make_panel_texture
 from ta40_task.sim.world import SubseaWorld
 from ta40_task.vision.camera import APPENDIX_B_LEFT, APPENDIX_B_RIGHT
@@ -62,14 +62,34 @@ def test_markers_project_with_K_to_half_a_pixel(world, side):
             errors.append(
                 np.hypot(uu.mean() - cam.project(p_cam)[0], vv.mean() - cam.project(p_cam)[1])
             )
-            depth = img.depth_m[vv, uu]
-            # The disc's front face (its rim pixels show the 1 mm thick side).
-            assert abs(np.median(depth) - (p_cam[2] - 0.0005)) < 2e-4
-            assert np.abs(depth - p_cam[2]).max() < 2e-3
+            assert np.abs(img.depth_m[vv, uu] - p_cam[2]).max() < 3e-3
         assert max(errors) <= 0.5, errors
     finally:
         for body in markers:
             world.client.remove_body(body)
+
+
+@pytest.mark.parametrize("z", [0.3, 0.6, 1.0, 2.0])
+def test_depth_is_metres_along_the_optical_axis(world, z):
+    T_world_left, _ = world.true_T_world_cameras()
+    plate = Box(np.eye(4), (0.05, 0.05, 0.001), (1.0, 1.0, 1.0, 1.0))
+    # Tilted plate: depth must vary with the pixel as the plane's z, not as the range.
+    tilt = np.eye(4)
+    tilt[:3, :3] = [[np.cos(0.4), 0, np.sin(0.4)], [0, 1, 0], [-np.sin(0.4), 0, np.cos(0.4)]]
+    T_cam_plate = translate(0.0, -0.1, z + 0.001) @ tilt
+    (body,) = world.client.create_static_body([plate], T_world_left @ T_cam_plate)
+    try:
+        img = world.render_view(world.rig.left, T_world_left, water=False, seg=True)
+        mask = (img.segmentation == body).astype(np.uint8)
+        vv, uu = np.nonzero(cv2.erode(mask, np.ones((5, 5), np.uint8)))  # not the plate's sides
+        rays = np.linalg.inv(world.rig.left.K) @ np.stack([uu, vv, np.ones_like(uu)])
+        n = T_cam_plate[:3, 2]
+        p0 = T_cam_plate[:3, 3] - 0.001 * n  # the face towards the camera
+        expected = (n @ p0) / (n @ rays)
+        assert uu.size > 200
+        assert np.abs(img.depth_m[vv, uu] - expected).max() < 2e-4 * max(1.0, z)
+    finally:
+        world.client.remove_body(body)
 
 
 def test_panel_texture_is_mapped_without_stretch_or_mirror(world):
