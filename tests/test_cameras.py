@@ -69,7 +69,7 @@ def test_markers_project_with_K_to_half_a_pixel(world, side):
             world.client.remove_body(body)
 
 
-@pytest.mark.parametrize("z", [0.3, 0.6, 1.0, 2.0])
+@pytest.mark.parametrize("z", [0.3, 0.5, 0.7])  # in front of the panel
 def test_depth_is_metres_along_the_optical_axis(world, z):
     T_world_left, _ = world.true_T_world_cameras()
     plate = Box(np.eye(4), (0.05, 0.05, 0.001), (1.0, 1.0, 1.0, 1.0))
