@@ -366,10 +366,12 @@ class SubseaWorld:
         )
         texture = cv2.cvtColor(cv2.imread(str(texture_png), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
         normal_z = float(self.T_world_panel[2, 2])
-        self._panel_face = TexturedPlane(
-            texture, p.size_m, self.T_world_panel,
-            shade=AMBIENT_LIGHT + DIFFUSE_LIGHT * max(0.0, normal_z), body_id=self.panel_body,
-        )  # fmt: skip
+        self._planes = [
+            TexturedPlane(
+                texture, p.size_m, self.T_world_panel,
+                shade=AMBIENT_LIGHT + DIFFUSE_LIGHT * max(0.0, normal_z), body_id=self.panel_body,
+            )
+        ]  # fmt: skip
         self.site_bodies = [self.panel_body]
         for entry in self.interfaces.values():
             spec, (x, y) = entry["spec"], entry["center_m"]
@@ -544,7 +546,8 @@ class SubseaWorld:
             gl_view_from_pose(T_world_cam), proj, cam.width_px, cam.height_px, segmentation=seg
         )
         depth = linearise_depth(buf, self.rig.near_m, self.rig.far_m)
-        self._panel_face.composite(cam, T_world_cam, rgb, depth, seg_ids)
+        for plane in self._planes:
+            plane.composite(cam, T_world_cam, rgb, depth, seg_ids)
         if water:
             rgb = degrade(rgb, depth, cam.K, self.water_model, self._rng_image)
         return CameraImage(rgb, depth, seg_ids)
@@ -554,6 +557,41 @@ class SubseaWorld:
         """The environment's underwater image model."""
         w = self.config.water
         return WaterModel(water=WaterType(w.type.value), turbidity=w.turbidity)
+
+    def add_textured_plate(
+        self,
+        texture: np.ndarray,
+        size_m: tuple[float, float],
+        T_world_face: np.ndarray,
+        thickness_m: float = 0.01,
+    ) -> int:
+        """Put a flat textured plate in the world (e.g. a calibration target), seen by the cameras.
+
+        Args:
+            texture: Face image, (H, W, 3) uint8 RGB; row 0 is the face's +y edge, column 0 its
+                -x edge, seen from the front (+z).
+            size_m: Face width (x) and height (y), metres.
+            T_world_face: Pose of the face centre, z out of the face, (4, 4), metres.
+            thickness_m: Plate thickness behind the face.
+
+        Returns:
+            The plate's body id.
+        """
+        c = self._check_open()
+        body = c.create_plate(T_world_face, size_m, thickness_m, None)
+        shade = AMBIENT_LIGHT + DIFFUSE_LIGHT * max(0.0, float(np.asarray(T_world_face)[2, 2]))
+        self._planes.append(TexturedPlane(texture, size_m, T_world_face, shade, body))
+        return body
+
+    def move_textured_plate(self, body: int, T_world_face: np.ndarray) -> None:
+        """Move a plate made by ``add_textured_plate``."""
+        c = self._check_open()
+        for plane in self._planes:
+            if plane.body_id == body:
+                plane.T_world_face = np.asarray(T_world_face, dtype=float)
+                c.set_base_pose(body, plane.T_world_face)
+                return
+        raise SimulationError(f"no textured plate with body id {body}")
 
     # --- geometry a controller may know (from the panel CAD and the nominal model) -------------
 
