@@ -121,7 +121,10 @@ class TexturedPlane:
         self.body_id = int(body_id)
         levels = [np.ascontiguousarray(texture)]
         while min(levels[-1].shape[:2]) > 128:
-            levels.append(cv2.pyrDown(levels[-1]))
+            h, w = levels[-1].shape[:2]
+            # Area averaging keeps each level's pixel centres where the homography puts them
+            # (pyrDown would shift them by half a source pixel per level).
+            levels.append(cv2.resize(levels[-1], (w // 2, h // 2), interpolation=cv2.INTER_AREA))
         self._levels = [
             np.clip(lv.astype(np.float32) * shade, 0, 255).astype(np.uint8) for lv in levels
         ]
