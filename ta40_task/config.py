@@ -68,7 +68,7 @@ class Pose(_Model):
 
 
 class InterfaceKindName(str, enum.Enum):
-    """Receptacle kinds on the panel (see ``ta40_task.sim.interfaces``)."""
+    """Receptacle kinds on the panel (see ``ta40_task.panel.interfaces``)."""
 
     HOT_STAB = "hot_stab"
     VALVE_CLASS4 = "valve_class4"

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from ta40_task.config import load_env
-from ta40_task.sim.interfaces import Box, Cyl, translate
-from ta40_task.sim.texture import make_panel_texture
+from ta40_task.panel.interfaces import Box, Cyl, translate
+from ta40_task.panel.texture import make_panel_texture
 from ta40_task.sim.world import SubseaWorld
 from ta40_task.vision.camera import APPENDIX_B_LEFT, APPENDIX_B_RIGHT
 

@@ -16,11 +16,13 @@ STDLIB = set(sys.stdlib_module_names)
 ALLOWED_THIRD_PARTY = {
     "kinematics": {"numpy", "scipy"},
     "vision": {"numpy", "scipy", "cv2"},
+    "panel": {"numpy", "cv2"},
 }
 # ta40_task subpackages each layer may import.
 ALLOWED_INTERNAL = {
     "kinematics": {"ta40_task.kinematics", "ta40_task.errors"},
     "vision": {"ta40_task.vision", "ta40_task.errors", "ta40_task.kinematics"},
+    "panel": {"ta40_task.panel", "ta40_task.errors", "ta40_task.config"},
 }
 
 

@@ -147,7 +147,7 @@ def test_bad_images_are_rejected(image, match):
 @pytest.fixture(scope="module")
 def survey():
     from ta40_task.config import load_env
-    from ta40_task.sim.texture import make_panel_texture
+    from ta40_task.panel.texture import make_panel_texture
     from ta40_task.sim.world import SubseaWorld
     from ta40_task.vision.localise import Localiser
     from ta40_task.vision.panel_map import PanelMapSpec, build_panel_map

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from ta40_task.errors import TA40Error
-from ta40_task.sim import texture as texture_mod
-from ta40_task.sim.texture import (
+from ta40_task.panel import texture as texture_mod
+from ta40_task.panel.texture import (
     MARK_RING_RGB,
     MarkKind,
     PanelMark,
@@ -359,5 +359,5 @@ def test_cache_path_depends_on_every_field(tmp_path: Path):
 
 
 def test_module_imports_without_pybullet():
-    code = "import sys; sys.modules['pybullet'] = None; import ta40_task.sim.texture"
+    code = "import sys; sys.modules['pybullet'] = None; import ta40_task.panel.texture"
     subprocess.run([sys.executable, "-c", code], check=True)

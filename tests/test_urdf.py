@@ -22,7 +22,7 @@ from ta40_task.sim.bullet import (
     matrix_to_quat_xyzw,
     quat_xyzw_to_matrix,
 )
-from ta40_task.sim.interfaces import ToolKind
+from ta40_task.panel.interfaces import ToolKind
 from ta40_task.sim.urdf import make_ta40_urdf, matrix_to_rpy, rpy_to_matrix
 
 REPO = Path(__file__).resolve().parents[1]

@@ -21,7 +21,7 @@ from ta40_task.assets import urdf_path
 from ta40_task.errors import RobotDescriptionError, TA40Error
 from ta40_task.kinematics.fk import fk_frames
 from ta40_task.kinematics.robot import N_JOINTS, TA40, RobotDescription
-from ta40_task.sim.interfaces import Box, Solid
+from ta40_task.panel.interfaces import Box, Solid
 
 # Fields of PyBullet's result tuples, by name.
 _JOINT_INDEX, _JOINT_NAME, _JOINT_TYPE = 0, 1, 2

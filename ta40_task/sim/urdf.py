@@ -26,7 +26,7 @@ import numpy as np
 from ta40_task.kinematics._arrays import snap
 from ta40_task.kinematics.gec import error_transform
 from ta40_task.kinematics.robot import N_JOINTS, TA40, RobotDescription
-from ta40_task.sim.interfaces import Box, HotStabSpec, Solid, ToolKind, ValveClass4Spec
+from ta40_task.panel.interfaces import Box, HotStabSpec, Solid, ToolKind, ValveClass4Spec
 
 DENSITY_KG_M3 = 1500.0
 """Effective density of the arm's solids: steel tube, actuators and hydraulic oil, averaged."""

@@ -27,9 +27,18 @@ import cv2
 import numpy as np
 
 from ta40_task.assets import urdf_path
-from ta40_task.config import EnvConfig, InterfaceKindName, TaskName
+from ta40_task.config import EnvConfig, TaskName
 from ta40_task.errors import TA40Error
 from ta40_task.kinematics import TA40, RobotDescription, ik
+from ta40_task.panel.cad import PanelCAD
+from ta40_task.panel.interfaces import (
+    Box,
+    HotStabSpec,
+    InterfaceKind,
+    ToolKind,
+    translate,
+)
+from ta40_task.panel.texture import ensure_texture_png
 from ta40_task.sim import drift as drift_mod
 from ta40_task.sim.bullet import (
     AMBIENT_LIGHT,
@@ -45,15 +54,6 @@ from ta40_task.sim.cameras import (
     gl_view_from_pose,
     linearise_depth,
 )
-from ta40_task.sim.interfaces import (
-    Box,
-    HotStabSpec,
-    InterfaceKind,
-    ToolKind,
-    ValveClass4Spec,
-    translate,
-)
-from ta40_task.sim.texture import MarkKind, PanelMark, PanelTextureSpec, ensure_texture_png
 from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool
 from ta40_task.vision.camera import PinholeCamera
 from ta40_task.vision.underwater import WaterModel, WaterType, degrade
@@ -332,34 +332,17 @@ class SubseaWorld:
 
         p = cfg.site.panel
         self.T_world_panel = p.T_world_panel.T
-        self.interfaces: dict[str, dict] = {}
-        marks = []
-        for iface in p.interfaces:
-            if iface.kind is InterfaceKindName.HOT_STAB:
-                spec = HotStabSpec()
-                marks.append(
-                    PanelMark(iface.name, iface.center_m, spec.outer_radius_m, MarkKind.HOT_STAB)
-                )
-            else:
-                spec = ValveClass4Spec(
-                    breakout_torque_nm=iface.breakout_torque_nm
-                    or ValveClass4Spec.breakout_torque_nm,
-                    running_torque_nm=iface.running_torque_nm or ValveClass4Spec.running_torque_nm,
-                )
-                marks.append(
-                    PanelMark(iface.name, iface.center_m, spec.outer_radius_m, MarkKind.VALVE)
-                )
-            self.interfaces[iface.name] = {"spec": spec, "center_m": iface.center_m}
-        self.texture_spec: PanelTextureSpec | None = None
-        if p.texture.file is not None:
-            texture_png = (Path(cfg.source).parent / p.texture.file).resolve()
+        self.cad = PanelCAD.from_config(cfg)
+        """The panel's CAD (what a controller may know of the panel)."""
+        self.texture_spec = self.cad.texture_spec
+        if self.cad.texture_file is not None:
+            texture_png = self.cad.texture_file
         else:
-            spec_tex = PanelTextureSpec(
-                width_m=p.size_m[0], height_m=p.size_m[1], px_per_mm=p.texture.px_per_mm,
-                seed=p.texture.seed, marks=tuple(marks), grime=p.texture.grime,
-            )  # fmt: skip
-            texture_png = ensure_texture_png(spec_tex, cache_dir / "textures")
-            self.texture_spec = spec_tex
+            texture_png = ensure_texture_png(self.cad.texture_spec, cache_dir / "textures")
+        self.interfaces: dict[str, dict] = {
+            name: {"spec": i.spec, "center_m": i.center_m}
+            for name, i in self.cad.interfaces.items()
+        }
         # Headless, the face is composited by warping (TexturedPlane); the GUI draws it too.
         self.panel_body = c.create_plate(
             self.T_world_panel, p.size_m, p.thickness_m, texture_png if gui else None
@@ -373,25 +356,20 @@ class SubseaWorld:
             )
         ]  # fmt: skip
         self.site_bodies = [self.panel_body]
-        for entry in self.interfaces.values():
-            spec, (x, y) = entry["spec"], entry["center_m"]
-            if isinstance(spec, HotStabSpec):
-                protrusion = spec.insertion_depth_m + 0.02
-                T_world_iface = self.T_world_panel @ translate(x, y, protrusion)
-                bodies = c.create_static_body(spec.receptacle_solids(), T_world_iface)
-                entry.update(kind=InterfaceKind.HOT_STAB, T_world_iface=T_world_iface)
-                self.site_bodies += bodies
+        for name, entry in self.interfaces.items():
+            iface = self.cad.interfaces[name]
+            T_world_iface = self.T_world_panel @ iface.T_panel_iface
+            entry.update(kind=iface.kind, T_world_iface=T_world_iface)
+            if iface.kind is InterfaceKind.HOT_STAB:
+                self.site_bodies += c.create_static_body(
+                    iface.spec.receptacle_solids(), T_world_iface
+                )
             else:
-                protrusion = spec.bucket_depth_m + spec.paddle_height_m + 0.03
-                T_world_iface = self.T_world_panel @ translate(x, y, protrusion)
-                bodies = c.create_static_body(spec.bucket_solids(), T_world_iface)
-                paddle = c.create_revolute_body(
-                    T_world_iface @ spec.T_iface_paddle_joint, spec.paddle_solids(), 2.0
+                self.site_bodies += c.create_static_body(iface.spec.bucket_solids(), T_world_iface)
+                entry["paddle"] = c.create_revolute_body(
+                    T_world_iface @ iface.spec.T_iface_paddle_joint, iface.spec.paddle_solids(), 2.0
                 )
-                entry.update(
-                    kind=InterfaceKind.VALVE_CLASS4, T_world_iface=T_world_iface, paddle=paddle
-                )
-                self.site_bodies += [*bodies, paddle]
+                self.site_bodies.append(entry["paddle"])
 
         T_world_base = self._T_world_base(0.0)
         self.arm = TA40Arm(
