@@ -90,7 +90,65 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--no-water", action="store_true", help="skip the underwater model")
     render.add_argument("--json", action="store_true", help="print the meta data as JSON")
     render.set_defaults(func=_cmd_render)
+
+    cal = sub.add_parser("calibrate-cameras", help="stereo and hand-eye calibration of the rig")
+    cal.add_argument("--env", required=True, help="environment id, name or YAML path")
+    cal.add_argument("--seed", type=_non_negative_int, default=0)
+    cal.add_argument("--views", type=_positive_int, default=30, help="arm poses viewing the board")
+    cal.add_argument("--no-water", action="store_true", help="calibrate in clear water")
+    cal.add_argument("--out", default=None, help="calibration file to write (JSON)")
+    cal.add_argument("--json", action="store_true", help="print the report as JSON")
+    cal.set_defaults(func=_cmd_calibrate_cameras)
+
+    loc = sub.add_parser("localise", help="localise the base in seeded dockings, scored")
+    loc.add_argument("--env", required=True, help="environment id, name or YAML path")
+    loc.add_argument("--episodes", type=_positive_int, default=20)
+    loc.add_argument("--seed", type=_non_negative_int, default=0)
+    loc.add_argument(
+        "--calibration",
+        default=None,
+        help="calibration file (default: calibrate the rig for this site, cached)",
+    )
+    loc.add_argument("--json", action="store_true", help="print the summary as JSON")
+    loc.set_defaults(func=_cmd_localise)
     return parser
+
+
+def _cmd_calibrate_cameras(args: argparse.Namespace) -> int:
+    from ta40_task.config import load_env
+    from ta40_task.sim.calibration_site import run_calibration
+
+    cfg = load_env(args.env)
+    calib, report = run_calibration(cfg, args.seed, args.views, water=not args.no_water)
+    if args.out:
+        report["calibration_file"] = str(calib.save(args.out))
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        for key, value in report.items():
+            if isinstance(value, float):
+                print(f"{key:<22}  {value:.4g}")
+    return 0
+
+
+def _cmd_localise(args: argparse.Namespace) -> int:
+    from ta40_task.survey import run_localise
+    from ta40_task.vision.rig import StereoCalibration
+
+    calib = StereoCalibration.load(args.calibration) if args.calibration else None
+    result = run_localise(args.env, args.episodes, args.seed, calib,
+                          calibration_source=args.calibration or "")  # fmt: skip
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        fails = result["failures_by_reason"]
+        print(f"localised {result['localised']}/{result['n']} (failures {fails})")
+        for key in ("pos_err_mm", "rot_err_deg", "latency_ms"):
+            print(
+                f"{key:<12}  "
+                + "  ".join(f"{k} {v:.3g}" for k, v in result[key].items() if v is not None)
+            )
+    return 0
 
 
 def _joints(text: str):

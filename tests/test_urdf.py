@@ -14,6 +14,7 @@ import pytest
 from ta40_task.assets import envs_dir, urdf_path
 from ta40_task.kinematics.fk import fk, fk_frames
 from ta40_task.kinematics.robot import TA40
+from ta40_task.panel.interfaces import ToolKind
 from ta40_task.sim.bullet import (
     BASE_LINK_INDEX,
     BulletClient,
@@ -22,7 +23,6 @@ from ta40_task.sim.bullet import (
     matrix_to_quat_xyzw,
     quat_xyzw_to_matrix,
 )
-from ta40_task.panel.interfaces import ToolKind
 from ta40_task.sim.urdf import make_ta40_urdf, matrix_to_rpy, rpy_to_matrix
 
 REPO = Path(__file__).resolve().parents[1]

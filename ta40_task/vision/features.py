@@ -30,7 +30,7 @@ class FeatureParams:
             is absolute.
     """
 
-    max_features: int = 2500
+    max_features: int = 1500
     contrast_threshold: float = 0.03
     root_sift: bool = True
     ratio: float = 0.8

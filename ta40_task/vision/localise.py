@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -61,6 +60,8 @@ class LocaliserConfig:
         guided_radius_px: After the first pose, keypoints within this of a projected map point
             are matched to it (0 turns guided matching off).
         guided_max_distance: Largest descriptor distance of a guided match (unit-norm RootSIFT).
+        guided_max_matches: Keep at most this many guided matches per image, the closest first:
+            beyond a few hundred well spread points the pose gains little and costs time.
     """
 
     features: FeatureParams = dataclasses.field(default_factory=FeatureParams)
@@ -70,6 +71,7 @@ class LocaliserConfig:
     max_sigma_base_m: float = 0.004
     guided_radius_px: float = 4.0
     guided_max_distance: float = 0.45
+    guided_max_matches: int = 700
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,7 +150,6 @@ class Localiser:
         self.robot = robot
         self.config = config or LocaliserConfig()
         self._index = DescriptorIndex(panel_map.descriptors)
-        self._pool = ThreadPoolExecutor(max_workers=1)
 
     def localise(
         self,
@@ -179,10 +180,8 @@ class Localiser:
         right = check_image(right, "right", size)
         q = as_joints(q, "q")
         t0 = time.perf_counter()
-        # OpenCV releases the GIL: both images in parallel on a two-core machine.
-        f_right = self._pool.submit(detect, right, cfg.features)
-        fl = detect(left, cfg.features)
-        fr = f_right.result()
+        # One after the other: OpenCV already spreads SIFT over the cores.
+        fl, fr = detect(left, cfg.features), detect(right, cfg.features)
         t1 = time.perf_counter()
         if len(fl) + len(fr) < cfg.min_features:
             return self._fail(PoseStatus.TOO_FEW_FEATURES, fl, fr, (0, 0), 0, (t0, t1, t1, t1))
@@ -262,7 +261,7 @@ class Localiser:
         tree = cKDTree(uv[idx_map])
         kp = undistort_px(feats.uv_px, self.calib, side)
         cands = tree.query_ball_point(kp, r=self.config.guided_radius_px)
-        qi, mi = [], []
+        qi, mi, dist = [], [], []
         for k, c in enumerate(cands):
             if not c:
                 continue
@@ -272,7 +271,12 @@ class Localiser:
             if d[j] < self.config.guided_max_distance:
                 qi.append(k)
                 mi.append(int(m[j]))
-        return np.array(qi, dtype=int), np.array(mi, dtype=int)
+                dist.append(float(d[j]))
+        qi_a, mi_a = np.array(qi, dtype=int), np.array(mi, dtype=int)
+        if len(qi_a) > self.config.guided_max_matches:  # the closest descriptors carry the fit
+            keep = np.argsort(dist)[: self.config.guided_max_matches]
+            qi_a, mi_a = qi_a[keep], mi_a[keep]
+        return qi_a, mi_a
 
     def _rigid_init(self, fl: Features, fr: Features, sl, sr, left_map, rng):
         from ta40_task.vision.triangulation import TriangulationMethod, triangulate

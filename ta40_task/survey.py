@@ -1,0 +1,157 @@
+"""Localisation surveys: seeded dockings, each localised from the survey pose and scored.
+
+This is ``ta40 localise``. The localiser is built from what a real system has: the calibration
+file, the panel CAD and the nominal kinematic model. The simulator's truth is read only to score
+each estimate.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ta40_task.bench import package_versions
+from ta40_task.config import EnvConfig, TaskName, load_env
+from ta40_task.kinematics import RobotDescription
+from ta40_task.panel.cad import PanelCAD
+from ta40_task.panel.interfaces import ToolKind
+from ta40_task.vision.localise import Localiser, LocaliserConfig
+from ta40_task.vision.panel_map import PanelMapSpec, load_or_build_panel_map
+from ta40_task.vision.rig import StereoCalibration
+
+SILENT_WRONG_M = 0.020
+"""An accepted estimate this far off is a silent wrong pose."""
+SETTLE_S = 0.5
+"""Time the arm holds the survey pose before the capture."""
+
+
+def build_localiser(
+    cfg: EnvConfig,
+    calib: StereoCalibration,
+    robot: RobotDescription,
+    cache_dir: Path,
+    config: LocaliserConfig | None = None,
+) -> Localiser:
+    """A localiser for an environment's panel, from its CAD (map cached on disk).
+
+    Args:
+        cfg: The environment (for its panel CAD only).
+        calib: The calibrated rig.
+        robot: The kinematic model the controller knows.
+        cache_dir: Where panel maps are cached.
+        config: Localiser settings.
+    """
+    cad = PanelCAD.from_config(cfg)
+    spec = PanelMapSpec(size_m=cad.size_m, exclusions=cad.map_exclusions())
+    panel_map = load_or_build_panel_map(cad.texture(), spec, Path(cache_dir) / "panel_maps")
+    return Localiser(calib, panel_map, robot, config)
+
+
+def _rot_deg(A: np.ndarray, B: np.ndarray) -> float:
+    R = A[:3, :3].T @ B[:3, :3]
+    return math.degrees(math.acos(float(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+
+
+def _stats(values: list[float], keys=("median", "p95", "max")) -> dict[str, float | None]:
+    if not values:
+        return {k: None for k in keys}
+    a = np.asarray(values)
+    out = {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": float(a.max())}
+    return {k: out[k] for k in keys}
+
+
+def run_localise(
+    env: str | EnvConfig,
+    episodes: int,
+    seed: int,
+    calibration: StereoCalibration | None = None,
+    calibration_source: str = "",
+    cache_dir: Path | None = None,
+) -> dict:
+    """Localise the base in ``episodes`` seeded dockings and score against the truth.
+
+    Args:
+        env: Environment id, name, path, or a loaded config.
+        episodes: Number of dockings; episode ``i`` uses seed ``seed + i``.
+        seed: First seed.
+        calibration: The rig calibration to use; None runs (or reuses) the site's calibration.
+        calibration_source: Where ``calibration`` came from, for the summary.
+        cache_dir: Cache for textures, maps and calibrations.
+
+    Returns:
+        The JSON-ready summary (keys in the README).
+    """
+    from ta40_task.sim.urdf import robot_with_tool
+    from ta40_task.sim.world import SubseaWorld, default_cache_dir
+
+    cfg = env if isinstance(env, EnvConfig) else load_env(env)
+    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    if calibration is None:
+        from ta40_task.sim.calibration_site import calibration_for_env
+
+        calibration = calibration_for_env(cfg, seed=0, cache_dir=cache)
+        calibration_source = calibration_source or calibration.source
+    tool = ToolKind.HOT_STAB if cfg.task is TaskName.HOT_STAB else ToolKind.TORQUE_TOOL
+    robot = robot_with_tool(tool)
+    loc = build_localiser(cfg, calibration, robot, cache)
+    cad = PanelCAD.from_config(cfg)
+    pos, rot, lat, inliers = [], [], [], []
+    split: dict[str, list[float]] = {"features": [], "matching": [], "estimation": []}
+    iface_pos: dict[str, list[float]] = {n: [] for n in cad.interfaces}
+    iface_rot: dict[str, list[float]] = {n: [] for n in cad.interfaces}
+    failures: dict[str, int] = {}
+    silent = 0
+    for i in range(episodes):
+        with SubseaWorld(cfg, seed + i, tool=tool, cache_dir=cache) as world:
+            world.step(max(1, round(SETTLE_S / world.dt_s)))
+            frame = world.capture_stereo()
+            q = world.read_joints()
+            res = loc.localise(frame.left.rgb, frame.right.rgb, q)
+            lat.append(res.timings_ms["total"])
+            for k in split:
+                split[k].append(res.timings_ms[k])
+            if not res.ok:
+                failures[res.reason] = failures.get(res.reason, 0) + 1
+                continue
+            # Truth, for scoring only.
+            T_world_base = world.true_T_world_base()
+            T_est = world.T_world_panel @ res.T_panel_base
+            e = float(np.linalg.norm(T_est[:3, 3] - T_world_base[:3, 3]))
+            pos.append(1e3 * e)
+            rot.append(_rot_deg(T_est, T_world_base))
+            inliers.append(res.panel.inliers_left + res.panel.inliers_right)
+            silent += e > SILENT_WRONG_M
+            for name, iface in cad.interfaces.items():
+                T_base_iface_est = np.linalg.inv(res.T_panel_base) @ iface.T_panel_iface
+                T_base_iface = np.linalg.inv(T_world_base) @ world.T_world_interface(name)
+                iface_pos[name].append(
+                    1e3 * float(np.linalg.norm(T_base_iface_est[:3, 3] - T_base_iface[:3, 3]))
+                )
+                iface_rot[name].append(_rot_deg(T_base_iface_est, T_base_iface))
+    n_fail = sum(failures.values())
+    return {
+        "command": "localise",
+        "env": cfg.id,
+        "water": cfg.water.type.value,
+        "seed": seed,
+        "n": episodes,
+        "localised": episodes - n_fail,
+        "localised_fraction": (episodes - n_fail) / episodes if episodes else None,
+        "failures": n_fail,
+        "failures_by_reason": failures,
+        "silent_wrong_poses": int(silent),
+        "silent_wrong_threshold_mm": 1e3 * SILENT_WRONG_M,
+        "pos_err_mm": _stats(pos),
+        "rot_err_deg": _stats(rot),
+        "interface_pos_err_mm": {n: _stats(v) for n, v in iface_pos.items()},
+        "interface_rot_err_deg": {n: _stats(v) for n, v in iface_rot.items()},
+        "latency_ms": _stats(lat, ("median", "p95")),
+        "latency_split_ms_median": {
+            k: float(np.median(v)) if v else None for k, v in split.items()
+        },
+        "inliers": {"median": float(np.median(inliers)) if inliers else None},
+        "calibration": calibration_source or calibration.source,
+        "versions": package_versions("ta40_task", "numpy", "opencv-python-headless", "pybullet"),
+    }
