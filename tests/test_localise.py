@@ -195,3 +195,19 @@ def test_localiser_fails_cleanly_on_open_water_and_bad_input(survey):
         loc.localise(frame.left.rgb[:100], frame.right.rgb, q)
     with pytest.raises(KinematicsInputError, match="q"):
         loc.localise(frame.left.rgb, frame.right.rgb, np.full(6, np.nan))
+
+
+def test_rigid_3d_initialisation_gives_the_same_answer(survey):
+    import dataclasses
+
+    from ta40_task.vision.localise import Localiser
+    from ta40_task.vision.pose import PoseInit
+
+    loc, frame, q, T_world_panel, T_world_base = survey
+    rigid = Localiser(
+        loc.calib, loc.map, loc.robot, dataclasses.replace(loc.config, init=PoseInit.RIGID_3D)
+    )
+    res = rigid.localise(frame.left.rgb, frame.right.rgb, q, np.random.default_rng(1))
+    assert res.ok, res.reason
+    T_est = T_world_panel @ res.T_panel_base
+    assert np.linalg.norm(T_est[:3, 3] - T_world_base[:3, 3]) < 0.003

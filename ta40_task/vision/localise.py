@@ -5,11 +5,11 @@ calibrated) kinematic model, the calibrated rig, and the panel map built from th
 
 Pipeline:
 1. SIFT in both images (RootSIFT descriptors).
-2. Matches to the panel map in each image (ratio test), and left-right matches (ratio test,
-   mutual, epipolar constraint from the calibrated rig), which pass map matches from the left
-   image to the right one.
+2. Matches to the panel map in the left image (ratio test), and left-right matches (ratio test
+   and the epipolar constraint from the calibrated rig), which pass them to the right image.
 3. A robust pose of the panel in the left camera (PnP RANSAC, or rigid 3-D RANSAC on
-   triangulated points), refined over both images with a robust loss.
+   triangulated points); guided matching in both images around the projected map; a refinement
+   over both images with a robust loss.
 4. The base: ``T_panel_base = inv(T_left_panel) inv(fk(q) T_flange_left)``, with the pose
    covariance carried through.
 """
@@ -150,6 +150,9 @@ class Localiser:
         self.robot = robot
         self.config = config or LocaliserConfig()
         self._index = DescriptorIndex(panel_map.descriptors)
+        # First calls into SIFT and FLANN pay one-off set-up costs: pay them here, not in a survey.
+        warm = np.random.default_rng(0).integers(0, 255, (64, 64), dtype=np.uint8)
+        self._index.match(detect(warm, self.config.features).descriptors, 0.8)
 
     def localise(
         self,
@@ -187,14 +190,12 @@ class Localiser:
             return self._fail(PoseStatus.TOO_FEW_FEATURES, fl, fr, (0, 0), 0, (t0, t1, t1, t1))
         ratio = cfg.features.ratio
         il, ml = self._index.match(fl.descriptors, ratio)
-        ir, mr = self._index.match(fr.descriptors, ratio)
         sl, sr = stereo_match(fl, fr, self.calib, cfg.features)
-        # A left match to the map passes to its right partner if that one has none of its own.
+        # The right image gets its first map matches through its left partners; guided matching
+        # then finds the rest in both images.
         left_map = dict(zip(il.tolist(), ml.tolist(), strict=True))
-        right_map = dict(zip(ir.tolist(), mr.tolist(), strict=True))
-        for a, b in zip(sl.tolist(), sr.tolist(), strict=True):
-            if a in left_map and b not in right_map:
-                right_map[b] = left_map[a]
+        right_map = {b: left_map[a] for a, b in zip(sl.tolist(), sr.tolist(), strict=True)
+                     if a in left_map}  # fmt: skip
         ir = np.array(list(right_map.keys()), dtype=int)
         mr = np.array(list(right_map.values()), dtype=int)
         t2 = time.perf_counter()
