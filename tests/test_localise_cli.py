@@ -54,3 +54,16 @@ def test_localise_bad_calibration_file(tmp_path):
     assert len(lines) == 1 and str(bad) in lines[0] and "Traceback" not in proc.stderr
     proc = run("localise", "--env", "subsea_panel", "--calibration", str(tmp_path / "none.json"))
     assert proc.returncode == 1 and "calibration file not found" in proc.stderr
+
+
+def test_calibrate_cameras_report_keys_and_file(tmp_path):
+    out = tmp_path / "rig.json"
+    proc = run("calibrate-cameras", "--env", "subsea_panel", "--views", "12", "--no-water",
+               "--out", str(out), "--json")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout)
+    for key in ("reprojection_rms_px", "fx_err_px", "cx_err_px", "baseline_err_mm",
+                "stereo_yaw_err_deg", "handeye_err_mm", "handeye_err_deg"):  # fmt: skip
+        assert isinstance(r[key], float), key
+    calib = StereoCalibration.load(out)
+    assert abs(calib.baseline_m - 0.05) < 1e-3
