@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import cv2
@@ -13,22 +12,11 @@ import numpy as np
 from ta40_task.bench import package_versions
 from ta40_task.config import load_env
 from ta40_task.errors import TA40Error
+from ta40_task.fileio import write_atomic
 
 
 class OutputError(TA40Error, OSError):
     """The output directory cannot be written."""
-
-
-def _write_atomic(path: Path, write) -> None:
-    """Write via a temporary file in the same directory, then rename: never half a file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def render_to_dir(
@@ -80,8 +68,8 @@ def render_to_dir(
             if not cv2.imwrite(str(p), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
                 raise OutputError(f"--out {out}: cannot write {p.name}")
 
-        _write_atomic(out / f"{side}.png", write_png)
+        write_atomic(out / f"{side}.png", write_png)
         depth = img.depth_m
-        _write_atomic(out / f"{side}_depth.npy", lambda p, d=depth: np.save(p, d))
-    _write_atomic(out / "meta.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
+        write_atomic(out / f"{side}_depth.npy", lambda p, d=depth: np.save(p, d))
+    write_atomic(out / "meta.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
     return meta

@@ -21,8 +21,8 @@ ALLOWED_THIRD_PARTY = {
 # ta40_task subpackages each layer may import.
 ALLOWED_INTERNAL = {
     "kinematics": {"ta40_task.kinematics", "ta40_task.errors"},
-    "vision": {"ta40_task.vision", "ta40_task.errors", "ta40_task.kinematics"},
-    "panel": {"ta40_task.panel", "ta40_task.errors", "ta40_task.config"},
+    "vision": {"ta40_task.vision", "ta40_task.errors", "ta40_task.kinematics", "ta40_task.fileio"},
+    "panel": {"ta40_task.panel", "ta40_task.errors", "ta40_task.config", "ta40_task.fileio"},
 }
 
 

@@ -34,8 +34,6 @@ import hashlib
 import itertools
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -43,6 +41,7 @@ import cv2
 import numpy as np
 
 from ta40_task.errors import TA40Error
+from ta40_task.fileio import write_atomic
 
 __all__ = [
     "MARK_RING_RGB",
@@ -1696,19 +1695,8 @@ def ensure_texture_png(spec: PanelTextureSpec, cache_dir: Path) -> Path:
     path = texture_cache_path(spec, cache_dir)
     if path.is_file():
         return path
-    path.parent.mkdir(parents=True, exist_ok=True)
     rgb = make_panel_texture(spec)
     ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     if not ok:
         raise TA40Error(f"could not encode the panel texture as PNG for {path}")
-    fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(buf.tobytes())
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(path, lambda p: p.write_bytes(buf.tobytes()))

@@ -20,7 +20,6 @@ import enum
 import hashlib
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import cv2
@@ -29,6 +28,7 @@ import numpy as np
 from ta40_task.assets import urdf_path
 from ta40_task.config import EnvConfig, TaskName
 from ta40_task.errors import TA40Error
+from ta40_task.fileio import write_atomic
 from ta40_task.kinematics import TA40, RobotDescription, ik
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import (
@@ -399,11 +399,7 @@ class SubseaWorld:
         name = hashlib.sha256(text.encode()).hexdigest()[:20]
         path = cache_dir / "urdf" / f"ta40_true_{name}.urdf"
         if not path.is_file():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".urdf")
-            with os.fdopen(fd, "w") as f:
-                f.write(text)
-            os.replace(tmp, path)
+            write_atomic(path, lambda p: p.write_text(text))
         return path
 
     # --- the base -----------------------------------------------------------------------------

@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import os
-import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from ta40_task.fileio import write_atomic
 from ta40_task.vision.features import FeatureParams, check_image, detect
 
 MAP_VERSION = 1
@@ -128,13 +127,7 @@ def load_or_build_panel_map(texture: np.ndarray, spec: PanelMapSpec, cache_dir: 
         with np.load(path) as z:
             return PanelMap(z["points"], z["descriptors"], z["scales"], key)
     m = build_panel_map(texture, spec)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, points=m.points_panel, descriptors=m.descriptors, scales=m.scale_px_per_mm)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda p: np.savez(
+        p, points=m.points_panel, descriptors=m.descriptors, scales=m.scale_px_per_mm
+    ))  # fmt: skip
     return m

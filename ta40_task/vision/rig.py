@@ -14,12 +14,12 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ta40_task.errors import TA40Error
+from ta40_task.fileio import write_atomic
 from ta40_task.vision.camera import CameraModelError, PinholeCamera
 
 
@@ -158,17 +158,8 @@ class StereoCalibration:
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the calibration as JSON, atomically (a temporary file, then a rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".json")
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump(self.to_dict(), f, indent=2)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        text = json.dumps(self.to_dict(), indent=2)
+        return write_atomic(path, lambda p: p.write_text(text))
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> StereoCalibration:
