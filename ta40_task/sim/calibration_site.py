@@ -45,6 +45,7 @@ from scipy.spatial.transform import Rotation
 
 from ta40_task.config import EnvConfig, load_env
 from ta40_task.errors import TA40Error
+from ta40_task.fileio import write_atomic
 from ta40_task.kinematics import RobotDescription, fk, fk_frames, ik
 from ta40_task.sim.world import SubseaWorld, default_cache_dir
 from ta40_task.vision.calibration import (
@@ -801,8 +802,6 @@ def calibration_for_env(
             pass
     calib, report = run_calibration(config, seed, n_views, water, cache_dir=root)
     calib.save(path)
-    report_path = path.with_name(path.stem + "_report.json")
-    tmp = report_path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(report, indent=2))
-    tmp.replace(report_path)
+    text = json.dumps(report, indent=2)
+    write_atomic(path.with_name(path.stem + "_report.json"), lambda p: p.write_text(text))
     return calib
