@@ -17,12 +17,14 @@ ALLOWED_THIRD_PARTY = {
     "kinematics": {"numpy", "scipy"},
     "vision": {"numpy", "scipy", "cv2"},
     "panel": {"numpy", "cv2"},
+    "motion": {"numpy", "scipy", "ruckig"},
 }
 # ta40_task subpackages each layer may import.
 ALLOWED_INTERNAL = {
     "kinematics": {"ta40_task.kinematics", "ta40_task.errors"},
     "vision": {"ta40_task.vision", "ta40_task.errors", "ta40_task.kinematics", "ta40_task.fileio"},
     "panel": {"ta40_task.panel", "ta40_task.errors", "ta40_task.config", "ta40_task.fileio"},
+    "motion": {"ta40_task.motion", "ta40_task.kinematics", "ta40_task.errors"},
 }
 
 

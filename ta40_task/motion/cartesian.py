@@ -1,0 +1,106 @@
+"""Straight-line tool motion: a jerk-limited 1-D profile along the path, IK at every sample."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
+from scipy.spatial.transform import Rotation
+
+from ta40_task.kinematics import RobotDescription, ik
+from ta40_task.motion.joint import MotionPlan
+from ta40_task.motion.trajectory import JointTrajectory, MotionStatus, check_limits
+
+STRETCH = 0.8
+"""Speed factor applied each time a segment breaks a joint limit and is re-planned."""
+MAX_STRETCHES = 16
+
+
+def _profile(length: float, v: float, a: float, j: float, dt_s: float) -> np.ndarray:
+    """Path parameter s in [0, 1] at each sample of a rest-to-rest jerk-limited profile."""
+    if length <= 0:
+        return np.array([0.0, 1.0])
+    inp = InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [length]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+    traj = Trajectory(1)
+    result = Ruckig(1).calculate(inp, traj)
+    if result not in (Result.Working, Result.Finished):
+        raise RuckigError(f"path profile: {result}")
+    n = max(2, math.ceil(traj.duration / dt_s) + 1)
+    t = np.minimum(np.arange(n) * dt_s, traj.duration)
+    return np.array([traj.at_time(float(x))[0][0] for x in t]) / length
+
+
+def plan_line(
+    T_base_start: np.ndarray,
+    T_base_goal: np.ndarray,
+    q_start: np.ndarray,
+    robot: RobotDescription,
+    dt_s: float,
+    *,
+    speed_m_s: float,
+    accel_m_s2: float = 0.1,
+    jerk_m_s3: float = 0.5,
+    angular_speed_rad_s: float = 0.2,
+    margin_rad: float = 0.0,
+) -> MotionPlan:
+    """A straight line of the tool (position linear, orientation by the shortest rotation).
+
+    The motion along the line follows a rest-to-rest jerk-limited profile; IK solves every sample
+    from the previous one, and the sampled joint trajectory is checked against every limit. A
+    segment that breaks a joint limit is slowed down and re-planned.
+
+    Args:
+        T_base_start: Start pose of the tool, (4, 4), metres, base frame.
+        T_base_goal: Goal pose of the tool, (4, 4).
+        q_start: Joint positions at the start, (6,), radians.
+        robot: The arm with its tool.
+        dt_s: Sampling period, seconds.
+        speed_m_s: Largest tool speed along the line, m/s (> 0).
+        accel_m_s2: Largest acceleration along the line.
+        jerk_m_s3: Largest jerk along the line.
+        angular_speed_rad_s: Largest rotation speed, used when the line is mostly a rotation.
+        margin_rad: Clearance required from the joint position limits.
+
+    Returns:
+        The plan, or a failure naming the cause (unreachable, or the limit broken).
+    """
+    if not (speed_m_s > 0 and accel_m_s2 > 0 and jerk_m_s3 > 0 and angular_speed_rad_s > 0):
+        return MotionPlan(MotionStatus.INVALID_INPUT, None, detail="speeds must be positive")
+    T0, T1 = np.asarray(T_base_start, float), np.asarray(T_base_goal, float)
+    length = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
+    rotvec = Rotation.from_matrix(T0[:3, :3].T @ T1[:3, :3]).as_rotvec()
+    angle = float(np.linalg.norm(rotvec))
+    tool = np.linalg.inv(robot.tool)
+    scale = 1.0
+    last = None
+    for _ in range(MAX_STRETCHES):
+        # Parametrise by whichever of distance and rotation takes longer.
+        d_equiv = max(length, angle * speed_m_s / angular_speed_rad_s)
+        s = _profile(d_equiv, speed_m_s * scale, accel_m_s2 * scale**2, jerk_m_s3 * scale**3, dt_s)
+        R = T0[:3, :3] @ Rotation.from_rotvec(s[:, None] * rotvec).as_matrix()
+        T = np.broadcast_to(np.eye(4), (len(s), 4, 4)).copy()
+        T[:, :3, :3] = R
+        T[:, :3, 3] = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
+        q = np.empty((len(s), 6))
+        q_prev = np.asarray(q_start, float)
+        for k in range(len(s)):
+            sol = ik(T[k] @ tool, q_prev, robot)
+            if not sol.ok:
+                return MotionPlan(MotionStatus.UNREACHABLE, None,
+                                  detail=f"sample {k} of {len(s)}: {sol.reason}")  # fmt: skip
+            q[k] = q_prev = sol.q
+        t = np.arange(len(s)) * dt_s
+        qd = np.gradient(q, dt_s, axis=0)
+        qd[0] = qd[-1] = 0.0
+        qdd = np.gradient(qd, dt_s, axis=0)
+        traj = JointTrajectory(t, q, qd, qdd)
+        last = check_limits(traj, robot, margin_rad)
+        if last.ok:
+            return MotionPlan(MotionStatus.OK, traj, last)
+        if last.status is MotionStatus.POSITION_LIMIT:
+            break  # slowing down cannot help
+        scale *= STRETCH
+    return MotionPlan(last.status, None, last, f"joint {last.worst_joint}")
