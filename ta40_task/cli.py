@@ -111,7 +111,37 @@ def build_parser() -> argparse.ArgumentParser:
     )
     loc.add_argument("--json", action="store_true", help="print the summary as JSON")
     loc.set_defaults(func=_cmd_localise)
+
+    val = sub.add_parser("validate", help="check a task program over the docking envelope")
+    val.add_argument("task", help="task name (hot_stab, valve_turn) or YAML path")
+    val.add_argument("--env", required=True, help="environment id, name or YAML path")
+    val.add_argument(
+        "--samples",
+        type=_non_negative_int,
+        default=50,
+        help="random dockings besides the 64 envelope corners",
+    )
+    val.add_argument("--seed", type=_non_negative_int, default=0)
+    val.add_argument("--json", action="store_true", help="print the report as JSON")
+    val.set_defaults(func=_cmd_validate)
     return parser
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from ta40_task.validate import validate_program
+
+    report = validate_program(args.task, args.env, args.samples, args.seed)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        verdict = "feasible" if report["feasible"] else "NOT feasible"
+        print(
+            f"{report['task']} on {report['env']}: {verdict} in "
+            f"{100 * report['feasible_fraction']:.0f}% of {report['n']} dockings"
+        )
+        for name, rate in report["waypoint_pass_rate"].items():
+            print(f"  {name:<14} {100 * rate:5.1f}% pass")
+    return 0 if report["feasible"] else EXIT_FAILED
 
 
 def _cmd_calibrate_cameras(args: argparse.Namespace) -> int:

@@ -37,7 +37,7 @@ def test_ci_runs_the_readme_test_command_verbatim():
 def data_files() -> list[str]:
     """Package data in the source tree, as paths relative to the repository."""
     files = [REPO / "ta40_task" / "py.typed"]
-    for folder, pattern in (("urdf", "*.urdf"), ("envs", "*.yaml")):
+    for folder, pattern in (("urdf", "*.urdf"), ("envs", "*.yaml"), ("tasks/programs", "*.yaml")):
         files += sorted((REPO / "ta40_task" / folder).glob(pattern))
     return [f.relative_to(REPO).as_posix() for f in files]
 

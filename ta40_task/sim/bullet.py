@@ -637,6 +637,13 @@ class BulletClient:
             forces=list(max_torque), physicsClientId=self.id,
         )  # fmt: skip
 
+    def penetration_m(self, body_a: int, body_b: int, link_a: int | None = None) -> float:
+        """Deepest penetration between two bodies (optionally one link of ``a``), metres; 0 if
+        they do not touch. Uses closest points, so it works on kinematically posed bodies."""
+        kw = {} if link_a is None else {"linkIndexA": link_a}
+        pts = pybullet.getClosestPoints(body_a, body_b, 0.0, physicsClientId=self.id, **kw)
+        return max((-p[8] for p in pts), default=0.0)
+
     def remove_body(self, body: int) -> None:
         """Remove a body from the world."""
         pybullet.removeBody(body, physicsClientId=self.id)
