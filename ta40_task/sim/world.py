@@ -29,7 +29,7 @@ from ta40_task.assets import urdf_path
 from ta40_task.config import EnvConfig, TaskName
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
-from ta40_task.kinematics import TA40, RobotDescription, ik
+from ta40_task.kinematics import TA40, RobotDescription
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import (
     Box,
@@ -55,6 +55,7 @@ from ta40_task.sim.cameras import (
     linearise_depth,
 )
 from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool
+from ta40_task.tasks.plan import survey_joints
 from ta40_task.vision.camera import PinholeCamera
 from ta40_task.vision.underwater import WaterModel, WaterType, degrade
 
@@ -576,14 +577,15 @@ class SubseaWorld:
         Returns:
             Joint positions, shape (6,), radians.
         """
-        D = self.config.cameras.survey_distance_m
-        T_panel_left = translate(-self.rig.baseline_m / 2, 0.0, D) @ np.diag([1.0, -1.0, -1.0, 1.0])
-        T_world_flange = self.T_world_panel @ T_panel_left @ np.linalg.inv(self.rig.T_flange_left)
-        T_base_flange = np.linalg.inv(self.T_world_dock) @ T_world_flange
-        sol = ik(T_base_flange, np.radians([40.0, 40.0, 0.0, 0.0, 60.0, 0.0]), self.robot)
-        if not sol.ok:
-            raise SimulationError(f"{self.config.source}: the survey pose is {sol.reason}")
-        return sol.q
+        cams = self.config.cameras
+        q = survey_joints(
+            np.linalg.inv(self.T_world_panel) @ self.T_world_dock, self.robot,
+            self.rig.T_flange_left, self.rig.baseline_m, cams.survey_distance_m,
+            np.radians([40.0, 40.0, 0.0, 0.0, 60.0, 0.0]),
+        )  # fmt: skip
+        if q is None:
+            raise SimulationError(f"{self.config.source}: the survey pose is out of reach")
+        return q
 
     # --- ground truth (scoring and diagnostics only) ------------------------------------------
 
