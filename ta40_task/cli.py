@@ -124,7 +124,30 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--seed", type=_non_negative_int, default=0)
     val.add_argument("--json", action="store_true", help="print the report as JSON")
     val.set_defaults(func=_cmd_validate)
+
+    run = sub.add_parser("run", help="run one task episode on the simulated site, scored")
+    run.add_argument("--env", required=True, help="environment id, name or YAML path")
+    run.add_argument("--task", required=True, help="task name or YAML path")
+    run.add_argument("--seed", type=_non_negative_int, default=0)
+    run.add_argument("--mode", choices=["closed", "open", "oracle"], default="closed")
+    run.add_argument("--gui", action="store_true", help="show PyBullet's GUI")
+    run.add_argument("--json", action="store_true", help="print the outcome as JSON")
+    run.set_defaults(func=_cmd_run)
     return parser
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from ta40_task.executor import Mode
+    from ta40_task.run import run_episode
+
+    result = run_episode(args.env, args.task, args.seed, Mode(args.mode), gui=args.gui)
+    if args.json:
+        print(json.dumps(result, indent=2, default=float))
+    else:
+        print(f"{result['task']} ({result['mode']}): success={result['success']} "
+              f"reason={result['reason']} base_err={result['base_err_mm']:.2f} mm "
+              f"sim {result['sim_time_s']:.1f} s in {result['wall_time_s']:.1f} s")  # fmt: skip
+    return 0
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:

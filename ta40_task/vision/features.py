@@ -135,6 +135,9 @@ class DescriptorIndex:
         self.size = len(descriptors)
         self._matcher = cv2.FlannBasedMatcher({"algorithm": 1, "trees": 4}, {"checks": 32})
         if self.size >= 2:
+            # FLANN's randomised k-d trees draw from OpenCV's global generator: seed it, or the
+            # same images give different matches depending on what ran before.
+            cv2.setRNGSeed(0)
             self._matcher.add([np.ascontiguousarray(descriptors, dtype=np.float32)])
             self._matcher.train()
 

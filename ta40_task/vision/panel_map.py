@@ -21,7 +21,7 @@ import numpy as np
 from ta40_task.fileio import write_atomic
 from ta40_task.vision.features import FeatureParams, check_image, detect
 
-MAP_VERSION = 1
+MAP_VERSION = 2
 """Bump when the map building changes, so cached maps are rebuilt."""
 
 
@@ -37,7 +37,7 @@ class PanelMapSpec:
     """
 
     size_m: tuple[float, float]
-    scales_px_per_mm: tuple[float, ...] = (0.45, 0.62, 0.85)
+    scales_px_per_mm: tuple[float, ...] = (0.45, 0.62, 0.85, 1.2, 1.7)
     exclusions: tuple[tuple[float, float, float], ...] = ()
     features: FeatureParams = dataclasses.field(
         default_factory=lambda: FeatureParams(max_features=0)
