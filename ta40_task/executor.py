@@ -162,34 +162,26 @@ class Executor:
 
     # --- the base estimate ----------------------------------------------------------------
 
-    def _relocalise(self, current: np.ndarray) -> np.ndarray | None:
-        """A new estimate if it is consistent with the current one (innovation gate)."""
-        new = self._localise()
-        if new is None:
-            return None
-        d = np.linalg.inv(current) @ new
-        angle = math.degrees(Rotation.from_matrix(d[:3, :3]).magnitude())
-        age = self.robot.time_s - self._last_fix_s
-        gate = self.config.gate_m + self.config.gate_growth_m_s * age
-        if (
-            np.linalg.norm(d[:3, 3]) > gate
-            or angle > self.config.gate_deg * gate / self.config.gate_m
-        ):
-            self._relocs -= 1
-            self._reloc_fails += 1
-            return None
-        self._last_fix_s = self.robot.time_s
-        return new
-
-    def _localise(self) -> np.ndarray | None:
+    def _localise(self, current: np.ndarray | None = None) -> np.ndarray | None:
+        """Capture and localise; with ``current``, accept only an estimate consistent with it
+        (an innovation gate that widens with the time since the last accepted fix)."""
         pair = self.robot.capture_stereo()
         q = self.robot.read_joints()
         res = self.localiser.localise(pair.left, pair.right, q)
-        if res.ok:
-            self._relocs += 1
-            return res.T_panel_base
-        self._reloc_fails += 1
-        return None
+        ok = res.ok
+        if ok and current is not None:
+            d = np.linalg.inv(current) @ res.T_panel_base
+            angle = math.degrees(Rotation.from_matrix(d[:3, :3]).magnitude())
+            age = self.robot.time_s - self._last_fix_s
+            gate = self.config.gate_m + self.config.gate_growth_m_s * age
+            rot_gate = self.config.gate_deg * gate / self.config.gate_m
+            ok = np.linalg.norm(d[:3, 3]) <= gate and angle <= rot_gate
+        if not ok:
+            self._reloc_fails += 1
+            return None
+        self._relocs += 1
+        self._last_fix_s = self.robot.time_s
+        return res.T_panel_base
 
     def _measure(self, mode: Mode, current: np.ndarray) -> np.ndarray | None:
         if mode is Mode.OPEN:
@@ -198,7 +190,7 @@ class Executor:
             if self.base_oracle is None:
                 raise ValueError("base_oracle: Mode.ORACLE needs a base_oracle function")
             return self.base_oracle()
-        return self._relocalise(current)
+        return self._localise(current)
 
     # --- motion -----------------------------------------------------------------------------
 
@@ -259,7 +251,6 @@ class Executor:
             if found is None:
                 return fail(Cause.LOCALISATION, "no survey pose gave a base estimate", 0)
             T_pb = found
-            self._last_fix_s = self.robot.time_s
         else:
             T_pb = self._measure(mode, T_pb)
 
@@ -339,7 +330,7 @@ class Executor:
                 and step > 0
                 and step % period == 0
             ):
-                new = self._relocalise(T_target)
+                new = self._localise(T_target)
                 if new is not None:
                     T_target = new
             T_est = T_target if mode is Mode.ORACLE else _blend(T_est, T_target, alpha)

@@ -22,7 +22,6 @@ import time
 
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 from ta40_task.kinematics import RobotDescription, fk
 from ta40_task.kinematics._arrays import as_joints
@@ -42,7 +41,9 @@ from ta40_task.vision.pose import (
     PoseParams,
     PoseStatus,
     estimate_panel_pose,
+    pose_from_vector,
     rigid_ransac,
+    vector_from_pose,
 )
 from ta40_task.vision.rig import StereoCalibration
 
@@ -115,17 +116,6 @@ class Localisation:
         return (
             math.sqrt(max(np.linalg.eigvalsh(c).max(), 0.0)) if np.all(np.isfinite(c)) else math.inf
         )
-
-
-def _pose_vec(T: np.ndarray) -> np.ndarray:
-    return np.concatenate([Rotation.from_matrix(T[:3, :3]).as_rotvec(), T[:3, 3]])
-
-
-def _pose_mat(x: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_rotvec(x[:3]).as_matrix()
-    T[:3, 3] = x[3:]
-    return T
 
 
 class Localiser:
@@ -225,10 +215,10 @@ class Localiser:
         if not panel.ok:
             return self._fail(panel.status, fl, fr, counts, len(sl), (t0, t1, t2, t3), panel)
         T_base_left = fk(q, self.robot) @ self.calib.T_flange_left
-        x0 = _pose_vec(panel.T_left_panel)
+        x0 = vector_from_pose(panel.T_left_panel)
 
         def base_vec(x: np.ndarray) -> np.ndarray:
-            return _pose_vec(np.linalg.inv(_pose_mat(x)) @ np.linalg.inv(T_base_left))
+            return vector_from_pose(np.linalg.inv(pose_from_vector(x)) @ np.linalg.inv(T_base_left))
 
         J = np.empty((6, 6))
         for k in range(6):

@@ -98,11 +98,17 @@ class PanelPose:
         return cls(status, nan, np.full((6, 6), np.nan), il, ir, matches)
 
 
-def _to_T(x: np.ndarray) -> np.ndarray:
+def pose_from_vector(x: np.ndarray) -> np.ndarray:
+    """Pose (4, 4) from ``(rotation vector rad, translation m)``, shape (6,)."""
     T = np.eye(4)
     T[:3, :3] = Rotation.from_rotvec(x[:3]).as_matrix()
     T[:3, 3] = x[3:]
     return T
+
+
+def vector_from_pose(T: np.ndarray) -> np.ndarray:
+    """``(rotation vector rad, translation m)``, shape (6,), of a pose (4, 4)."""
+    return np.concatenate([Rotation.from_matrix(T[:3, :3]).as_rotvec(), T[:3, 3]])
 
 
 def _project(K: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -193,7 +199,7 @@ def refine_panel_pose(
     )
 
     def residuals(x: np.ndarray) -> np.ndarray:
-        T = _to_T(x)
+        T = pose_from_vector(x)
         Pl = P_left @ T[:3, :3].T + T[:3, 3]
         Tr = T_rl @ T
         Pr = P_right @ Tr[:3, :3].T + Tr[:3, 3]
@@ -214,7 +220,7 @@ def refine_panel_pose(
     except np.linalg.LinAlgError:
         cov = np.full((6, 6), np.inf)
     rms = float(np.sqrt(np.mean(err[inl] ** 2))) if inl.any() else math.nan
-    return _to_T(sol.x), cov, inl[:nl], inl[nl:], rms
+    return pose_from_vector(sol.x), cov, inl[:nl], inl[nl:], rms
 
 
 def estimate_panel_pose(
@@ -257,7 +263,7 @@ def estimate_panel_pose(
         )  # fmt: skip
         if not ok or inliers is None or len(inliers) < 6:
             return PanelPose.failure(PoseStatus.TOO_FEW_INLIERS, n)
-        T0 = _to_T(np.concatenate([rvec.ravel(), tvec.ravel()]))
+        T0 = pose_from_vector(np.concatenate([rvec.ravel(), tvec.ravel()]))
         if not use_left:
             T0 = calib.T_left_right @ T0
     T, cov, inl_l, inl_r, rms = refine_panel_pose(
