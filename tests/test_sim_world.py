@@ -159,9 +159,34 @@ def test_stab_outside_the_funnel_capture_collides_and_fails():
         move_to(w, "HS-1", T_iface_tool(x=0.015, z=0.06))
         line(w, "HS-1", lambda s: T_iface_tool(x=0.015, z=0.06 - s * (0.06 + 0.097)), 10.0)
         out = w.hot_stab_outcome("HS-1")
+    # Outside the capture the stab lands on the face ring; the tool's float lets the arm force
+    # it over the funnel's edge only at a force above the damage threshold.
     assert not out.success
-    assert out.depth_fraction < 0.5  # stopped on the face, not through the wall
     assert out.damaged and out.max_force_n > ENV.site.damage_force_n
+
+
+def test_stab_past_the_mouth_beside_the_receptacle_is_not_seated():
+    with SubseaWorld(DOCKED, seed=3, tool=ToolKind.HOT_STAB) as w:
+        move_to(w, "HS-1", T_iface_tool(y=0.15, z=0.06))
+        line(w, "HS-1", lambda s: T_iface_tool(y=0.15, z=0.06 - s * 0.16), 5.0)
+        out = w.hot_stab_outcome("HS-1")
+    assert out.depth_fraction > 0.95 and not out.damaged
+    assert not out.seated and not out.success
+
+
+def test_tool_float_yields_to_a_guide_and_recentres_when_free():
+    # 6 mm off the axis, inside the funnel's capture: the float gives way and the stab seats.
+    with SubseaWorld(DOCKED, seed=3, tool=ToolKind.HOT_STAB) as w:
+        move_to(w, "HS-1", T_iface_tool(x=0.006, z=0.06))
+        line(w, "HS-1", lambda s: T_iface_tool(x=0.006, z=0.06 - s * (0.06 + 0.097)), 6.0)
+        out = w.hot_stab_outcome("HS-1")
+        deflection = w.true_compliance_deflection()
+        assert out.seated and not out.damaged, out
+        assert deflection[:2] == pytest.approx([-0.006, 0.0], abs=0.002)  # took up the offset
+        line(w, "HS-1", lambda s: T_iface_tool(x=0.006, z=-0.097 + s * 0.25), 4.0)
+        free = w.true_compliance_deflection()
+        np.testing.assert_allclose(free[:3], 0.0, atol=5e-4)  # metres
+        np.testing.assert_allclose(free[3:], 0.0, atol=3e-3)  # radians: the tool's weight
 
 
 def _turn_valve(slot_deg: float):

@@ -69,6 +69,58 @@ class Box:
 
 Solid = Cyl | Box
 
+
+@dataclasses.dataclass(frozen=True)
+class ToolCompliance:
+    """A passive float unit between the flange and a tool, as on ROV tooling.
+
+    Its centre is at the TCP, so a lateral force at the tip shifts the tool and a moment tilts
+    it, without coupling (a remote-centre compliance). Each axis holds the tool centred up to a
+    breakaway force and yields at that force beyond it, out to a hard stop; when free it
+    re-centres. Roll about the tool axis is stiff, so a torque tool still turns what it holds.
+
+    A stiff position-servoed arm cannot follow a guide funnel or a drifting base: this unit is
+    what lets a receptacle's guide do its job.
+
+    Attributes:
+        lateral_force_n: Breakaway force across the tool axis (x and y of the tool frame).
+        axial_force_n: Breakaway force along the tool axis.
+        tilt_torque_nm: Breakaway moment about the tool's x and y.
+        recentre_time_s: Time constant of the return to centre when free.
+        lateral_travel_m: Deflection to the hard stop, each way across the axis.
+        axial_travel_m: Deflection to the hard stop, each way along the axis.
+        tilt_travel_rad: Tilt to the hard stop, each way.
+    """
+
+    lateral_force_n: float = 60.0
+    axial_force_n: float = 400.0
+    tilt_torque_nm: float = 10.0
+    recentre_time_s: float = 0.2
+    lateral_travel_m: float = 0.025
+    axial_travel_m: float = 0.025
+    tilt_travel_rad: float = math.radians(6.0)
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            if not getattr(self, f.name) > 0:
+                raise ValueError(
+                    f"{f.name}: expected a positive value, got {getattr(self, f.name)}"
+                )
+
+    @property
+    def axes(self) -> tuple[tuple[str, str, int, float, float], ...]:
+        """The unit's joints, from the flange side: ``(name, kind, axis, breakaway, travel)``
+        with ``kind`` ``"prismatic"`` or ``"revolute"``, ``axis`` 0, 1, 2 for the tool's x, y,
+        z, the breakaway force (N) or moment (N m), and the travel (m or rad)."""
+        return (
+            ("compliance_x", "prismatic", 0, self.lateral_force_n, self.lateral_travel_m),
+            ("compliance_y", "prismatic", 1, self.lateral_force_n, self.lateral_travel_m),
+            ("compliance_z", "prismatic", 2, self.axial_force_n, self.axial_travel_m),
+            ("compliance_rx", "revolute", 0, self.tilt_torque_nm, self.tilt_travel_rad),
+            ("compliance_ry", "revolute", 1, self.tilt_torque_nm, self.tilt_travel_rad),
+        )
+
+
 FUNNEL_STAVE_M = 0.006
 """Thickness of the hot-stab funnel's staves."""
 
@@ -101,6 +153,26 @@ def rot_x(angle_rad: float) -> np.ndarray:
     return T
 
 
+def _cone_stave(phi: float, n: int, r_mouth: float, r_bottom: float, depth: float) -> Box:
+    """One of ``n`` thin flat staves whose inner faces form a guide cone, at angle ``phi``
+    about z: from radius ``r_mouth`` at z = 0 down to ``r_bottom`` at z = -depth.
+
+    The stave is lowered so that its outer top edge stays at the mouth plane (the face ring
+    behind it carries the load)."""
+    wf = FUNNEL_STAVE_M
+    slope = math.atan2(r_mouth - r_bottom, depth)
+    length = math.hypot(r_mouth - r_bottom, depth)
+    r_mid = (r_mouth + r_bottom) / 2 + (wf / 2) * math.cos(slope)
+    z_mid = -depth / 2 + (wf / 2) * math.sin(slope) - wf * math.sin(slope)
+    width = 2 * (r_mouth + wf) * math.tan(math.pi / n)
+    # Tilt about the stave's tangent (y) so that its inner face follows the cone.
+    tilt = np.eye(4)
+    c, s = math.cos(slope), math.sin(slope)
+    tilt[:3, :3] = ((c, 0, s), (0, 1, 0), (-s, 0, c))
+    T = rot_z(phi) @ translate(x=r_mid, z=z_mid) @ tilt
+    return Box(T, (wf / 2, width / 2, length / 2), RECEPTACLE_GREY)
+
+
 # --- hot stab ------------------------------------------------------------------------------------
 
 
@@ -119,6 +191,7 @@ class HotStabSpec:
         funnel_depth_m: Axial length of the conical guide funnel at the mouth.
         wall_m: Wall thickness of the receptacle housing.
         segments: Number of flat staves that approximate the round bore and funnel.
+        compliance: The stab's compliance unit.
     """
 
     stab_radius_m: float = 0.019
@@ -131,6 +204,7 @@ class HotStabSpec:
     funnel_depth_m: float = 0.018
     wall_m: float = 0.030
     segments: int = 24
+    compliance: ToolCompliance = ToolCompliance()
 
     def __post_init__(self) -> None:
         if not 0 < self.radial_clearance_m <= 0.0015:
@@ -184,22 +258,8 @@ class HotStabSpec:
             width = 2 * (self.bore_radius_m + w) * math.tan(half_angle)
             T = rot_z(phi) @ translate(x=r_c, z=-self.funnel_depth_m - bore_len / 2)
             solids.append(Box(T, (w / 2, width / 2, bore_len / 2), RECEPTACLE_GREY))
-            # Funnel stave: inner face on the cone from the mouth radius down to the bore radius;
-            # thin, and lowered so that its outer top edge stays at the mouth plane (the face
-            # ring behind it carries the load).
-            r0, r1 = self.mouth_radius_m, self.bore_radius_m
-            wf = FUNNEL_STAVE_M
-            slope = math.atan2(r0 - r1, self.funnel_depth_m)
-            length = math.hypot(r0 - r1, self.funnel_depth_m)
-            r_mid = (r0 + r1) / 2 + (wf / 2) * math.cos(slope)
-            z_mid = -self.funnel_depth_m / 2 + (wf / 2) * math.sin(slope) - wf * math.sin(slope)
-            width_f = 2 * (r0 + wf) * math.tan(half_angle)
-            # Tilt about the stave's tangent (y) so that its inner face follows the cone.
-            tilt = np.eye(4)
-            c, s = math.cos(slope), math.sin(slope)
-            tilt[:3, :3] = ((c, 0, s), (0, 1, 0), (-s, 0, c))
-            T = rot_z(phi) @ translate(x=r_mid, z=z_mid) @ tilt
-            solids.append(Box(T, (wf / 2, width_f / 2, length / 2), RECEPTACLE_GREY))
+            solids.append(_cone_stave(phi, n, self.mouth_radius_m, self.bore_radius_m,
+                                      self.funnel_depth_m))  # fmt: skip
         outer = self.mouth_radius_m + w
         solids.append(Cyl(translate(z=-depth - 0.01), outer, 0.02, DARK))  # bore bottom
         # Face flange around the mouth, flush with it: stops a stab that misses the funnel.
@@ -226,8 +286,11 @@ class ValveClass4Spec:
     """A class-4 rotary torque-tool bucket with its paddle, and the matching torque tool.
 
     Attributes:
-        bucket_radius_m: Inner radius of the outer guide.
-        tool_radius_m: Radius of the torque tool nose; the difference is the lateral capture.
+        bucket_radius_m: Radius of the guide's mouth; less the tool radius, the lateral capture.
+        tool_radius_m: Radius of the torque tool nose.
+        guide_clearance_m: Radial clearance of the tool nose in the guide bore below the entry
+            chamfer, which centres the slot over the paddle.
+        chamfer_depth_m: Axial length of the conical entry from the mouth to the guide bore.
         bucket_depth_m: Depth of the guide from its mouth to the paddle's top.
         paddle_width_m: Paddle width (across the slot).
         paddle_thickness_m: Paddle thickness.
@@ -238,10 +301,13 @@ class ValveClass4Spec:
         running_torque_nm: Friction torque once it turns.
         wall_m: Wall thickness of the guide.
         segments: Staves approximating the round guide.
+        compliance: The torque tool's compliance unit.
     """
 
     bucket_radius_m: float = 0.060
     tool_radius_m: float = 0.050
+    guide_clearance_m: float = 0.0015
+    chamfer_depth_m: float = 0.020
     bucket_depth_m: float = 0.080
     paddle_width_m: float = 0.070
     paddle_thickness_m: float = 0.016
@@ -252,10 +318,15 @@ class ValveClass4Spec:
     running_torque_nm: float = 80.0
     wall_m: float = 0.030
     segments: int = 24
+    compliance: ToolCompliance = ToolCompliance()
 
     def __post_init__(self) -> None:
         if self.tool_radius_m >= self.bucket_radius_m:
             raise ValueError("tool_radius_m: expected less than bucket_radius_m")
+        if not 0 < self.guide_clearance_m < self.bucket_radius_m - self.tool_radius_m:
+            raise ValueError("guide_clearance_m: expected more than 0 and less than the capture")
+        if not 0 < self.chamfer_depth_m < self.bucket_depth_m:
+            raise ValueError("chamfer_depth_m: expected more than 0 and less than bucket_depth_m")
         if self.slot_width_m <= self.paddle_thickness_m:
             raise ValueError("slot_width_m: expected wider than paddle_thickness_m")
         if self.running_torque_nm > self.breakout_torque_nm:
@@ -283,9 +354,11 @@ class ValveClass4Spec:
         The jaws reach from z = -jaw length to the TCP at z = 0; the slot runs along the tool's x.
         """
         jaw_len = self.paddle_height_m + 0.005
-        # Jaws sized so that their corners stay inside the nose radius (and so clear the guide).
-        jaw_t = 0.020
-        half_w = 0.037
+        # The jaws lead the nose into the guide: their corners stay well inside the guide bore
+        # (38.9 mm against 51.5 mm) so that they pass it even at the full lateral capture, and
+        # the nose is in the bore, centring the slot, before they reach the paddle.
+        jaw_t = 0.015
+        half_w = 0.030
         solids: list[Solid] = [
             Cyl(translate(z=-0.30 + 0.09), 0.075, 0.18, ORANGE),  # motor and gearbox
             Cyl(translate(z=-jaw_len - 0.035), self.tool_radius_m, 0.07, STEEL),  # nose
@@ -297,17 +370,29 @@ class ValveClass4Spec:
             )
         return solids
 
+    @property
+    def guide_radius_m(self) -> float:
+        """Radius of the guide bore below the entry chamfer."""
+        return self.tool_radius_m + self.guide_clearance_m
+
     def bucket_solids(self) -> list[Solid]:
-        """The guide bucket in the interface frame: staves from the mouth (z = 0) to the floor."""
+        """The guide bucket in the interface frame: an outer wall from the mouth (z = 0) to the
+        floor, the conical entry, and the close guide bore below it."""
         solids: list[Solid] = []
         n, w = self.segments, self.wall_m
         depth = self.bucket_depth_m + self.paddle_height_m + 0.01
         half_angle = math.pi / n
+        r_in, r_out = self.guide_radius_m, self.bucket_radius_m
+        bore_len = depth - self.chamfer_depth_m
         for k in range(n):
             phi = 2 * math.pi * k / n
-            width = 2 * (self.bucket_radius_m + w) * math.tan(half_angle)
-            T = rot_z(phi) @ translate(x=self.bucket_radius_m + w / 2, z=-depth / 2)
+            width = 2 * (r_out + w) * math.tan(half_angle)
+            T = rot_z(phi) @ translate(x=r_out + w / 2, z=-depth / 2)
             solids.append(Box(T, (w / 2, width / 2, depth / 2), RECEPTACLE_GREY))
+            solids.append(_cone_stave(phi, n, r_out, r_in, self.chamfer_depth_m))
+            width_b = 2 * r_out * math.tan(half_angle)
+            T = rot_z(phi) @ translate(x=(r_in + r_out) / 2, z=-self.chamfer_depth_m - bore_len / 2)
+            solids.append(Box(T, ((r_out - r_in) / 2, width_b / 2, bore_len / 2), RECEPTACLE_GREY))
         solids.append(Cyl(translate(z=-depth - 0.01), self.bucket_radius_m + w, 0.02, DARK))
         return solids
 

@@ -617,6 +617,14 @@ class BulletClient:
             physicsClientId=self.id,
         )  # fmt: skip
 
+    def release_joints(self, body: int, joint_idx: Sequence[int]) -> None:
+        """Switch off PyBullet's default velocity motors on joints, leaving them free."""
+        if joint_idx:
+            pybullet.setJointMotorControlArray(
+                body, list(joint_idx), pybullet.VELOCITY_CONTROL, forces=[0.0] * len(joint_idx),
+                physicsClientId=self.id,
+            )  # fmt: skip
+
     def servo_joints(
         self,
         body: int,
@@ -838,6 +846,7 @@ class TA40Arm:
     JOINT_NAMES = tuple(f"joint_{i}" for i in range(1, N_JOINTS + 1))
     LINK_NAMES = ("base_link", *(f"link_{i}" for i in range(1, N_JOINTS + 1)))
     TOOL_LINK = "tool"
+    COMPLIANCE_PREFIX = "compliance_"
 
     def __init__(
         self,
@@ -861,12 +870,22 @@ class TA40Arm:
         self.joint_indices = tuple(joints[n] for n in self.JOINT_NAMES)
         self.link_indices = tuple(links[n] for n in self.LINK_NAMES)
         self.tool_index = links[self.TOOL_LINK]
+        self.compliance_indices = tuple(
+            j for n, j in sorted(joints.items(), key=lambda item: item[1])
+            if n.startswith(self.COMPLIANCE_PREFIX)
+        )  # fmt: skip
+        """Joints of the tool's compliance unit (URDF order), released from the default motors."""
         movable = client.movable_joint_indices(self.body)
-        if sorted(movable) != sorted(self.joint_indices):
-            raise BulletError(f"URDF has movable joints {movable}, expected only joint_1..6")
-        # Position of each of joint_1..6 in PyBullet's IK vector.
+        if sorted(movable) != sorted(self.joint_indices + self.compliance_indices):
+            raise BulletError(
+                f"URDF has movable joints {movable}, expected only joint_1..6 and compliance_*"
+            )
+        # Position of each of joint_1..6 and of the compliance joints in PyBullet's IK vector.
         self._ik_order = [movable.index(j) for j in self.joint_indices]
+        self._ik_free = [movable.index(j) for j in self.compliance_indices]
+        self._n_movable = len(movable)
         self._check_against(robot, check_frames)
+        client.release_joints(self.body, self.compliance_indices)
         self.set_q(np.clip(np.zeros(N_JOINTS), robot.q_min, robot.q_max))
 
     def _check_against(self, robot: RobotDescription, check_frames: bool) -> None:
@@ -891,8 +910,12 @@ class TA40Arm:
             )
 
     def set_q(self, q: Sequence[float] | np.ndarray) -> None:
-        """Teleport the arm to joint positions ``q``, shape (6,), radians."""
+        """Teleport the arm to joint positions ``q``, shape (6,), radians; the compliance unit
+        (if any) is reset to its centre."""
         self.client.reset_joints(self.body, self.joint_indices, q)
+        if self.compliance_indices:
+            n = len(self.compliance_indices)
+            self.client.reset_joints(self.body, self.compliance_indices, np.zeros(n))
 
     def q(self) -> np.ndarray:
         """Current joint positions, shape (6,), radians."""
@@ -946,7 +969,8 @@ class TA40Arm:
             kw["current_positions"] = q_seed
         for key in _PER_JOINT_IK_ARGS:
             if kw.get(key) is not None:
-                movable_order = np.empty(N_JOINTS)
+                # The compliance joints are held at their centre: zero rest pose, zero range.
+                movable_order = np.zeros(self._n_movable)
                 movable_order[self._ik_order] = np.asarray(kw[key], dtype=float)
                 kw[key] = movable_order
         T_world = self.base_T_world @ np.asarray(T_base_flange, dtype=float)

@@ -26,7 +26,14 @@ import numpy as np
 from ta40_task.kinematics._arrays import snap
 from ta40_task.kinematics.gec import error_transform
 from ta40_task.kinematics.robot import N_JOINTS, TA40, RobotDescription
-from ta40_task.panel.interfaces import Box, HotStabSpec, Solid, ToolKind, ValveClass4Spec
+from ta40_task.panel.interfaces import (
+    Box,
+    HotStabSpec,
+    Solid,
+    ToolCompliance,
+    ToolKind,
+    ValveClass4Spec,
+)
 
 DENSITY_KG_M3 = 1500.0
 """Effective density of the arm's solids: steel tube, actuators and hydraulic oil, averaged."""
@@ -350,6 +357,7 @@ def make_ta40_urdf(
     robot: RobotDescription = TA40,
     tool_solids: Sequence[Solid] = (),
     frame_errors: np.ndarray | None = None,
+    compliance: ToolCompliance | None = None,
 ) -> str:
     """The URDF text of the arm, deterministic: the same description gives the same bytes.
 
@@ -364,6 +372,9 @@ def make_ta40_urdf(
             ``ta40_task.kinematics.gec``), for a "true" arm that differs from its DH table:
             ``E0`` precedes joint 1 and ``E_i`` follows ``A_i``, so link ``link_i`` is the frame
             ``E0 A1 E1 ... A_i E_i``. None is the nominal arm.
+        compliance: A compliance unit between the flange and the tool: its joints
+            (``ToolCompliance.axes``, limited to the unit's travel) carry link ``tool``, which
+            is the TCP frame when they are at zero. None welds the tool to the flange.
 
     Returns:
         The URDF XML, ending in a newline. Link ``link_i`` is DH frame i; joint ``joint_i`` is
@@ -428,7 +439,28 @@ def make_ta40_urdf(
             "</joint>",
         ]
         body += _link(f"link_{i}", cylinders[f"link_{i}"])
-    body += _joint("tool_joint", "fixed", "link_6", "tool", robot.tool)
+    if compliance is None:
+        body += _joint("tool_joint", "fixed", "link_6", "tool", robot.tool)
+    else:
+        # The unit's joints all sit at the TCP (its compliance centre), one per axis.
+        body += _joint("tool_joint", "fixed", "link_6", "tool_mount", robot.tool)
+        body += _link("tool_mount", [])
+        parent = "tool_mount"
+        axes = compliance.axes
+        for k, (name, kind, axis, breakaway, travel) in enumerate(axes):
+            child = "tool" if k == len(axes) - 1 else f"{name}_link"
+            xyz = [0.0, 0.0, 0.0]
+            xyz[axis] = 1.0
+            extra = (
+                f'<axis xyz="{_vec(xyz)}"/>',
+                f'<limit lower="{_f(-travel)}" upper="{_f(travel)}"'
+                f' effort="{_f(breakaway)}" velocity="1.0"/>',
+                '<dynamics damping="0.0" friction="0.0"/>',
+            )
+            body += _joint(name, kind, parent, child, np.eye(4), extra)
+            if child != "tool":
+                body += _link(child, [])
+            parent = child
     body += _solid_link("tool", tool_solids)
     lines += [f"  {line}" for line in body]
     lines.append("</robot>")
@@ -462,5 +494,8 @@ def make_urdf_for_tool(
     """The URDF text of the arm with a tool (see ``TOOL_URDF_NAMES`` for the packaged files),
     optionally with generalized frame errors (see ``make_ta40_urdf``)."""
     spec = tool_spec(kind)
-    solids = () if spec is None else spec.tool_solids()
-    return make_ta40_urdf(robot_with_tool(kind, robot), solids, frame_errors)
+    if spec is None:
+        return make_ta40_urdf(robot, (), frame_errors)
+    return make_ta40_urdf(
+        robot_with_tool(kind, robot), spec.tool_solids(), frame_errors, spec.compliance
+    )

@@ -54,7 +54,7 @@ from ta40_task.sim.cameras import (
     gl_view_from_pose,
     linearise_depth,
 )
-from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool
+from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool, tool_spec
 from ta40_task.tasks.plan import survey_joints
 from ta40_task.vision.camera import PinholeCamera
 from ta40_task.vision.underwater import WaterModel, WaterType, degrade
@@ -143,7 +143,8 @@ class HotStabOutcome:
         lateral_error_m: Distance of the nose from the bore axis.
         misalignment_rad: Angle between the stab axis and the bore axis.
         max_force_n: Largest tool-to-site contact force seen in the episode.
-        seated: Depth at least 95 % of full and no damage.
+        seated: In the bore (the nose no further off its axis than the bore leaves room for),
+            at least 95 % of the full depth, and no damage.
         damaged: A contact force exceeded the damage threshold.
     """
 
@@ -386,6 +387,8 @@ class SubseaWorld:
         # The arm's mount sits in the vehicle's frame; the links that move may still hit it.
         for link in (BASE_LINK_INDEX, self.arm.link_indices[1]):
             c.disable_collision(self.arm.body, link, self.rov_body, BASE_LINK_INDEX)
+        spec = tool_spec(self.tool)
+        self._compliance = spec.compliance if self.arm.compliance_indices else None
         self.q_survey = self.survey_configuration()
         start = self.q_survey if q0 is None else np.asarray(q0, dtype=float)
         self.arm.set_q(start)
@@ -442,6 +445,14 @@ class SubseaWorld:
                 self.config.arm.position_gain, self.config.arm.velocity_gain,
                 self.robot.torque_max_nm,
             )  # fmt: skip
+            if self._compliance is not None:
+                # Force-limited centring motors: rigid below the breakaway force, yielding above.
+                n = len(arm.compliance_indices)
+                c.servo_joints(
+                    arm.body, arm.compliance_indices, np.zeros(n), np.zeros(n),
+                    self.dt_s / self._compliance.recentre_time_s, 1.0,
+                    [axis[3] for axis in self._compliance.axes],
+                )  # fmt: skip
             for entry in self.interfaces.values():
                 if "paddle" in entry:
                     spec = entry["spec"]
@@ -609,6 +620,14 @@ class SubseaWorld:
         """True pose of the tool TCP in the world, (4, 4), metres."""
         return self._check_open().link_pose(self.arm.body, self.arm.tool_index)
 
+    def true_compliance_deflection(self) -> np.ndarray:
+        """Deflection of the tool's compliance unit, shape (5,): x, y, z (m) and tilt about x,
+        y (rad) in the tool frame (``ToolCompliance.axes``); empty for a rigid tool."""
+        if not self.arm.compliance_indices:
+            return np.zeros(0)
+        x, _ = self._check_open().joint_states(self.arm.body, self.arm.compliance_indices)
+        return x
+
     def true_T_world_cameras(self) -> tuple[np.ndarray, np.ndarray]:
         """True poses of the left and right cameras (OpenCV axes) in the world, (4, 4) each."""
         T = self.true_T_world_flange()
@@ -640,10 +659,12 @@ class SubseaWorld:
         max_force = self.max_contact_force_n
         damaged = max_force > damage
         frac = depth / spec.insertion_depth_m
+        # Past the mouth plane but beside the receptacle is not in it.
+        in_bore = lateral <= spec.bore_radius_m - spec.nose_radius_m
         return HotStabOutcome(
             interface=name, depth_m=depth, depth_fraction=frac, lateral_error_m=lateral,
             misalignment_rad=math.acos(cos_mis), max_force_n=max_force,
-            seated=frac >= 0.95 and not damaged, damaged=damaged,
+            seated=frac >= 0.95 and in_bore and not damaged, damaged=damaged,
         )  # fmt: skip
 
     def valve_outcome(self, name: str, commanded_rad: float) -> ValveOutcome:

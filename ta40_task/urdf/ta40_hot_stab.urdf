@@ -302,8 +302,83 @@
   </link>
   <joint name="tool_joint" type="fixed">
     <parent link="link_6"/>
-    <child link="tool"/>
+    <child link="tool_mount"/>
     <origin xyz="0.0 0.0 0.3" rpy="0.0 0.0 0.0"/>
+  </joint>
+  <link name="tool_mount">
+    <inertial>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+      <mass value="0.001"/>
+      <inertia ixx="1e-06" ixy="0.0" ixz="0.0" iyy="1e-06" iyz="0.0" izz="1e-06"/>
+    </inertial>
+  </link>
+  <joint name="compliance_x" type="prismatic">
+    <parent link="tool_mount"/>
+    <child link="compliance_x_link"/>
+    <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+    <axis xyz="1.0 0.0 0.0"/>
+    <limit lower="-0.025" upper="0.025" effort="60.0" velocity="1.0"/>
+    <dynamics damping="0.0" friction="0.0"/>
+  </joint>
+  <link name="compliance_x_link">
+    <inertial>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+      <mass value="0.001"/>
+      <inertia ixx="1e-06" ixy="0.0" ixz="0.0" iyy="1e-06" iyz="0.0" izz="1e-06"/>
+    </inertial>
+  </link>
+  <joint name="compliance_y" type="prismatic">
+    <parent link="compliance_x_link"/>
+    <child link="compliance_y_link"/>
+    <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+    <axis xyz="0.0 1.0 0.0"/>
+    <limit lower="-0.025" upper="0.025" effort="60.0" velocity="1.0"/>
+    <dynamics damping="0.0" friction="0.0"/>
+  </joint>
+  <link name="compliance_y_link">
+    <inertial>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+      <mass value="0.001"/>
+      <inertia ixx="1e-06" ixy="0.0" ixz="0.0" iyy="1e-06" iyz="0.0" izz="1e-06"/>
+    </inertial>
+  </link>
+  <joint name="compliance_z" type="prismatic">
+    <parent link="compliance_y_link"/>
+    <child link="compliance_z_link"/>
+    <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+    <axis xyz="0.0 0.0 1.0"/>
+    <limit lower="-0.025" upper="0.025" effort="400.0" velocity="1.0"/>
+    <dynamics damping="0.0" friction="0.0"/>
+  </joint>
+  <link name="compliance_z_link">
+    <inertial>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+      <mass value="0.001"/>
+      <inertia ixx="1e-06" ixy="0.0" ixz="0.0" iyy="1e-06" iyz="0.0" izz="1e-06"/>
+    </inertial>
+  </link>
+  <joint name="compliance_rx" type="revolute">
+    <parent link="compliance_z_link"/>
+    <child link="compliance_rx_link"/>
+    <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+    <axis xyz="1.0 0.0 0.0"/>
+    <limit lower="-0.10471975511965978" upper="0.10471975511965978" effort="10.0" velocity="1.0"/>
+    <dynamics damping="0.0" friction="0.0"/>
+  </joint>
+  <link name="compliance_rx_link">
+    <inertial>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+      <mass value="0.001"/>
+      <inertia ixx="1e-06" ixy="0.0" ixz="0.0" iyy="1e-06" iyz="0.0" izz="1e-06"/>
+    </inertial>
+  </link>
+  <joint name="compliance_ry" type="revolute">
+    <parent link="compliance_rx_link"/>
+    <child link="tool"/>
+    <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+    <axis xyz="0.0 1.0 0.0"/>
+    <limit lower="-0.10471975511965978" upper="0.10471975511965978" effort="10.0" velocity="1.0"/>
+    <dynamics damping="0.0" friction="0.0"/>
   </joint>
   <link name="tool">
     <inertial>

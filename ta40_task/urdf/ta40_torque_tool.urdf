@@ -302,14 +302,89 @@
   </link>
   <joint name="tool_joint" type="fixed">
     <parent link="link_6"/>
-    <child link="tool"/>
+    <child link="tool_mount"/>
     <origin xyz="0.0 0.0 0.3" rpy="0.0 0.0 0.0"/>
+  </joint>
+  <link name="tool_mount">
+    <inertial>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+      <mass value="0.001"/>
+      <inertia ixx="1e-06" ixy="0.0" ixz="0.0" iyy="1e-06" iyz="0.0" izz="1e-06"/>
+    </inertial>
+  </link>
+  <joint name="compliance_x" type="prismatic">
+    <parent link="tool_mount"/>
+    <child link="compliance_x_link"/>
+    <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+    <axis xyz="1.0 0.0 0.0"/>
+    <limit lower="-0.025" upper="0.025" effort="60.0" velocity="1.0"/>
+    <dynamics damping="0.0" friction="0.0"/>
+  </joint>
+  <link name="compliance_x_link">
+    <inertial>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+      <mass value="0.001"/>
+      <inertia ixx="1e-06" ixy="0.0" ixz="0.0" iyy="1e-06" iyz="0.0" izz="1e-06"/>
+    </inertial>
+  </link>
+  <joint name="compliance_y" type="prismatic">
+    <parent link="compliance_x_link"/>
+    <child link="compliance_y_link"/>
+    <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+    <axis xyz="0.0 1.0 0.0"/>
+    <limit lower="-0.025" upper="0.025" effort="60.0" velocity="1.0"/>
+    <dynamics damping="0.0" friction="0.0"/>
+  </joint>
+  <link name="compliance_y_link">
+    <inertial>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+      <mass value="0.001"/>
+      <inertia ixx="1e-06" ixy="0.0" ixz="0.0" iyy="1e-06" iyz="0.0" izz="1e-06"/>
+    </inertial>
+  </link>
+  <joint name="compliance_z" type="prismatic">
+    <parent link="compliance_y_link"/>
+    <child link="compliance_z_link"/>
+    <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+    <axis xyz="0.0 0.0 1.0"/>
+    <limit lower="-0.025" upper="0.025" effort="400.0" velocity="1.0"/>
+    <dynamics damping="0.0" friction="0.0"/>
+  </joint>
+  <link name="compliance_z_link">
+    <inertial>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+      <mass value="0.001"/>
+      <inertia ixx="1e-06" ixy="0.0" ixz="0.0" iyy="1e-06" iyz="0.0" izz="1e-06"/>
+    </inertial>
+  </link>
+  <joint name="compliance_rx" type="revolute">
+    <parent link="compliance_z_link"/>
+    <child link="compliance_rx_link"/>
+    <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+    <axis xyz="1.0 0.0 0.0"/>
+    <limit lower="-0.10471975511965978" upper="0.10471975511965978" effort="10.0" velocity="1.0"/>
+    <dynamics damping="0.0" friction="0.0"/>
+  </joint>
+  <link name="compliance_rx_link">
+    <inertial>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+      <mass value="0.001"/>
+      <inertia ixx="1e-06" ixy="0.0" ixz="0.0" iyy="1e-06" iyz="0.0" izz="1e-06"/>
+    </inertial>
+  </link>
+  <joint name="compliance_ry" type="revolute">
+    <parent link="compliance_rx_link"/>
+    <child link="tool"/>
+    <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
+    <axis xyz="0.0 1.0 0.0"/>
+    <limit lower="-0.10471975511965978" upper="0.10471975511965978" effort="10.0" velocity="1.0"/>
+    <dynamics damping="0.0" friction="0.0"/>
   </joint>
   <link name="tool">
     <inertial>
-      <origin xyz="0.0 0.0 -0.18503876945857076" rpy="0.0 0.0 0.0"/>
-      <mass value="9.659603190344697"/>
-      <inertia ixx="0.06318828728310483" ixy="0.0" ixz="0.0" iyy="0.06319859696310483" iyz="0.0" izz="0.024377106689804563"/>
+      <origin xyz="0.0 0.0 -0.18726471968606284" rpy="0.0 0.0 0.0"/>
+      <mass value="9.5291031903447"/>
+      <inertia ixx="0.059594143738276165" ixy="0.0" ixz="0.0" iyy="0.059590490638276164" iyz="0.0" izz="0.02420865146980456"/>
     </inertial>
     <visual>
       <origin xyz="0.0 0.0 -0.21" rpy="0.0 0.0 0.0"/>
@@ -330,22 +405,22 @@
       <geometry><cylinder radius="0.05" length="0.07"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.0 -0.019799999999999998 -0.0225" rpy="0.0 0.0 0.0"/>
-      <geometry><box size="0.074 0.02 0.045"/></geometry>
+      <origin xyz="0.0 -0.0173 -0.0225" rpy="0.0 0.0 0.0"/>
+      <geometry><box size="0.06 0.015 0.045"/></geometry>
       <material name="tool_2"><color rgba="0.18 0.18 0.2 1.0"/></material>
     </visual>
     <collision>
-      <origin xyz="0.0 -0.019799999999999998 -0.0225" rpy="0.0 0.0 0.0"/>
-      <geometry><box size="0.074 0.02 0.045"/></geometry>
+      <origin xyz="0.0 -0.0173 -0.0225" rpy="0.0 0.0 0.0"/>
+      <geometry><box size="0.06 0.015 0.045"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.0 0.019799999999999998 -0.0225" rpy="0.0 0.0 0.0"/>
-      <geometry><box size="0.074 0.02 0.045"/></geometry>
+      <origin xyz="0.0 0.0173 -0.0225" rpy="0.0 0.0 0.0"/>
+      <geometry><box size="0.06 0.015 0.045"/></geometry>
       <material name="tool_3"><color rgba="0.18 0.18 0.2 1.0"/></material>
     </visual>
     <collision>
-      <origin xyz="0.0 0.019799999999999998 -0.0225" rpy="0.0 0.0 0.0"/>
-      <geometry><box size="0.074 0.02 0.045"/></geometry>
+      <origin xyz="0.0 0.0173 -0.0225" rpy="0.0 0.0 0.0"/>
+      <geometry><box size="0.06 0.015 0.045"/></geometry>
     </collision>
   </link>
 </robot>
