@@ -45,7 +45,8 @@ def build_localiser(
     """
     cad = PanelCAD.from_config(cfg)
     spec = PanelMapSpec(size_m=cad.size_m, exclusions=cad.map_exclusions())
-    panel_map = load_or_build_panel_map(cad.texture(), spec, Path(cache_dir) / "panel_maps")
+    texture = cad.texture(Path(cache_dir) / "textures")
+    panel_map = load_or_build_panel_map(texture, spec, Path(cache_dir) / "panel_maps")
     return Localiser(calib, panel_map, robot, config)
 
 

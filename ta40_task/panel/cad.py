@@ -10,7 +10,13 @@ import numpy as np
 
 from ta40_task.config import EnvConfig, InterfaceKindName
 from ta40_task.panel.interfaces import HotStabSpec, InterfaceKind, ValveClass4Spec, translate
-from ta40_task.panel.texture import MarkKind, PanelMark, PanelTextureSpec, make_panel_texture
+from ta40_task.panel.texture import (
+    MarkKind,
+    PanelMark,
+    PanelTextureSpec,
+    ensure_texture_png,
+    make_panel_texture,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,13 +95,21 @@ class PanelCAD:
             )  # fmt: skip
         return cls(p.size_m, p.thickness_m, tex_spec, tex_file, interfaces)
 
-    def texture(self) -> np.ndarray:
-        """The face image, (H, W, 3) uint8 RGB; row 0 is the top edge, column 0 the left."""
+    def texture(self, cache_dir: Path | None = None) -> np.ndarray:
+        """The face image, (H, W, 3) uint8 RGB; row 0 is the top edge, column 0 the left.
+
+        Args:
+            cache_dir: Where a procedural texture's PNG is cached (drawn once, then read back);
+                None draws it every time.
+        """
+        path = self.texture_file
         if self.texture_spec is not None:
-            return make_panel_texture(self.texture_spec)
-        img = cv2.imread(str(self.texture_file), cv2.IMREAD_COLOR)
+            if cache_dir is None:
+                return make_panel_texture(self.texture_spec)
+            path = ensure_texture_png(self.texture_spec, Path(cache_dir))
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if img is None:
-            raise FileNotFoundError(f"{self.texture_file}: cannot read the panel texture")
+            raise FileNotFoundError(f"{path}: cannot read the panel texture")
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
     def map_exclusions(self, margin_m: float = 0.06) -> tuple[tuple[float, float, float], ...]:

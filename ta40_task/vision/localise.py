@@ -63,6 +63,7 @@ class LocaliserConfig:
         guided_max_distance: Largest descriptor distance of a guided match (unit-norm RootSIFT).
         guided_max_matches: Keep at most this many guided matches per image, the closest first:
             beyond a few hundred well spread points the pose gains little and costs time.
+        prior_radius_px: Search radius around the map points a prior estimate projects.
     """
 
     features: FeatureParams = dataclasses.field(default_factory=FeatureParams)
@@ -73,6 +74,7 @@ class LocaliserConfig:
     guided_radius_px: float = 4.0
     guided_max_distance: float = 0.45
     guided_max_matches: int = 700
+    prior_radius_px: float = 60.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,6 +120,14 @@ class Localisation:
         )
 
 
+GUIDED_NEIGHBOURS = 8
+"""Projected map points compared with each keypoint in guided matching."""
+GUIDED_NEIGHBOURS_WIDE = 48
+"""Likewise for the wide search around a prior estimate."""
+GUIDED_CHUNK = 256
+"""Keypoints compared at once (bounds the memory of the descriptor differences)."""
+
+
 class Localiser:
     """Localises the arm's base against a panel map.
 
@@ -150,6 +160,8 @@ class Localiser:
         right: np.ndarray,
         q: np.ndarray,
         rng: np.random.Generator | None = None,
+        p_check_panel: np.ndarray | None = None,
+        prior_T_panel_base: np.ndarray | None = None,
     ) -> Localisation:
         """Estimate the base pose from a stereo pair taken at encoder reading ``q``.
 
@@ -158,6 +170,13 @@ class Localiser:
             right: Right image, likewise.
             q: Joint encoder readings when the pair was taken, (6,), radians.
             rng: Samples for the rigid 3-D RANSAC (``PoseInit.RIGID_3D`` only).
+            p_check_panel: A working point, (3,), metres, panel frame: the uncertainty test
+                (``max_sigma_base_m``) is then on where the estimate puts this point in the
+                base frame, not on the base origin. Close to the panel the view is small and
+                the base's rotation poorly known, but a point near the view is still well placed.
+            prior_T_panel_base: A recent estimate, (4, 4): matching starts from the map points
+                it projects (within ``prior_radius_px``) instead of a search of the whole map;
+                faster, and robust when little of the panel is in view.
 
         Returns:
             The estimate, or a failure with its reason; never a silent wrong pose when the
@@ -178,6 +197,25 @@ class Localiser:
         t1 = time.perf_counter()
         if len(fl) + len(fr) < cfg.min_features:
             return self._fail(PoseStatus.TOO_FEW_FEATURES, fl, fr, (0, 0), 0, (t0, t1, t1, t1))
+        T_base_left = fk(q, self.robot) @ self.calib.T_flange_left
+        if prior_T_panel_base is not None:
+            T_prior = np.linalg.inv(T_base_left) @ np.linalg.inv(prior_T_panel_base)
+            r = cfg.prior_radius_px
+            gl = self._guided(fl, T_prior, "left", r)
+            gr = self._guided(fr, self.calib.T_right_left @ T_prior, "right", r)
+            counts = (len(gl[0]), len(gr[0]))
+            t2 = time.perf_counter()
+            # RANSAC over the candidates: the prior only narrows the search, it is not a start.
+            panel = estimate_panel_pose(
+                undistort_px(fl.uv_px[gl[0]], self.calib, "left"), self.map.points_panel[gl[1]],
+                undistort_px(fr.uv_px[gr[0]], self.calib, "right"), self.map.points_panel[gr[1]],
+                self.calib, cfg.pose,
+            )  # fmt: skip
+            fix = self._finish(panel, fl, fr, counts, 0, T_base_left, p_check_panel,
+                               (t0, t1, t2))  # fmt: skip
+            if fix.ok:
+                return fix
+            # A prior too far off: search the whole map after all.
         ratio = cfg.features.ratio
         il, ml = self._index.match(fl.descriptors, ratio)
         sl, sr = stereo_match(fl, fr, self.calib, cfg.features)
@@ -196,6 +234,14 @@ class Localiser:
         if cfg.init is PoseInit.RIGID_3D:
             T_init = self._rigid_init(fl, fr, sl, sr, left_map, rng)
         panel = estimate_panel_pose(uv_l, P_l, uv_r, P_r, self.calib, cfg.pose, T_init)
+        return self._finish(panel, fl, fr, (len(il), len(ir)), len(sl), T_base_left,
+                            p_check_panel, (t0, t1, t2))  # fmt: skip
+
+    def _finish(self, panel, fl, fr, counts, n_stereo, T_base_left, p_check_panel, times):
+        """Guided matching from a first panel pose, the final fit, and the base estimate with
+        its uncertainty test."""
+        cfg = self.config
+        t0, t1, t2 = times
         # A first pose that is only too uncertain still aims the guided matching well.
         if (
             panel.status in (PoseStatus.OK, PoseStatus.COVARIANCE_TOO_LARGE)
@@ -211,10 +257,12 @@ class Localiser:
                 self.calib, cfg.pose, panel.T_left_panel,
             )  # fmt: skip
         t3 = time.perf_counter()
-        counts = (len(il), len(ir))
-        if not panel.ok:
-            return self._fail(panel.status, fl, fr, counts, len(sl), (t0, t1, t2, t3), panel)
-        T_base_left = fk(q, self.robot) @ self.calib.T_flange_left
+        # With a working point, the panel pose's own uncertainty is not the test: the point is.
+        judged_at_point = (
+            p_check_panel is not None and panel.status is PoseStatus.COVARIANCE_TOO_LARGE
+        )
+        if not (panel.ok or judged_at_point):
+            return self._fail(panel.status, fl, fr, counts, n_stereo, (t0, t1, t2, t3), panel)
         x0 = vector_from_pose(panel.T_left_panel)
 
         def base_vec(x: np.ndarray) -> np.ndarray:
@@ -228,17 +276,32 @@ class Localiser:
         cov_base = J @ panel.covariance @ J.T
         T_panel_base = np.linalg.inv(panel.T_left_panel) @ np.linalg.inv(T_base_left)
         status = PoseStatus.OK
-        sigma = math.sqrt(max(np.linalg.eigvalsh(cov_base[3:, 3:]).max(), 0.0))
+        if p_check_panel is None:
+            cov_check = cov_base[3:, 3:]
+        else:
+            p = np.append(np.asarray(p_check_panel, dtype=float), 1.0)
+            Jp = np.empty((3, 6))
+            for k in range(6):
+                h = np.zeros(6)
+                h[k] = 1e-6
+                Jp[:, k] = (
+                    (T_base_left @ pose_from_vector(x0 + h) @ p)[:3]
+                    - (T_base_left @ pose_from_vector(x0 - h) @ p)[:3]
+                ) / 2e-6
+            cov_check = Jp @ panel.covariance @ Jp.T
+        sigma = math.sqrt(max(np.linalg.eigvalsh(cov_check).max(), 0.0))
         if not sigma <= cfg.max_sigma_base_m:
             status = PoseStatus.COVARIANCE_TOO_LARGE
         t4 = time.perf_counter()
         return Localisation(
             status, T_panel_base if status is PoseStatus.OK else np.full((4, 4), np.nan),
-            cov_base, panel, (len(fl), len(fr)), counts, len(sl),
+            cov_base, panel, (len(fl), len(fr)), counts, n_stereo,
             _timings((t0, t1, t2, t4)),
         )  # fmt: skip
 
-    def _guided(self, feats: Features, T_cam_panel: np.ndarray, side: str):
+    def _guided(
+        self, feats: Features, T_cam_panel: np.ndarray, side: str, radius_px: float | None = None
+    ):
         cam = self.calib.left if side == "left" else self.calib.right
         P = self.map.points_panel @ T_cam_panel[:3, :3].T + T_cam_panel[:3, 3]
         front = P[:, 2] > 0.05
@@ -251,21 +314,27 @@ class Localiser:
             return np.zeros(0, int), np.zeros(0, int)
         tree = cKDTree(uv[idx_map])
         kp = undistort_px(feats.uv_px, self.calib, side)
-        cands = tree.query_ball_point(kp, r=self.config.guided_radius_px)
-        qi, mi, dist = [], [], []
-        for k, c in enumerate(cands):
-            if not c:
-                continue
-            m = idx_map[np.asarray(c)]
-            d = np.linalg.norm(self.map.descriptors[m] - feats.descriptors[k], axis=1)
-            j = int(np.argmin(d))
-            if d[j] < self.config.guided_max_distance:
-                qi.append(k)
-                mi.append(int(m[j]))
-                dist.append(float(d[j]))
-        qi_a, mi_a = np.array(qi, dtype=int), np.array(mi, dtype=int)
+        r = self.config.guided_radius_px if radius_px is None else radius_px
+        # The nearest projected points within the radius (a wide search keeps more of them).
+        k_near = GUIDED_NEIGHBOURS_WIDE if r > self.config.guided_radius_px else GUIDED_NEIGHBOURS
+        k_near = min(k_near, idx_map.size)
+        _, near = tree.query(kp, k=k_near, distance_upper_bound=r)
+        near = near.reshape(len(kp), k_near)
+        inside = near < idx_map.size
+        cand = idx_map[np.where(inside, near, 0)]
+        best_d = np.full(len(kp), np.inf)
+        best_m = np.zeros(len(kp), dtype=int)
+        for lo in range(0, len(kp), GUIDED_CHUNK):  # bounded memory: (chunk, k, D) at a time
+            sl = slice(lo, lo + GUIDED_CHUNK)
+            diff = self.map.descriptors[cand[sl]] - feats.descriptors[sl, None, :]
+            d = np.where(inside[sl], np.einsum("nkd,nkd->nk", diff, diff), np.inf)
+            j = np.argmin(d, axis=1)
+            best_d[sl] = np.sqrt(d[np.arange(len(j)), j])
+            best_m[sl] = cand[sl][np.arange(len(j)), j]
+        qi_a = np.flatnonzero(best_d < self.config.guided_max_distance)
+        mi_a = best_m[qi_a]
         if len(qi_a) > self.config.guided_max_matches:  # the closest descriptors carry the fit
-            keep = np.argsort(dist)[: self.config.guided_max_matches]
+            keep = np.argsort(best_d[qi_a], kind="stable")[: self.config.guided_max_matches]
             qi_a, mi_a = qi_a[keep], mi_a[keep]
         return qi_a, mi_a
 
