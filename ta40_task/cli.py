@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from ta40_task.errors import TA40Error
 
@@ -131,6 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=_non_negative_int, default=0)
     run.add_argument("--mode", choices=["closed", "open", "oracle"], default="closed")
     run.add_argument("--gui", action="store_true", help="show PyBullet's GUI")
+    run.add_argument("--video", type=Path, metavar="FILE",
+                     help="film the episode from behind the ROV into this MP4 file")  # fmt: skip
     run.add_argument("--json", action="store_true", help="print the outcome as JSON")
     run.set_defaults(func=_cmd_run)
     return parser
@@ -140,7 +143,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ta40_task.executor import Mode
     from ta40_task.run import run_episode
 
-    result = run_episode(args.env, args.task, args.seed, Mode(args.mode), gui=args.gui)
+    if args.video is not None and args.video.suffix.lower() != ".mp4":
+        raise UsageError(f"--video {args.video}: expected a .mp4 file name")
+    result = run_episode(args.env, args.task, args.seed, Mode(args.mode), gui=args.gui,
+                         video=args.video)  # fmt: skip
     if args.json:
         print(json.dumps(result, indent=2, default=float))
     else:

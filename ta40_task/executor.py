@@ -7,10 +7,10 @@ simulator. In ``ORACLE`` mode a caller-supplied function gives it the true base 
 is for diagnostics only.
 
 Free-space joint moves are planned with Ruckig and streamed. Fine segments (lines and turns) are
-tracked in the panel frame: every control step, the path's current tool pose is mapped through
-the latest base estimate, smoothed so that a new estimate never makes the arm jump, and solved by
-IK. In ``CLOSED`` mode the base is re-localised at checkpoints and periodically during fine
-segments.
+planned as straight lines in the panel frame for the current estimate. In ``CLOSED`` mode the
+base is re-localised at checkpoints (at rest) and on the fly at the distances a line names; a
+fresh estimate re-solves the rest of the path, and the arm moves onto it with a jerk-limited
+blend, so that it never jumps. The tool's compliance takes up what drift remains.
 """
 
 from __future__ import annotations
@@ -21,18 +21,21 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from ta40_task.kinematics import RobotDescription, fk, ik
-from ta40_task.motion.cartesian import plan_line
+from ta40_task.motion.cartesian import blend_profile, ik_path, plan_line
 from ta40_task.motion.joint import plan_joint_move
-from ta40_task.motion.trajectory import MotionStatus
+from ta40_task.motion.trajectory import JointTrajectory, MotionStatus, check_limits
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.robot_interface import RobotInterface
 from ta40_task.tasks.plan import pose_in_panel, survey_joints
 from ta40_task.tasks.schema import JointMove, Line, TaskProgram, Turn
-from ta40_task.vision.localise import Localiser
+from ta40_task.vision.localise import Localisation, Localiser
 from ta40_task.vision.rig import StereoCalibration
+
+MAX_BLEND_STRETCHES = 5
+"""Times a correction's blend is doubled in length to keep within the limits."""
 
 
 class Mode(enum.Enum):
@@ -65,9 +68,10 @@ class ExecutorConfig:
     Attributes:
         control_dt_s: Control period.
         settle_s: Hold before a capture, so that the arm is still.
-        relocalise_period_s: Re-localisation period during fine segments (CLOSED); 0 only at
-            checkpoints.
-        estimate_time_constant_s: Smoothing of base estimate updates during motion.
+        correction_time_s: Duration of the blend onto a path corrected by an on-the-fly
+            re-localisation.
+        full_update_max_deg: An on-the-fly fix whose base rotation is known to this (1 sigma)
+            replaces the estimate; a less certain one only moves the working point.
         survey_shifts_m: Alternative survey aims (panel x, y offsets) tried when localisation
             fails at the first one.
         gate_m: A re-localisation further than this from the current estimate is rejected (the
@@ -80,8 +84,8 @@ class ExecutorConfig:
 
     control_dt_s: float = 1.0 / 60.0
     settle_s: float = 0.5
-    relocalise_period_s: float = 0.5
-    estimate_time_constant_s: float = 0.3
+    correction_time_s: float = 0.3
+    full_update_max_deg: float = 0.1
     survey_shifts_m: tuple[tuple[float, float], ...] = ((0.0, 0.0), (0.15, 0.0), (-0.15, 0.0))
     gate_m: float = 0.010
     gate_deg: float = 0.5
@@ -109,15 +113,6 @@ class ExecutionResult:
     relocalisations: int
     localisation_failures: int
     segments_done: int
-
-
-def _blend(T_a: np.ndarray, T_b: np.ndarray, w: float) -> np.ndarray:
-    """Pose part-way from ``T_a`` to ``T_b`` (``w`` in [0, 1])."""
-    rots = Rotation.from_matrix(np.stack([T_a[:3, :3], T_b[:3, :3]]))
-    T = np.eye(4)
-    T[:3, :3] = Slerp([0.0, 1.0], rots)(w).as_matrix()
-    T[:3, 3] = (1 - w) * T_a[:3, 3] + w * T_b[:3, 3]
-    return T
 
 
 class Executor:
@@ -162,26 +157,38 @@ class Executor:
 
     # --- the base estimate ----------------------------------------------------------------
 
-    def _localise(self, current: np.ndarray | None = None) -> np.ndarray | None:
-        """Capture and localise; with ``current``, accept only an estimate consistent with it
-        (an innovation gate that widens with the time since the last accepted fix)."""
+    def _localise(
+        self, current: np.ndarray | None = None, p_work: np.ndarray | None = None
+    ) -> Localisation | None:
+        """Capture and localise.
+
+        With ``current``, accept only an estimate consistent with it: an innovation gate that
+        widens with the time since the last accepted fix, on the base pose, or with ``p_work``
+        (3,), panel frame, on where the two put that working point in the base frame."""
         pair = self.robot.capture_stereo()
         q = self.robot.read_joints()
-        res = self.localiser.localise(pair.left, pair.right, q)
+        res = self.localiser.localise(
+            pair.left, pair.right, q, p_check_panel=p_work, prior_T_panel_base=current
+        )
         ok = res.ok
         if ok and current is not None:
             d = np.linalg.inv(current) @ res.T_panel_base
-            angle = math.degrees(Rotation.from_matrix(d[:3, :3]).magnitude())
             age = self.robot.time_s - self._last_fix_s
             gate = self.config.gate_m + self.config.gate_growth_m_s * age
-            rot_gate = self.config.gate_deg * gate / self.config.gate_m
-            ok = np.linalg.norm(d[:3, 3]) <= gate and angle <= rot_gate
+            if p_work is None:
+                angle = math.degrees(Rotation.from_matrix(d[:3, :3]).magnitude())
+                rot_gate = self.config.gate_deg * gate / self.config.gate_m
+                ok = np.linalg.norm(d[:3, 3]) <= gate and angle <= rot_gate
+            else:
+                b_cur = np.linalg.inv(current) @ np.append(p_work, 1.0)
+                b_new = np.linalg.inv(res.T_panel_base) @ np.append(p_work, 1.0)
+                ok = np.linalg.norm(b_cur[:3] - b_new[:3]) <= gate
         if not ok:
             self._reloc_fails += 1
             return None
         self._relocs += 1
         self._last_fix_s = self.robot.time_s
-        return res.T_panel_base
+        return res
 
     def _measure(self, mode: Mode, current: np.ndarray) -> np.ndarray | None:
         if mode is Mode.OPEN:
@@ -190,7 +197,8 @@ class Executor:
             if self.base_oracle is None:
                 raise ValueError("base_oracle: Mode.ORACLE needs a base_oracle function")
             return self.base_oracle()
-        return self._localise(current)
+        fix = self._localise(current)
+        return None if fix is None else fix.T_panel_base
 
     # --- motion -----------------------------------------------------------------------------
 
@@ -229,6 +237,15 @@ class Executor:
                 False, cause, detail, T_pb, self._relocs, self._reloc_fails, done
             )
 
+        # 0. Pre-flight, before the arm moves: every pose must be reachable from the nominal dock.
+        for name, ref in program.poses.items():
+            T_goal = np.linalg.inv(self.T_panel_dock) @ pose_in_panel(ref, self.cad)
+            sol = ik(T_goal @ np.linalg.inv(self.model.tool), q_ref, self.model)
+            if not sol.ok:
+                return fail(Cause.UNREACHABLE,
+                            f"pose {name!r} {sol.reason} from the nominal dock (arm not moved)",
+                            0)  # fmt: skip
+
         # 1. Find the base.
         if mode is Mode.CLOSED:
             found = None
@@ -245,8 +262,9 @@ class Executor:
                     continue
                 q = q_s
                 self._hold(q, cfg.settle_s)
-                found = self._localise()
-                if found is not None:
+                fix = self._localise()
+                if fix is not None:
+                    found = fix.T_panel_base
                     break
             if found is None:
                 return fail(Cause.LOCALISATION, "no survey pose gave a base estimate", 0)
@@ -265,81 +283,148 @@ class Executor:
                 if status is not MotionStatus.OK:
                     return fail(Cause.LIMITS, f"segment {i}: {status.value}", i)
                 q = sol.q
-                if seg.checkpoint and mode is not Mode.OPEN:
-                    self._hold(q, cfg.settle_s)
-                    new = self._measure(mode, T_pb)
-                    if new is not None:
-                        T_pb = new
-                        # Correct the pose just reached with the fresh estimate.
-                        T_goal = np.linalg.inv(T_pb) @ pose_in_panel(
-                            program.poses[seg.to], self.cad
-                        )
-                        sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
-                        if sol.ok and self._joint_move(q, sol.q, 0.2) is MotionStatus.OK:
-                            q = sol.q
-                            self._hold(q, cfg.settle_s)
-                continue
-            result = self._fine_segment(i, seg, program, q, T_pb, mode)
-            if isinstance(result, ExecutionResult):
-                return result
-            q, T_pb = result
+            else:
+                result = self._fine_segment(i, seg, program, q, T_pb, mode)
+                if isinstance(result, ExecutionResult):
+                    return result
+                q, T_pb = result
+            if getattr(seg, "checkpoint", False) and mode is not Mode.OPEN:
+                q, T_pb = self._checkpoint(q, T_pb, program.poses[seg.to], mode)
         return ExecutionResult(True, Cause.NONE, "", T_pb, self._relocs, self._reloc_fails,
                                len(program.segments))  # fmt: skip
 
-    def _fine_segment(self, i, seg, program, q, T_pb, mode):
-        """A line or turn, tracked in the panel frame with live base estimates."""
+    def _updated(self, T_prior: np.ndarray, fix: Localisation, p_work: np.ndarray) -> np.ndarray:
+        """The estimate after an on-the-fly fix: the fix itself when its rotation is well
+        determined, else only its placing of the working point (close to the panel the cameras
+        may see too small a patch to fix the rotation)."""
+        rot_cov = fix.covariance_base[:3, :3]
+        sigma_rot = math.degrees(math.sqrt(max(np.linalg.eigvalsh(rot_cov).max(), 0.0)))
+        if sigma_rot <= self.config.full_update_max_deg:
+            return fix.T_panel_base
+        return _at_working_point(T_prior, fix.T_panel_base, p_work)
+
+    def _blend_weights(
+        self, q_from: np.ndarray, q_to: np.ndarray, k: int, q_sent: np.ndarray
+    ) -> np.ndarray | None:
+        """The blend from path ``q_from`` onto ``q_to`` (both (n, 6)) starting at sample ``k``,
+        after the commands ``q_sent`` (3, 6), oldest first: the shortest, from
+        ``correction_time_s`` up, whose commands stay within the joint limits; None if even a
+        slow one would not (the correction is then dropped)."""
         cfg = self.config
+        dt = cfg.control_dt_s
+        duration = cfg.correction_time_s
+        for _ in range(MAX_BLEND_STRETCHES):
+            w = blend_profile(duration, dt)
+            n = min(len(q_from) - k, len(w) + 2)
+            ww = np.append(w, np.ones(max(0, n - len(w))))[:n, None]
+            q = np.vstack([q_sent, q_from[k : k + n] + ww * (q_to[k : k + n] - q_from[k : k + n])])
+            qd = np.diff(q, axis=0) / dt
+            qdd = np.diff(qd, axis=0) / dt
+            t = np.arange(len(qdd)) * dt
+            if check_limits(JointTrajectory(t, q[2:], qd[1:], qdd), self.model).ok:
+                return w
+            duration *= 2.0
+        return None
+
+    def _checkpoint(self, q, T_pb, ref, mode):
+        """Re-localise at rest and move onto the pose just reached as the new estimate puts it."""
+        cfg = self.config
+        self._hold(q, cfg.settle_s)
+        new = self._measure(mode, T_pb)
+        if new is None:
+            return q, T_pb
+        T_goal = np.linalg.inv(new) @ pose_in_panel(ref, self.cad)
+        sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
+        if sol.ok and self._joint_move(q, sol.q, 0.2) is MotionStatus.OK:
+            q = sol.q
+        return q, new
+
+    def _fine_segment(self, i, seg, program, q, T_pb, mode):
+        """A line or turn: planned for the current estimate, then followed in joint space. An
+        on-the-fly re-localisation (``Line.relocalise_at_m``) re-solves the rest of the path and
+        moves onto it with a jerk-limited blend; in ORACLE mode the path is re-solved every
+        step from the true base."""
+        cfg = self.config
+        dt = cfg.control_dt_s
+        tool_inv = np.linalg.inv(self.model.tool)
         T_base_tool0 = fk(q, self.model) @ self.model.tool
         T_panel_start = T_pb @ T_base_tool0
         if isinstance(seg, Line):
             T_panel_goal = pose_in_panel(program.poses[seg.to], self.cad)
+            if seg.press_m > 0:
+                along = T_panel_goal[:3, 3] - T_panel_start[:3, 3]
+                T_panel_goal[:3, 3] += seg.press_m * along / max(np.linalg.norm(along), 1e-9)
             speed = dict(
                 speed_m_s=seg.speed_m_s, accel_m_s2=seg.accel_m_s2, jerk_m_s3=seg.jerk_m_s3
             )
+            fixes = sorted(seg.relocalise_at_m) if mode is Mode.CLOSED else []
         else:
             assert isinstance(seg, Turn)
             T_panel_goal = T_panel_start.copy()
             T_panel_goal[:3, :3] = T_panel_start[:3, :3] @ Rotation.from_rotvec(
                 [0.0, 0.0, -math.radians(seg.angle_deg)]).as_matrix()  # fmt: skip
             speed = dict(speed_m_s=0.01, angular_speed_rad_s=math.radians(seg.speed_deg_s))
-        # The timing comes from a plan of the segment for the current estimate.
-        plan = plan_line(T_base_tool0, np.linalg.inv(T_pb) @ T_panel_goal, q, self.model,
-                         cfg.control_dt_s, **speed)  # fmt: skip
+            fixes = []
+        plan = plan_line(T_base_tool0, np.linalg.inv(T_pb) @ T_panel_goal, q, self.model, dt,
+                         **speed)  # fmt: skip
         if not plan.ok:
             cause = Cause.UNREACHABLE if plan.status is MotionStatus.UNREACHABLE else Cause.LIMITS
             return ExecutionResult(False, cause, f"segment {i}: {plan.status.value} {plan.detail}",
                                    T_pb, self._relocs, self._reloc_fails, i)  # fmt: skip
-        # The path in the panel frame, at the planned samples.
-        T_panel_path = [T_pb @ fk(qk, self.model) @ self.model.tool for qk in plan.trajectory.q]
-        n = len(T_panel_path)
-        period = max(1, round(cfg.relocalise_period_s / cfg.control_dt_s))
-        alpha = 1.0 - math.exp(-cfg.control_dt_s / cfg.estimate_time_constant_s)
-        T_est, T_target = T_pb, T_pb
-        tool_inv = np.linalg.inv(self.model.tool)
+        q_ref = plan.trajectory.q
+        # The path in the panel frame: what every correction must still follow.
+        T_panel_path = T_pb @ fk(q_ref, self.model) @ self.model.tool
+        travelled = np.linalg.norm(T_panel_path[:, :3, 3] - T_panel_path[0, :3, 3], axis=-1)
+        n = len(q_ref)
+        q_from = q_ref
+        weights = np.ones(1)
+        blend_start = 0
         q_prev = q
-        # After the path, keep tracking its end for the settle time: holding joint angles while
-        # the tool is engaged would let the drifting base push it into the receptacle.
-        n_settle = max(1, round(cfg.settle_s / cfg.control_dt_s))
-        for step in range(n + n_settle):
+        history = [q, q, q]  # the last commands: a correction must join them smoothly
+        # After the path, hold its end for the settle time (the tool may be engaged).
+        for step in range(n + max(1, round(cfg.settle_s / dt))):
             k = min(step, n - 1)
             if mode is Mode.ORACLE:
-                T_target = self._measure(mode, T_target)
-            elif (
-                mode is Mode.CLOSED
-                and cfg.relocalise_period_s > 0
-                and step > 0
-                and step % period == 0
-            ):
-                new = self._localise(T_target)
-                if new is not None:
-                    T_target = new
-            T_est = T_target if mode is Mode.ORACLE else _blend(T_est, T_target, alpha)
-            sol = ik(np.linalg.inv(T_est) @ T_panel_path[k] @ tool_inv, q_prev, self.model)
-            if not sol.ok:
-                return ExecutionResult(False, Cause.UNREACHABLE, f"segment {i}: {sol.reason}",
-                                       T_est, self._relocs, self._reloc_fails, i)  # fmt: skip
-            qd = (sol.q - q_prev) / cfg.control_dt_s
-            self.robot.command_joints(sol.q, qd)
-            self.robot.advance(cfg.control_dt_s)
-            q_prev = sol.q
-        return q_prev, T_est
+                T_pb = self._measure(mode, T_pb)
+                sol = ik(np.linalg.inv(T_pb) @ T_panel_path[k] @ tool_inv, q_prev, self.model)
+                if not sol.ok:
+                    return ExecutionResult(False, Cause.UNREACHABLE, f"segment {i}: {sol.reason}",
+                                           T_pb, self._relocs, self._reloc_fails, i)  # fmt: skip
+                q_cmd = sol.q
+            else:
+                if fixes and travelled[k] >= fixes[0]:
+                    fixes.pop(0)
+                    fix = self._localise(T_pb, T_panel_goal[:3, 3])
+                    if fix is not None:
+                        T_pb = self._updated(T_pb, fix, T_panel_goal[:3, 3])
+                        q_new, bad = ik_path(
+                            np.linalg.inv(T_pb) @ T_panel_path[k:] @ tool_inv, q_prev, self.model
+                        )
+                        if bad is not None:
+                            return ExecutionResult(
+                                False, Cause.UNREACHABLE, f"segment {i}: sample {bad[0]} {bad[1]}",
+                                T_pb, self._relocs, self._reloc_fails, i,
+                            )  # fmt: skip
+                        w_now = weights[min(step - blend_start, len(weights) - 1)]
+                        q_blended = q_from + w_now * (q_ref - q_from)
+                        q_target = q_ref.copy()
+                        q_target[k:] = q_new
+                        w_new = self._blend_weights(q_blended, q_target, k, np.stack(history))
+                        if w_new is not None:
+                            q_from, q_ref, weights, blend_start = q_blended, q_target, w_new, step
+                w = weights[min(step - blend_start, len(weights) - 1)]
+                q_cmd = q_from[k] + w * (q_ref[k] - q_from[k])
+            self.robot.command_joints(q_cmd, (q_cmd - q_prev) / dt)
+            self.robot.advance(dt)
+            q_prev = q_cmd
+            history = [*history[1:], q_cmd]
+        return q_prev, T_pb
+
+
+def _at_working_point(T_prior: np.ndarray, T_fix: np.ndarray, p_panel: np.ndarray) -> np.ndarray:
+    """The prior base estimate moved so that the working point ``p_panel`` (3,), panel frame,
+    sits where a fix puts it in the base frame (the prior's rotation is kept)."""
+    p_base = np.linalg.inv(T_fix)[:3, :3] @ p_panel + np.linalg.inv(T_fix)[:3, 3]
+    T = T_prior.copy()
+    T[:3, 3] = p_panel - T_prior[:3, :3] @ p_base
+    return T

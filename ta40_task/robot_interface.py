@@ -57,3 +57,67 @@ class RobotInterface(Protocol):
     def advance(self, dt_s: float) -> None:
         """Let ``dt_s`` seconds pass (rounded to whole control periods)."""
         ...
+
+
+class RobotPassThrough:
+    """A ``RobotInterface`` that passes everything to another: subclass it to watch or record
+    what a controller does without changing it.
+
+    Args:
+        robot: The interface to drive.
+    """
+
+    def __init__(self, robot: RobotInterface) -> None:
+        self._robot = robot
+
+    @property
+    def time_s(self) -> float:
+        return self._robot.time_s
+
+    @property
+    def control_period_s(self) -> float:
+        return self._robot.control_period_s
+
+    def read_joints(self) -> np.ndarray:
+        return self._robot.read_joints()
+
+    def command_joints(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        self._robot.command_joints(q, qd)
+
+    def capture_stereo(self) -> StereoPair:
+        return self._robot.capture_stereo()
+
+    def advance(self, dt_s: float) -> None:
+        self._robot.advance(dt_s)
+
+
+class CommandRecorder(RobotPassThrough):
+    """Records every joint command, so that what was sent to the arm can be checked afterwards.
+
+    Args:
+        robot: The interface to drive.
+    """
+
+    def __init__(self, robot: RobotInterface) -> None:
+        super().__init__(robot)
+        self._t: list[float] = []
+        self._q: list[np.ndarray] = []
+
+    def command_joints(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        self._t.append(self._robot.time_s)
+        self._q.append(np.array(q, dtype=float))
+        self._robot.command_joints(q, qd)
+
+    def commanded(self, period_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The commanded positions as the arm saw them, sampled every ``period_s``: each
+        sample holds the last command given by then.
+
+        Returns:
+            ``(t_s, q)``: times (n,), seconds, and positions (n, 6), radians.
+        """
+        if not self._t:
+            return np.zeros(0), np.zeros((0, 6))
+        t_cmd = np.asarray(self._t)
+        t = np.arange(t_cmd[0], t_cmd[-1] + 0.5 * period_s, period_s)
+        idx = np.searchsorted(t_cmd, t + 1e-9, side="right") - 1
+        return t, np.stack(self._q)[idx]

@@ -1,74 +1,220 @@
-"""``ta40 run``: one episode of a task on the simulated site, scored from ground truth."""
+"""Episodes of a task on the simulated site, scored from ground truth (``ta40 run``)."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from pathlib import Path
 
+import cv2
 import numpy as np
 
 from ta40_task.config import load_env
-from ta40_task.executor import Executor, Mode
+from ta40_task.executor import Executor, ExecutorConfig, Mode
+from ta40_task.fileio import write_atomic
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
+from ta40_task.robot_interface import RobotInterface, RobotPassThrough
 from ta40_task.survey import build_localiser
 from ta40_task.tasks.schema import load_task
 
 
-def run_episode(env: str, task: str, seed: int, mode: Mode, *, gui: bool = False) -> dict:
-    """Run one seeded episode and score it.
+class EpisodeRunner:
+    """What every episode of one task on one site shares, built once: the environment, the
+    program, the controller's model, the calibrated rig and the localiser (with its map).
 
-    Returns:
-        The JSON-ready outcome: ``success``, ``reason``, ``base_err_mm``, ``final_err_mm``,
-        ``sim_time_s``, ``wall_time_s``, ``relocalisations``.
+    Args:
+        env: Environment id, name or YAML path.
+        task: Task name or YAML path.
+        cache_dir: Where textures, maps and calibrations are cached; None is the default.
+        executor_config: Executor settings; None is the default.
+
+    Raises:
+        ConfigError: For a bad environment file.
+        TaskFileError: For a bad task file.
     """
-    from ta40_task.sim.calibration_site import calibration_for_env
-    from ta40_task.sim.robot import SimRobot
-    from ta40_task.sim.urdf import robot_with_tool
-    from ta40_task.sim.world import SubseaWorld, default_cache_dir
 
-    t0 = time.perf_counter()
-    cfg = load_env(env)
-    program = load_task(task)
-    tool = ToolKind(program.tool.value)
-    model = robot_with_tool(tool)
-    calib = calibration_for_env(cfg, seed=0)
-    localiser = build_localiser(cfg, calib, model, default_cache_dir())
-    cad = PanelCAD.from_config(cfg)
-    T_world_panel = cfg.site.panel.T_world_panel.T
-    T_panel_dock = np.linalg.inv(T_world_panel) @ cfg.rov.T_world_dock.T
-    with SubseaWorld(cfg, seed, tool=tool, gui=gui) as world:
+    def __init__(
+        self,
+        env: str,
+        task: str | Path,
+        *,
+        cache_dir: Path | None = None,
+        executor_config: ExecutorConfig | None = None,
+    ) -> None:
+        from ta40_task.sim.calibration_site import calibration_for_env
+        from ta40_task.sim.urdf import robot_with_tool
+        from ta40_task.sim.world import default_cache_dir
 
-        def oracle() -> np.ndarray:
-            return np.linalg.inv(T_world_panel) @ world.true_T_world_base()
+        t0 = time.perf_counter()
+        self.cfg = load_env(env)
+        self.program = load_task(task)
+        self.cache_dir = cache_dir or default_cache_dir()
+        self.tool = ToolKind(self.program.tool.value)
+        self.model = robot_with_tool(self.tool)
+        self.calib = calibration_for_env(self.cfg, seed=0)
+        self.localiser = build_localiser(self.cfg, self.calib, self.model, self.cache_dir)
+        self.cad = PanelCAD.from_config(self.cfg)
+        self.executor_config = executor_config or ExecutorConfig()
+        self.T_world_panel = self.cfg.site.panel.T_world_panel.T
+        self.T_panel_dock = np.linalg.inv(self.T_world_panel) @ self.cfg.rov.T_world_dock.T
+        self.setup_s = time.perf_counter() - t0
+        """Wall time spent building what the episodes share, seconds."""
 
-        ex = Executor(SimRobot(world), model, localiser, cad, calib, T_panel_dock,
-                      cfg.cameras.survey_distance_m, base_oracle=oracle)  # fmt: skip
-        result = ex.run(program, mode)
-        T_true = np.linalg.inv(T_world_panel) @ world.true_T_world_base()
-        base_err = 1e3 * float(np.linalg.norm(result.T_panel_base[:3, 3] - T_true[:3, 3]))
-        crit = program.success
-        if crit.kind == "hot_stab":
-            outcome = world.hot_stab_outcome(crit.interface)
-            final_err = 1e3 * outcome.lateral_error_m
-        else:
-            outcome = world.valve_outcome(crit.interface, program.turn_rad)
-            final_err = float("nan")
-        success = result.completed and outcome.success
-        if success:
-            reason = "none"
-        elif not result.completed:
-            reason = result.cause.value
-        elif outcome.damaged:
-            reason = "collision"
-        else:
-            reason = "tolerance"
-        sim_time = world.time_s
-    wall = time.perf_counter() - t0
-    return {
-        "env": cfg.id, "task": program.name, "seed": seed, "mode": mode.value,
-        "success": bool(success), "reason": reason, "detail": result.detail,
-        "base_err_mm": base_err, "final_err_mm": final_err, "outcome": outcome.__dict__,
-        "sim_time_s": sim_time, "wall_time_s": wall, "real_time_factor": sim_time / wall,
-        "relocalisations": result.relocalisations,
-        "localisation_failures": result.localisation_failures,
-    }  # fmt: skip
+    def run(
+        self,
+        seed: int,
+        mode: Mode,
+        *,
+        gui: bool = False,
+        wrap: Callable[[RobotInterface], RobotInterface] | None = None,
+        video: Path | None = None,
+    ) -> dict:
+        """Run one seeded episode and score it.
+
+        Args:
+            seed: Seeds the docking offset, the drift and the sensor noise.
+            mode: Where the executor's base pose comes from.
+            gui: Show PyBullet's GUI.
+            wrap: Wraps the robot interface the executor drives (e.g. to record commands).
+            video: Film the episode from a camera behind the ROV into this MP4 file (written
+                only if the episode completes; the film does not change the episode).
+
+        Returns:
+            The JSON-ready outcome: ``success``, ``reason``, ``base_err_mm`` (the executor's last
+            base estimate against the truth), ``final_err_mm`` (lateral error of the tool at
+            the interface; NaN for a valve), ``sim_time_s``, ``wall_time_s`` (this episode:
+            building the world and running it), ``relocalisations`` and more.
+        """
+        if video is not None:
+            out: list[dict] = []
+            write_atomic(video, lambda p: out.append(self._run(seed, mode, gui, wrap, p)))
+            return out[0]
+        return self._run(seed, mode, gui, wrap, None)
+
+    def _run(self, seed, mode, gui, wrap, video_tmp: Path | None) -> dict:
+        from ta40_task.sim.robot import SimRobot
+        from ta40_task.sim.world import SubseaWorld
+
+        t0 = time.perf_counter()
+        T_panel_world = np.linalg.inv(self.T_world_panel)
+        with SubseaWorld(self.cfg, seed, tool=self.tool, gui=gui, cache_dir=self.cache_dir) as w:
+
+            def oracle() -> np.ndarray:
+                return T_panel_world @ w.true_T_world_base()
+
+            robot: RobotInterface = SimRobot(w)
+            film = None
+            if video_tmp is not None:
+                film = robot = _Film(robot, w, video_tmp, self.program.success.interface)
+            if wrap is not None:
+                robot = wrap(robot)
+            ex = Executor(
+                robot, self.model, self.localiser, self.cad, self.calib, self.T_panel_dock,
+                self.cfg.cameras.survey_distance_m, self.executor_config, base_oracle=oracle,
+            )  # fmt: skip
+            try:
+                result = ex.run(self.program, mode)
+            finally:
+                if film is not None:
+                    film.close()
+            T_true = T_panel_world @ w.true_T_world_base()
+            base_err = 1e3 * float(np.linalg.norm(result.T_panel_base[:3, 3] - T_true[:3, 3]))
+            crit = self.program.success
+            if crit.kind == "hot_stab":
+                outcome = w.hot_stab_outcome(crit.interface)
+                final_err = 1e3 * outcome.lateral_error_m
+            else:
+                outcome = w.valve_outcome(crit.interface, self.program.turn_rad)
+                final_err = float("nan")
+            success = result.completed and outcome.success
+            if success:
+                reason = "none"
+            elif not result.completed:
+                reason = result.cause.value
+            elif outcome.damaged:
+                reason = "collision"
+            else:
+                reason = "tolerance"
+            sim_time = w.time_s
+            docking_offset = w.docking_offset.tolist()
+        wall = time.perf_counter() - t0
+        return {
+            "env": self.cfg.id, "task": self.program.name, "seed": int(seed), "mode": mode.value,
+            "success": bool(success), "reason": reason, "detail": result.detail,
+            "base_err_mm": base_err, "final_err_mm": final_err, "outcome": outcome.__dict__,
+            "docking_offset": docking_offset,
+            "sim_time_s": sim_time, "wall_time_s": wall, "real_time_factor": sim_time / wall,
+            "setup_s": self.setup_s,
+            "relocalisations": result.relocalisations,
+            "localisation_failures": result.localisation_failures,
+        }  # fmt: skip
+
+
+def run_episode(
+    env: str, task: str | Path, seed: int, mode: Mode, *, gui: bool = False,
+    video: Path | None = None,
+) -> dict:  # fmt: skip
+    """Run one seeded episode and score it (see ``EpisodeRunner.run``)."""
+    return EpisodeRunner(env, task).run(seed, mode, gui=gui, video=video)
+
+
+VIDEO_FPS = 10.0
+VIDEO_SIZE_PX = (640, 480)
+
+
+class _Film(RobotPassThrough):
+    """Films the site from a fixed camera behind and above the ROV, looking at the interface,
+    about every ``1 / VIDEO_FPS`` of simulated time, at the controller's steps (no water: a
+    diagnostic view)."""
+
+    def __init__(self, robot: RobotInterface, world, path: Path, interface: str) -> None:
+        from ta40_task.vision.camera import PinholeCamera
+
+        super().__init__(robot)
+        self._world = world
+        w, h = VIDEO_SIZE_PX
+        self._cam = PinholeCamera(fx=0.8 * w, fy=0.8 * w, cx=w / 2, cy=h / 2, width_px=w,
+                                  height_px=h)  # fmt: skip
+        target = world.T_world_interface(interface)[:3, 3]
+        T_world_dock = world.T_world_dock
+        # 1.6 m back from the interface towards the ROV, off to port and up.
+        towards_rov = T_world_dock[:3, 3] - target
+        towards_rov[2] = 0.0
+        towards_rov /= np.linalg.norm(towards_rov)
+        side = np.cross([0.0, 0.0, 1.0], towards_rov)
+        eye = target + 1.6 * towards_rov + 0.7 * side + np.array([0.0, 0.0, 0.6])
+        self._T_world_cam = _look_at(eye, target)
+        self._writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), VIDEO_FPS,
+                                       VIDEO_SIZE_PX)  # fmt: skip
+        if not self._writer.isOpened():
+            raise OSError(f"{path}: cannot open a video writer")
+        self._next_s = 0.0
+        self._frame()
+
+    def _frame(self) -> None:
+        rgb = self._world.render_view(self._cam, self._T_world_cam, water=False).rgb
+        self._writer.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+        self._next_s += 1.0 / VIDEO_FPS
+
+    def advance(self, dt_s: float) -> None:
+        # Never split the controller's step: filming must not change the episode.
+        self._robot.advance(dt_s)
+        while self._next_s <= self._robot.time_s + 1e-9:
+            self._frame()
+
+    def close(self) -> None:
+        self._writer.release()
+
+
+def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Camera pose (OpenCV axes: z forward, y down) at ``eye`` looking at ``target``, (4, 4)."""
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, y, z])
+    T[:3, 3] = eye
+    return T

@@ -37,7 +37,7 @@ def validate_program(
         The JSON-ready report; ``feasible`` is True only if every docking passes.
     """
     from ta40_task.sim.drift import DockingEnvelope, offset_to_transform
-    from ta40_task.sim.urdf import robot_with_tool
+    from ta40_task.sim.urdf import robot_with_tool, tool_spec
     from ta40_task.sim.world import SubseaWorld
 
     program = load_task(task)
@@ -71,6 +71,14 @@ def validate_program(
         mounted = {"base_link", "link_1_rotor", "link_1"}
         free_links = [i for name, i in c.link_indices_by_name(world.arm.body).items()
                       if name not in mounted]  # fmt: skip
+        # A press past a line's pose must stay within the tool float's axial travel.
+        float_travel = tool_spec(tool).compliance.axial_travel_m
+        press_reasons = [
+            f"segment {i} (line): press_m {seg.press_m} exceeds the tool float's travel "
+            f"{float_travel}"
+            for i, seg in enumerate(program.segments)
+            if getattr(seg, "press_m", 0.0) >= float_travel
+        ]
         for k, off in enumerate(offsets):
             T_panel_base = T_panel_dock @ offset_to_transform(off)
             reasons = []
@@ -86,6 +94,7 @@ def validate_program(
             for p in plans:
                 if p.status.value != "ok":
                     reasons.append(f"segment {p.index} ({p.kind}): {p.status.value} {p.detail}")
+            reasons += press_reasons
             # Collisions on the posed arm, base where this docking puts it.
             T_world_base = T_world_panel @ T_panel_base
             c.set_base_pose(world.arm.body, T_world_base)

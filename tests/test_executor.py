@@ -6,10 +6,13 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from ta40_task.executor import Mode
-from ta40_task.run import run_episode
+from ta40_task.motion.trajectory import JointTrajectory, check_limits
+from ta40_task.robot_interface import CommandRecorder
+from ta40_task.run import EpisodeRunner, run_episode
 
 
 @pytest.mark.parametrize(
@@ -43,3 +46,103 @@ def test_ta40_run_json_keys():
                 "relocalisations"):  # fmt: skip
         assert key in r
     assert isinstance(r["success"], bool) and (r["reason"] == "none") == r["success"]
+
+
+@pytest.mark.parametrize("task", ["hot_stab", "valve_turn"])
+def test_every_command_sent_to_the_arm_is_within_its_limits(task):
+    """Sample what the executor sent (joint moves, lines, on-the-fly corrections, holds) at the
+    control rate and check positions, and the finite-difference speeds, accelerations and jerks,
+    against the robot's limits."""
+    runner = EpisodeRunner("subsea_panel", task)
+    recorders = []
+
+    def wrap(robot):
+        recorders.append(CommandRecorder(robot))
+        return recorders[-1]
+
+    r = runner.run(seed=4, mode=Mode.CLOSED, wrap=wrap)
+    assert r["success"], r
+    assert r["relocalisations"] >= 4  # the on-the-fly corrections happened
+    dt = runner.executor_config.control_dt_s
+    t, q = recorders[0].commanded(dt)
+    assert t[-1] > 5.0
+    qd = np.diff(q, axis=0, prepend=q[:1]) / dt
+    qdd = np.diff(qd, axis=0, prepend=qd[:1]) / dt
+    report = check_limits(JointTrajectory(t, q, qd, qdd), runner.model)
+    assert report.ok, report
+    assert report.velocity_ratio > 0.1  # it did move
+
+
+def _task_file(tmp_path, mutate):
+    import yaml
+
+    from ta40_task.tasks.schema import PROGRAMS_DIR
+
+    raw = yaml.safe_load((PROGRAMS_DIR / "hot_stab.yaml").read_text())
+    mutate(raw)
+    path = tmp_path / "task.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+@pytest.mark.parametrize(
+    "mutate, field",
+    [
+        (lambda r: r["segments"][1].update(speed_m_s=0.0), "segments.1.speed_m_s"),
+        (lambda r: r["segments"][1].update(speed_m_s=-0.05), "segments.1.speed_m_s"),
+        (lambda r: r["segments"][1].update(to="nowhere"), "segments.1.to: unknown pose"),
+        (lambda r: r["segments"][0].pop("to"), "segments.0.to: missing field"),
+    ],
+)  # fmt: skip
+def test_ta40_run_rejects_a_bad_task_file_in_one_line(tmp_path, mutate, field):
+    path = _task_file(tmp_path, mutate)
+    proc = subprocess.run(
+        [sys.executable, "-m", "ta40_task.cli", "run", "--env", "subsea_panel_docked",
+         "--task", str(path), "--json"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 1 and proc.stdout == ""
+    lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("pybullet build")]
+    assert len(lines) == 1 and field in lines[0] and str(path) in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_unreachable_waypoint_stops_before_the_arm_moves(tmp_path):
+    path = _task_file(tmp_path, lambda r: r["poses"]["seated"].update(xyz_m=[0.0, 0.0, 1.5]))
+    recorders = []
+
+    def wrap(robot):
+        recorders.append(CommandRecorder(robot))
+        return recorders[-1]
+
+    r = EpisodeRunner("subsea_panel_docked", path).run(seed=0, mode=Mode.CLOSED, wrap=wrap)
+    assert not r["success"] and r["reason"] == "unreachable"
+    assert "'seated'" in r["detail"] and "arm not moved" in r["detail"]
+    t, _ = recorders[0].commanded(1 / 60)
+    assert len(t) == 0  # not one joint command was sent
+
+
+def test_video_films_the_episode_without_changing_it(tmp_path):
+    import cv2
+
+    runner = EpisodeRunner("subsea_panel_docked", "hot_stab")
+    plain = runner.run(seed=2, mode=Mode.OPEN)
+    filmed = runner.run(seed=2, mode=Mode.OPEN, video=tmp_path / "ep.mp4")
+    for key in ("success", "reason", "base_err_mm", "final_err_mm", "sim_time_s", "outcome"):
+        assert filmed[key] == plain[key], key
+    cap = cv2.VideoCapture(str(tmp_path / "ep.mp4"))
+    frames = 0
+    while cap.read()[0]:
+        frames += 1
+    assert frames >= 10 * plain["sim_time_s"] - 1
+    assert [p.name for p in tmp_path.iterdir()] == ["ep.mp4"]  # no temporary file left
+
+
+def test_ta40_run_rejects_a_video_name_that_is_not_mp4(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "ta40_task.cli", "run", "--env", "subsea_panel_docked",
+         "--task", "hot_stab", "--video", str(tmp_path / "ep.avi")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "--video" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "ep.avi").exists()

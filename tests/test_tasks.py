@@ -48,7 +48,7 @@ def _write(tmp_path, mutate):
         (lambda r: r["segments"][1].update(speed_m_s=-0.02), "segments.1.speed_m_s"),
         (lambda r: r.pop("tool"), "tool: missing field"),
         (lambda r: r.update(colour="red"), "colour: unknown field"),
-        (lambda r: r["segments"].append({"type": "fly", "to": "seated"}), "segments.3"),
+        (lambda r: r["segments"].append({"type": "fly", "to": "seated"}), "segments.2"),
     ],
 )  # fmt: skip
 def test_malformed_task_files_name_the_field(tmp_path, mutate, match):
@@ -103,7 +103,7 @@ def test_validate_feasible_program():
     assert proc.returncode == 0, proc.stderr
     r = json.loads(proc.stdout)
     assert r["feasible"] and r["n"] == 64
-    assert r["waypoint_pass_rate"] == {"standoff": 1.0, "pre_insert": 1.0, "seated": 1.0}
+    assert r["waypoint_pass_rate"] == {"standoff": 1.0, "seated": 1.0}
     assert r["duration_s"]["max"] > 5.0
 
 
@@ -117,8 +117,8 @@ def test_validate_infeasible_program_exits_1(tmp_path):
 
 
 def test_validate_bad_task_is_one_line(tmp_path):
-    path = _write(tmp_path, lambda r: r["segments"][2].update(speed_m_s=0))
+    path = _write(tmp_path, lambda r: r["segments"][1].update(speed_m_s=0))
     proc = run("validate", str(path), "--env", "subsea_panel")
     assert proc.returncode == 1
     lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("pybullet build")]
-    assert len(lines) == 1 and "segments.2.speed_m_s" in lines[0] and "Traceback" not in proc.stderr
+    assert len(lines) == 1 and "segments.1.speed_m_s" in lines[0] and "Traceback" not in proc.stderr

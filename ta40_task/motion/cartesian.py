@@ -33,6 +33,49 @@ def _profile(length: float, v: float, a: float, j: float, dt_s: float) -> np.nda
     return np.array([traj.at_time(float(x))[0][0] for x in t]) / length
 
 
+MAX_PATH_STEP_RAD = 0.05
+"""Largest joint change between path samples taken as continuous (a batch IK that exceeds it
+is redone sample by sample, each from the previous one)."""
+
+
+def ik_path(
+    T_base_flange: np.ndarray, q_start: np.ndarray, robot: RobotDescription
+) -> tuple[np.ndarray, tuple[int, str] | None]:
+    """IK along a densely sampled path, staying on one continuous branch.
+
+    Args:
+        T_base_flange: Flange poses along the path, (n, 4, 4), metres, base frame.
+        q_start: The configuration the path starts from, (6,), radians.
+        robot: The arm.
+
+    Returns:
+        ``(q, failure)``: joint positions (n, 6), radians, and None, or the first sample that
+        has no solution with the IK reason.
+    """
+    q_start = np.asarray(q_start, float)
+    sol = ik(T_base_flange, q_start, robot)  # one batch: every sample nearest the start
+    q = np.asarray(sol.q)
+    steps = np.abs(np.diff(np.vstack([q_start, q]), axis=0))
+    if np.all(sol.ok) and steps.max(initial=0.0) <= MAX_PATH_STEP_RAD:
+        return q, None
+    q = np.empty((len(T_base_flange), 6))
+    q_prev = q_start
+    for k in range(len(T_base_flange)):
+        one = ik(T_base_flange[k], q_prev, robot)
+        if not one.ok:
+            return q, (k, one.reason.name.lower())
+        q[k] = q_prev = one.q
+    return q, None
+
+
+def blend_profile(duration_s: float, dt_s: float) -> np.ndarray:
+    """A jerk-limited rise from 0 to 1 in about ``duration_s`` (Ruckig), sampled every
+    ``dt_s``: the weight that moves a running trajectory onto a corrected one without a jump
+    in position, velocity or acceleration. Shape (n,), ending at 1."""
+    T = max(duration_s, 2 * dt_s)
+    return _profile(1.0, 2.0 / T, 8.0 / T**2, 64.0 / T**3, dt_s)
+
+
 def plan_line(
     T_base_start: np.ndarray,
     T_base_goal: np.ndarray,
@@ -84,14 +127,10 @@ def plan_line(
         T = np.broadcast_to(np.eye(4), (len(s), 4, 4)).copy()
         T[:, :3, :3] = R
         T[:, :3, 3] = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
-        q = np.empty((len(s), 6))
-        q_prev = np.asarray(q_start, float)
-        for k in range(len(s)):
-            sol = ik(T[k] @ tool, q_prev, robot)
-            if not sol.ok:
-                return MotionPlan(MotionStatus.UNREACHABLE, None,
-                                  detail=f"sample {k} of {len(s)}: {sol.reason}")  # fmt: skip
-            q[k] = q_prev = sol.q
+        q, bad = ik_path(T @ tool, q_start, robot)
+        if bad is not None:
+            return MotionPlan(MotionStatus.UNREACHABLE, None,
+                              detail=f"sample {bad[0]} of {len(s)}: {bad[1]}")  # fmt: skip
         t = np.arange(len(s)) * dt_s
         qd = np.gradient(q, dt_s, axis=0)
         qd[0] = qd[-1] = 0.0

@@ -44,6 +44,10 @@ def sample(traj: Trajectory, dt_s: float) -> JointTrajectory:
     """Sample a Ruckig trajectory every ``dt_s`` seconds, ending exactly at its end."""
     n = int(np.ceil(traj.duration / dt_s))  # 0 for a move to where the arm already is
     t = np.minimum(np.arange(n + 1) * dt_s, traj.duration)
+    if n >= 2 and t[-1] - t[-2] < 0.5 * dt_s:
+        # A sliver of a last interval turns rounding in the samples into huge finite-difference
+        # jerks: end on the exact goal one sample earlier instead.
+        t = np.append(t[:-2], traj.duration)
     pos, vel, acc = zip(*(traj.at_time(float(x)) for x in t), strict=True)
     return JointTrajectory(t, np.array(pos), np.array(vel), np.array(acc))
 

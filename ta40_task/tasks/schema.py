@@ -62,6 +62,13 @@ class Line(_Model):
     accel_m_s2: float = Field(default=0.05, gt=0.0, le=2.0)
     jerk_m_s3: float = Field(default=0.2, gt=0.0, le=20.0)
     checkpoint: bool = False
+    """Re-localise on arrival, at rest."""
+    press_m: float = Field(default=0.0, ge=0.0, le=0.05)
+    """Go on this far past the pose, along the line, against a stop (a seat, a bore bottom):
+    the tool's float takes it up. The contact there is expected; the pose itself must be clear."""
+    relocalise_at_m: tuple[Annotated[float, Field(gt=0.0)], ...] = ()
+    """Distances along the line, from its start, at which to re-localise on the fly (closed
+    loop); the rest of the line is corrected smoothly. Distances past its end are not reached."""
 
 
 class Turn(_Model):
