@@ -113,7 +113,9 @@ def main(argv: list[str] | None = None) -> int:
         "elapsed_s": elapsed,
         "setup_s_median": float(np.median([r["setup_s"] for r in records])),
         "results": results,
-        "versions": package_versions(),
+        "versions": package_versions(
+            "ta40_task", "numpy", "pybullet", "opencv-python-headless", "ruckig", "gymnasium"
+        ),
     }
     if args.json:
         print(json.dumps(summary, indent=2))

@@ -136,7 +136,63 @@ def build_parser() -> argparse.ArgumentParser:
                      help="film the episode from behind the ROV into this MP4 file")  # fmt: skip
     run.add_argument("--json", action="store_true", help="print the outcome as JSON")
     run.set_defaults(func=_cmd_run)
+
+    camp = sub.add_parser("campaign", help="many seeded episodes: success statistics under drift")
+    camp.add_argument("--env", required=True, help="environment id, name or YAML path")
+    camp.add_argument("--task", required=True, help="task name or YAML path")
+    camp.add_argument("--episodes", type=_positive_int, default=20, help="per sweep value")
+    camp.add_argument("--seed", type=_non_negative_int, default=0, help="seed of episode 0")
+    camp.add_argument("--mode", choices=["closed", "open", "oracle"], default="closed")
+    camp.add_argument("--workers", type=_positive_int, default=2)
+    camp.add_argument("--backend", choices=["local", "ray"], default="local")
+    camp.add_argument("--address", help="Ray cluster address (default: a local Ray instance)")
+    camp.add_argument("--out", type=Path, required=True, help="output directory")
+    camp.add_argument("--resume", action="store_true", help="continue the campaign in --out")
+    camp.add_argument("--sweep", metavar="FIELD=V1,V2,...",
+                      help="sweep an environment field, e.g. drift.sigma_mm=0,5,10,20")  # fmt: skip
+    camp.add_argument("--json", action="store_true", help="print the summary as JSON")
+    camp.set_defaults(func=_cmd_campaign)
     return parser
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from ta40_task.campaign import Backend, CampaignSpec, Sweep, run_campaign
+    from ta40_task.executor import Mode
+
+    spec = CampaignSpec(
+        env=args.env, task=args.task, episodes=args.episodes, seed=args.seed,
+        mode=Mode(args.mode), workers=args.workers, backend=Backend(args.backend),
+        out=args.out, address=args.address, resume=args.resume,
+        sweep=None if args.sweep is None else Sweep.parse(args.sweep),
+    )  # fmt: skip
+    summary = run_campaign(spec)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    lo, hi = summary["wilson95"]
+    rows = [
+        ("task / env", f"{summary['task']} on {summary['env']} ({summary['mode']})"),
+        ("episodes", f"{summary['episodes']} (seeds {spec.seed}..)"),
+        ("success", f"{summary['successes']}/{summary['episodes']} = "
+                    f"{100 * summary['success_rate']:.1f} %  (Wilson 95 % {100 * lo:.1f}.."
+                    f"{100 * hi:.1f} %)"),
+        ("failures by cause", ", ".join(f"{k} {v}" for k, v in
+                                        summary["failures_by_cause"].items()) or "none"),
+    ]  # fmt: skip
+    fix = summary["base_err_mm"]["survey_fix"]
+    if fix["n"]:
+        rows.append(("survey fix error", f"median {fix['median']:.2f} mm, p95 {fix['p95']:.2f} mm"))
+    if summary["episodes_per_min"] is not None:
+        rows.append(("throughput", f"{summary['episodes_per_min']:.1f} episodes/min, real-time "
+                                   f"factor {summary['real_time_factor']:.1f}"))  # fmt: skip
+    for v in summary.get("sweep", {}).get("by_value", []):
+        rows.append((f"{summary['sweep']['path']}={v['value']:g}",
+                     f"{v['successes']}/{v['episodes']} succeeded"))  # fmt: skip
+    rows.append(("results", str(args.out)))
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        print(f"{key:<{width}}  {value}")
+    return 0
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

@@ -104,6 +104,7 @@ class ExecutionResult:
         relocalisations: Successful localisations made.
         localisation_failures: Failed attempts.
         segments_done: Segments carried out.
+        fixes: Every accepted localisation: ``(time_s, T_panel_base)``.
     """
 
     completed: bool
@@ -113,6 +114,7 @@ class ExecutionResult:
     relocalisations: int
     localisation_failures: int
     segments_done: int
+    fixes: tuple[tuple[float, np.ndarray], ...] = ()
 
 
 class Executor:
@@ -154,6 +156,7 @@ class Executor:
         self._relocs = 0
         self._reloc_fails = 0
         self._last_fix_s = 0.0
+        self._fixes: list[tuple[float, np.ndarray]] = []
 
     # --- the base estimate ----------------------------------------------------------------
 
@@ -188,6 +191,7 @@ class Executor:
             return None
         self._relocs += 1
         self._last_fix_s = self.robot.time_s
+        self._fixes.append((self.robot.time_s, res.T_panel_base))
         return res
 
     def _measure(self, mode: Mode, current: np.ndarray) -> np.ndarray | None:
@@ -227,15 +231,14 @@ class Executor:
             The result; on failure the arm is left holding its last commanded position.
         """
         self._relocs = self._reloc_fails = 0
+        self._fixes = []
         cfg = self.config
         q = self.robot.read_joints()
         T_pb = self.T_panel_dock.copy()
         q_ref = np.radians([40.0, 40.0, 0.0, 0.0, 60.0, 0.0])
 
         def fail(cause: Cause, detail: str, done: int) -> ExecutionResult:
-            return ExecutionResult(
-                False, cause, detail, T_pb, self._relocs, self._reloc_fails, done
-            )
+            return self._result(cause, detail, T_pb, done)
 
         # 0. Pre-flight, before the arm moves: every pose must be reachable from the nominal dock.
         for name, ref in program.poses.items():
@@ -290,8 +293,13 @@ class Executor:
                 q, T_pb = result
             if getattr(seg, "checkpoint", False) and mode is not Mode.OPEN:
                 q, T_pb = self._checkpoint(q, T_pb, program.poses[seg.to], mode)
-        return ExecutionResult(True, Cause.NONE, "", T_pb, self._relocs, self._reloc_fails,
-                               len(program.segments))  # fmt: skip
+        return self._result(Cause.NONE, "", T_pb, len(program.segments))
+
+    def _result(self, cause: Cause, detail: str, T_pb: np.ndarray, done: int) -> ExecutionResult:
+        return ExecutionResult(
+            cause is Cause.NONE, cause, detail, T_pb, self._relocs, self._reloc_fails, done,
+            tuple(self._fixes),
+        )  # fmt: skip
 
     def _updated(self, T_prior: np.ndarray, fix: Localisation, p_work: np.ndarray) -> np.ndarray:
         """The estimate after an on-the-fly fix: the fix itself when its rotation is well
@@ -369,8 +377,7 @@ class Executor:
                          **speed)  # fmt: skip
         if not plan.ok:
             cause = Cause.UNREACHABLE if plan.status is MotionStatus.UNREACHABLE else Cause.LIMITS
-            return ExecutionResult(False, cause, f"segment {i}: {plan.status.value} {plan.detail}",
-                                   T_pb, self._relocs, self._reloc_fails, i)  # fmt: skip
+            return self._result(cause, f"segment {i}: {plan.status.value} {plan.detail}", T_pb, i)
         q_ref = plan.trajectory.q
         # The path in the panel frame: what every correction must still follow.
         T_panel_path = T_pb @ fk(q_ref, self.model) @ self.model.tool
@@ -388,8 +395,7 @@ class Executor:
                 T_pb = self._measure(mode, T_pb)
                 sol = ik(np.linalg.inv(T_pb) @ T_panel_path[k] @ tool_inv, q_prev, self.model)
                 if not sol.ok:
-                    return ExecutionResult(False, Cause.UNREACHABLE, f"segment {i}: {sol.reason}",
-                                           T_pb, self._relocs, self._reloc_fails, i)  # fmt: skip
+                    return self._result(Cause.UNREACHABLE, f"segment {i}: {sol.reason}", T_pb, i)
                 q_cmd = sol.q
             else:
                 if fixes and travelled[k] >= fixes[0]:
@@ -401,10 +407,8 @@ class Executor:
                             np.linalg.inv(T_pb) @ T_panel_path[k:] @ tool_inv, q_prev, self.model
                         )
                         if bad is not None:
-                            return ExecutionResult(
-                                False, Cause.UNREACHABLE, f"segment {i}: sample {bad[0]} {bad[1]}",
-                                T_pb, self._relocs, self._reloc_fails, i,
-                            )  # fmt: skip
+                            why = f"segment {i}: sample {bad[0]} {bad[1]}"
+                            return self._result(Cause.UNREACHABLE, why, T_pb, i)
                         w_now = weights[min(step - blend_start, len(weights) - 1)]
                         q_blended = q_from + w_now * (q_ref - q_from)
                         q_target = q_ref.copy()

@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ta40_task.config import load_env
+from ta40_task.config import EnvConfig, load_env
 from ta40_task.executor import Executor, ExecutorConfig, Mode
 from ta40_task.fileio import write_atomic
 from ta40_task.panel.cad import PanelCAD
@@ -24,7 +24,7 @@ class EpisodeRunner:
     program, the controller's model, the calibrated rig and the localiser (with its map).
 
     Args:
-        env: Environment id, name or YAML path.
+        env: Environment id, name, YAML path, or a loaded configuration.
         task: Task name or YAML path.
         cache_dir: Where textures, maps and calibrations are cached; None is the default.
         executor_config: Executor settings; None is the default.
@@ -36,7 +36,7 @@ class EpisodeRunner:
 
     def __init__(
         self,
-        env: str,
+        env: str | Path | EnvConfig,
         task: str | Path,
         *,
         cache_dir: Path | None = None,
@@ -47,7 +47,7 @@ class EpisodeRunner:
         from ta40_task.sim.world import default_cache_dir
 
         t0 = time.perf_counter()
-        self.cfg = load_env(env)
+        self.cfg = env if isinstance(env, EnvConfig) else load_env(env)
         self.program = load_task(task)
         self.cache_dir = cache_dir or default_cache_dir()
         self.tool = ToolKind(self.program.tool.value)
@@ -93,17 +93,24 @@ class EpisodeRunner:
         return self._run(seed, mode, gui, wrap, None)
 
     def _run(self, seed, mode, gui, wrap, video_tmp: Path | None) -> dict:
-        from ta40_task.sim.robot import SimRobot
-        from ta40_task.sim.world import SubseaWorld
+        from ta40_task.env import ActionMode, EnvRobot, SubseaPanelEnv
 
         t0 = time.perf_counter()
         T_panel_world = np.linalg.inv(self.T_world_panel)
-        with SubseaWorld(self.cfg, seed, tool=self.tool, gui=gui, cache_dir=self.cache_dir) as w:
+        env = SubseaPanelEnv(
+            self.cfg, self.program.source, action_mode=ActionMode.JOINT_DELTA.value,
+            control_hz=1.0 / self.executor_config.control_dt_s,
+            render_mode="human" if gui else None, localise_on_reset=False,
+            cache_dir=self.cache_dir,
+        )  # fmt: skip
+        try:
+            obs, _ = env.reset(seed=int(seed))
+            w = env.world
 
             def oracle() -> np.ndarray:
                 return T_panel_world @ w.true_T_world_base()
 
-            robot: RobotInterface = SimRobot(w)
+            robot: RobotInterface = EnvRobot(env, obs)
             film = None
             if video_tmp is not None:
                 film = robot = _Film(robot, w, video_tmp, self.program.success.interface)
@@ -118,34 +125,55 @@ class EpisodeRunner:
             finally:
                 if film is not None:
                     film.close()
-            T_true = T_panel_world @ w.true_T_world_base()
-            base_err = 1e3 * float(np.linalg.norm(result.T_panel_base[:3, 3] - T_true[:3, 3]))
-            crit = self.program.success
-            if crit.kind == "hot_stab":
-                outcome = w.hot_stab_outcome(crit.interface)
-                final_err = 1e3 * outcome.lateral_error_m
-            else:
-                outcome = w.valve_outcome(crit.interface, self.program.turn_rad)
-                final_err = float("nan")
-            success = result.completed and outcome.success
-            if success:
-                reason = "none"
-            elif not result.completed:
-                reason = result.cause.value
-            elif outcome.damaged:
-                reason = "collision"
-            else:
-                reason = "tolerance"
-            sim_time = w.time_s
-            docking_offset = w.docking_offset.tolist()
-        wall = time.perf_counter() - t0
+            record = self._record(w, result, mode, seed, T_panel_world)
+        finally:
+            env.close()
+        record["wall_time_s"] = wall = time.perf_counter() - t0
+        record["real_time_factor"] = record["sim_time_s"] / wall
+        return record
+
+    def _record(self, w, result, mode: Mode, seed: int, T_panel_world: np.ndarray) -> dict:
+        """The episode's JSON-ready record, scored from the world's ground truth."""
+        T_true = T_panel_world @ w.true_T_world_base()
+        base_err = 1e3 * float(np.linalg.norm(result.T_panel_base[:3, 3] - T_true[:3, 3]))
+        crit = self.program.success
+        if crit.kind == "hot_stab":
+            outcome = w.hot_stab_outcome(crit.interface)
+            final_err = 1e3 * outcome.lateral_error_m
+        else:
+            outcome = w.valve_outcome(crit.interface, self.program.turn_rad)
+            final_err = float("nan")
+        success = result.completed and outcome.success
+        if success:
+            reason = "none"
+        elif not result.completed:
+            reason = result.cause.value
+        elif outcome.damaged:
+            reason = "collision"
+        else:
+            reason = "tolerance"
+        # Each accepted fix against the true base at its time: at the base and at the interface.
+        t_log, T_log = w.true_base_trajectory()
+        p_iface = self.cad.interfaces[crit.interface].T_panel_iface[:3, 3]
+        fixes = []
+        for t_fix, T_est in result.fixes:
+            k = min(int(np.searchsorted(t_log, t_fix - 1e-9)), len(t_log) - 1)
+            T_at = T_panel_world @ T_log[k]
+            E = T_at @ np.linalg.inv(T_est)
+            fixes.append({
+                "t_s": float(t_fix),
+                "base_err_mm": 1e3 * float(np.linalg.norm(T_est[:3, 3] - T_at[:3, 3])),
+                "iface_err_mm": 1e3 * float(np.linalg.norm(E[:3, :3] @ p_iface + E[:3, 3]
+                                                           - p_iface)),
+            })  # fmt: skip
+        rel = np.linalg.inv(T_log[0]) @ T_log
+        drift_rms_mm = 1e3 * float(np.sqrt(np.mean(np.sum(rel[:, :3, 3] ** 2, axis=-1))))
         return {
             "env": self.cfg.id, "task": self.program.name, "seed": int(seed), "mode": mode.value,
             "success": bool(success), "reason": reason, "detail": result.detail,
             "base_err_mm": base_err, "final_err_mm": final_err, "outcome": outcome.__dict__,
-            "docking_offset": docking_offset,
-            "sim_time_s": sim_time, "wall_time_s": wall, "real_time_factor": sim_time / wall,
-            "setup_s": self.setup_s,
+            "docking_offset": w.docking_offset.tolist(), "drift_rms_mm": drift_rms_mm,
+            "fixes": fixes, "sim_time_s": w.time_s, "setup_s": self.setup_s,
             "relocalisations": result.relocalisations,
             "localisation_failures": result.localisation_failures,
         }  # fmt: skip
@@ -160,40 +188,26 @@ def run_episode(
 
 
 VIDEO_FPS = 10.0
-VIDEO_SIZE_PX = (640, 480)
 
 
 class _Film(RobotPassThrough):
-    """Films the site from a fixed camera behind and above the ROV, looking at the interface,
-    about every ``1 / VIDEO_FPS`` of simulated time, at the controller's steps (no water: a
-    diagnostic view)."""
+    """Films the site (``SubseaWorld.external_view``) about every ``1 / VIDEO_FPS`` of
+    simulated time, at the controller's steps."""
 
     def __init__(self, robot: RobotInterface, world, path: Path, interface: str) -> None:
-        from ta40_task.vision.camera import PinholeCamera
-
         super().__init__(robot)
         self._world = world
-        w, h = VIDEO_SIZE_PX
-        self._cam = PinholeCamera(fx=0.8 * w, fy=0.8 * w, cx=w / 2, cy=h / 2, width_px=w,
-                                  height_px=h)  # fmt: skip
-        target = world.T_world_interface(interface)[:3, 3]
-        T_world_dock = world.T_world_dock
-        # 1.6 m back from the interface towards the ROV, off to port and up.
-        towards_rov = T_world_dock[:3, 3] - target
-        towards_rov[2] = 0.0
-        towards_rov /= np.linalg.norm(towards_rov)
-        side = np.cross([0.0, 0.0, 1.0], towards_rov)
-        eye = target + 1.6 * towards_rov + 0.7 * side + np.array([0.0, 0.0, 0.6])
-        self._T_world_cam = _look_at(eye, target)
+        self._interface = interface
+        first = world.external_view(interface)
+        h, w = first.shape[:2]
         self._writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), VIDEO_FPS,
-                                       VIDEO_SIZE_PX)  # fmt: skip
+                                       (w, h))  # fmt: skip
         if not self._writer.isOpened():
             raise OSError(f"{path}: cannot open a video writer")
         self._next_s = 0.0
-        self._frame()
+        self._write(first)
 
-    def _frame(self) -> None:
-        rgb = self._world.render_view(self._cam, self._T_world_cam, water=False).rgb
+    def _write(self, rgb: np.ndarray) -> None:
         self._writer.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
         self._next_s += 1.0 / VIDEO_FPS
 
@@ -201,20 +215,7 @@ class _Film(RobotPassThrough):
         # Never split the controller's step: filming must not change the episode.
         self._robot.advance(dt_s)
         while self._next_s <= self._robot.time_s + 1e-9:
-            self._frame()
+            self._write(self._world.external_view(self._interface))
 
     def close(self) -> None:
         self._writer.release()
-
-
-def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Camera pose (OpenCV axes: z forward, y down) at ``eye`` looking at ``target``, (4, 4)."""
-    z = target - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, :3] = np.column_stack([x, y, z])
-    T[:3, 3] = eye
-    return T

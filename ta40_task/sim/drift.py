@@ -427,7 +427,7 @@ class DriftProcess:
             # var y = cov(x, y) = sigma_out^2.
             z = self._gm_rng.standard_normal((2, OFFSET_DIM))
             self._gm_last = sigma * z[0]
-            ratio = (sigma_out / sigma) ** 2
+            ratio = tau / (tau + tau_f)  # (sigma_out / sigma)^2, also when an axis has sigma 0
             self._smooth_last = ratio * self._gm_last + sigma_out * np.sqrt(1 - ratio) * z[1]
         else:
             self._gm_last = self._smooth_last = np.zeros(OFFSET_DIM)

@@ -538,6 +538,33 @@ class SubseaWorld:
             rgb = degrade(rgb, depth, cam.K, self.water_model, self._rng_image)
         return CameraImage(rgb, depth, seg_ids)
 
+    def external_view(self, target: str, size_px: tuple[int, int] = (640, 480)) -> np.ndarray:
+        """An onlooker's view of the site (diagnostics, videos, ``render``): from 1.6 m back
+        towards the ROV, off to port and up, looking at an interface; no water.
+
+        Args:
+            target: Interface name to look at.
+            size_px: Image width and height.
+
+        Returns:
+            RGB image, (height, width, 3) uint8.
+        """
+        w, h = size_px
+        cam = PinholeCamera(fx=0.8 * w, fy=0.8 * w, cx=w / 2, cy=h / 2, width_px=w, height_px=h)
+        aim = self.T_world_interface(target)[:3, 3]
+        back = self.T_world_dock[:3, 3] - aim
+        back[2] = 0.0
+        back /= np.linalg.norm(back)
+        side = np.cross([0.0, 0.0, 1.0], back)
+        eye = aim + 1.6 * back + 0.7 * side + np.array([0.0, 0.0, 0.6])
+        forward = (aim - eye) / np.linalg.norm(aim - eye)
+        right = np.cross(forward, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        T_world_cam = np.eye(4)  # OpenCV axes: x right, y down, z forward
+        T_world_cam[:3, :3] = np.column_stack([right, np.cross(forward, right), forward])
+        T_world_cam[:3, 3] = eye
+        return self.render_view(cam, T_world_cam, water=False).rgb
+
     @property
     def water_model(self) -> WaterModel:
         """The environment's underwater image model."""

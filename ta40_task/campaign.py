@@ -1,0 +1,479 @@
+"""``ta40 campaign``: many seeded episodes, on local worker processes or on Ray, with honest
+statistics.
+
+Episode ``i`` of a campaign uses seed ``seed + i`` (for every value of a sweep), so campaigns in
+different modes compare the same dockings and drifts. Each finished episode is appended to
+``episodes.jsonl`` at once (flushed and synced), so an interrupted campaign loses at most the
+episodes in flight; ``--resume`` runs only the seeds not yet recorded. ``summary.json`` and the
+plots are written at the end, atomically.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from collections import Counter
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from ta40_task.config import EnvConfig, load_env
+from ta40_task.errors import TA40Error
+from ta40_task.executor import Mode
+from ta40_task.fileio import write_atomic
+from ta40_task.tasks.schema import load_task
+
+EPISODES_FILE = "episodes.jsonl"
+SUMMARY_FILE = "summary.json"
+
+
+class CampaignError(TA40Error, ValueError):
+    """A campaign cannot run as asked; the message names the argument or file."""
+
+
+class Backend(str, enum.Enum):
+    """Where the episodes run."""
+
+    LOCAL = "local"
+    """Worker processes on this machine (spawned, one physics client each)."""
+    RAY = "ray"
+    """Ray tasks, on a local Ray instance or a cluster."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """One environment parameter swept over values, e.g. ``drift.sigma_mm=0,5,10,20``.
+
+    Attributes:
+        path: Dotted path of the field in the environment file.
+        values: The values, in order.
+    """
+
+    path: str
+    values: tuple[float, ...]
+
+    @classmethod
+    def parse(cls, text: str) -> Sweep:
+        """Parse ``field.path=v1,v2,...``.
+
+        Raises:
+            CampaignError: Naming ``--sweep`` and what was expected.
+        """
+        path, sep, rest = text.partition("=")
+        try:
+            values = tuple(float(v) for v in rest.split(","))
+        except ValueError:
+            values = ()
+        if not sep or not path or not values:
+            raise CampaignError(f"--sweep {text!r}: expected field.path=v1,v2,... with numbers")
+        return cls(path.strip(), values)
+
+    def override(self, value: float) -> dict:
+        """The nested override that sets the field to ``value``."""
+        out: dict = {}
+        node = out
+        keys = self.path.split(".")
+        for key in keys[:-1]:
+            node = node.setdefault(key, {})
+        node[keys[-1]] = value
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class CampaignSpec:
+    """What a campaign runs.
+
+    Attributes:
+        env: Environment id, name or YAML path.
+        task: Task name or YAML path.
+        episodes: Episodes (per sweep value).
+        seed: Seed of the first episode.
+        mode: Executor mode.
+        workers: Parallel workers.
+        backend: Where they run.
+        out: Output directory.
+        address: Ray cluster address (Ray only); None starts a local instance.
+        resume: Continue the campaign recorded in ``out``.
+        sweep: A swept environment parameter, or None.
+    """
+
+    env: str
+    task: str
+    episodes: int
+    seed: int
+    mode: Mode
+    workers: int
+    backend: Backend
+    out: Path
+    address: str | None = None
+    resume: bool = False
+    sweep: Sweep | None = None
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise CampaignError(f"--episodes: expected at least 1, got {self.episodes}")
+        if self.workers < 1:
+            raise CampaignError(f"--workers: expected at least 1, got {self.workers}")
+        if self.seed < 0:
+            raise CampaignError(f"--seed: expected a non-negative integer, got {self.seed}")
+        if self.address is not None and self.backend is not Backend.RAY:
+            raise CampaignError("--address: only for --backend ray")
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One episode to run: picklable, so that it can travel to a worker."""
+
+    env: str
+    task: str
+    seed: int
+    mode: str
+    overrides: str
+    """JSON of the environment overrides (the sweep value), ``"{}"`` for none."""
+    sweep_value: float | None
+    config_hash: str
+
+
+def config_hash(cfg: EnvConfig, task_source: str) -> str:
+    """A short hash of what defines an episode besides its seed and mode: the environment's
+    configuration (with any overrides) and the task file."""
+    h = hashlib.sha256(cfg.config_hash().encode())
+    h.update(Path(task_source).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def plan_jobs(spec: CampaignSpec) -> list[Job]:
+    """Every episode of the campaign, in order.
+
+    Raises:
+        ConfigError, TaskFileError, CampaignError: For bad files or a bad sweep field.
+    """
+    cfg = load_env(spec.env)
+    program = load_task(spec.task)
+    values: tuple[float | None, ...] = (None,) if spec.sweep is None else spec.sweep.values
+    jobs = []
+    for value in values:
+        overrides = {} if value is None else spec.sweep.override(value)
+        try:
+            cfg_v = cfg.with_overrides(overrides) if overrides else cfg
+        except TA40Error as exc:
+            raise CampaignError(f"--sweep {spec.sweep.path}: {exc}") from None
+        digest = config_hash(cfg_v, program.source)
+        for i in range(spec.episodes):
+            jobs.append(Job(spec.env, spec.task, spec.seed + i, spec.mode.value,
+                            json.dumps(overrides, sort_keys=True), value, digest))  # fmt: skip
+    return jobs
+
+
+_RUNNERS: dict = {}
+
+
+def run_job(job: Job) -> dict:
+    """Run one episode (in whichever process this is) and return its record."""
+    from ta40_task.run import EpisodeRunner
+
+    key = (job.env, job.task, job.overrides)
+    if key not in _RUNNERS:
+        overrides = json.loads(job.overrides)
+        cfg = load_env(job.env)
+        _RUNNERS[key] = EpisodeRunner(cfg.with_overrides(overrides) if overrides else cfg,
+                                      job.task)  # fmt: skip
+    record = _RUNNERS[key].run(job.seed, Mode(job.mode))
+    record["config_hash"] = job.config_hash
+    record["sweep_value"] = job.sweep_value
+    return record
+
+
+def _key(seed: int, sweep_value: float | None) -> tuple[int, float | None]:
+    return (int(seed), None if sweep_value is None else float(sweep_value))
+
+
+def read_records(path: Path) -> list[dict]:
+    """The episode records of a JSONL file; a torn last line (from a killed run) is dropped."""
+    if not path.is_file():
+        return []
+    records = []
+    for line in path.read_text().splitlines():
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return records
+
+
+class _Appender:
+    """Appends records durably: one line each, flushed and synced before the next."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Drop a torn last line so that the next record starts on a line of its own.
+        if path.is_file():
+            text = path.read_text()
+            if text and not text.endswith("\n"):
+                write_atomic(path, lambda p: p.write_text(text[: text.rfind("\n") + 1]))
+        self._f = path.open("a")
+
+    def add(self, record: dict) -> None:
+        self._f.write(json.dumps(record, default=float) + "\n")
+        self._f.flush()
+        os.fsync(self._f.fileno())
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def _run_local(jobs: list[Job], workers: int) -> Iterator[dict]:
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    if workers == 1:
+        for job in jobs:
+            yield run_job(job)
+        return
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futures = [pool.submit(run_job, job) for job in jobs]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+def _run_ray(jobs: list[Job], workers: int, address: str | None) -> Iterator[dict]:
+    try:
+        import ray
+    except ImportError:
+        raise CampaignError(
+            "--backend ray: Ray is not installed (pip install 'ta40_task[ray]')"
+        ) from None
+    started = not ray.is_initialized()
+    if started:
+        if address is None:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    try:
+        remote = ray.remote(num_cpus=1)(run_job)
+        pending = [remote.remote(job) for job in jobs]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _progress(done: int, total: int, t0: float, stream) -> None:
+    elapsed = time.perf_counter() - t0
+    eta = elapsed / done * (total - done) if done else math.nan
+    width = 30
+    fill = int(width * done / total)
+    eta_txt = "--:--" if math.isnan(eta) else f"{int(eta // 60):02d}:{int(eta % 60):02d}"
+    stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total}  ETA {eta_txt}")
+    if done == total:
+        stream.write("\n")
+    stream.flush()
+
+
+def run_campaign(
+    spec: CampaignSpec,
+    *,
+    progress: bool | None = None,
+    on_record: Callable[[dict], None] | None = None,
+) -> dict:
+    """Run (or resume) a campaign and write its records, summary and plots into ``spec.out``.
+
+    Args:
+        spec: The campaign.
+        progress: Show a progress bar on stderr; None shows it when stderr is a terminal.
+        on_record: Called with each new record (after it is on disk).
+
+    Returns:
+        The summary (as written to ``summary.json``).
+
+    Raises:
+        CampaignError: If ``out`` already holds a different campaign, or one to resume is
+            missing; nothing is overwritten.
+    """
+    out = Path(spec.out)
+    path = out / EPISODES_FILE
+    jobs = plan_jobs(spec)
+    existing = read_records(path)
+    if existing and not spec.resume:
+        raise CampaignError(f"--out {out}: already holds {len(existing)} episodes; pass "
+                            "--resume to continue them, or choose another directory")  # fmt: skip
+    hashes = {j.config_hash for j in jobs}
+    stale = [r for r in existing
+             if r.get("config_hash") not in hashes or r.get("mode") != spec.mode.value]  # fmt: skip
+    if stale:
+        raise CampaignError(
+            f"--out {out}: holds episodes of another configuration or mode (config_hash "
+            f"{stale[0].get('config_hash')}, mode {stale[0].get('mode')}); not resuming"
+        )
+    done = {_key(r["seed"], r.get("sweep_value")) for r in existing}
+    todo = [j for j in jobs if _key(j.seed, j.sweep_value) not in done]
+    show = sys.stderr.isatty() if progress is None else progress
+    t0 = time.perf_counter()
+    appender = _Appender(path)
+    try:
+        runner = (_run_local(todo, spec.workers) if spec.backend is Backend.LOCAL
+                  else _run_ray(todo, spec.workers, spec.address))  # fmt: skip
+        for k, record in enumerate(runner, start=1):
+            appender.add(record)
+            if on_record is not None:
+                on_record(record)
+            if show:
+                _progress(k, len(todo), t0, sys.stderr)
+    finally:
+        appender.close()
+    elapsed = time.perf_counter() - t0
+    records = [r for r in read_records(path) if r["mode"] == spec.mode.value]
+    summary = summarise(records, spec, elapsed, len(todo))
+    write_atomic(out / SUMMARY_FILE, lambda p: p.write_text(json.dumps(summary, indent=2)))
+    write_plots(records, out, spec.sweep)
+    return summary
+
+
+def wilson95(successes: int, n: int) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion, 95 %."""
+    if n == 0:
+        return (0.0, 1.0)
+    z = 1.959963984540054
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _stats(values: list[float]) -> dict:
+    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if a.size == 0:
+        return {"n": 0, "median": None, "p95": None, "max": None}
+    return {"n": int(a.size), "median": float(np.median(a)), "p95": float(np.percentile(a, 95)),
+            "max": float(a.max())}  # fmt: skip
+
+
+def _block(records: list[dict]) -> dict:
+    n = len(records)
+    wins = sum(bool(r["success"]) for r in records)
+    lo, hi = wilson95(wins, n)
+    first_fix = [r["fixes"][0]["base_err_mm"] for r in records if r.get("fixes")]
+    iface = [f["iface_err_mm"] for r in records for f in r.get("fixes", [])]
+    return {
+        "episodes": n,
+        "successes": wins,
+        "success_rate": wins / n if n else None,
+        "wilson95": [lo, hi],
+        "failures_by_cause": dict(Counter(r["reason"] for r in records if not r["success"])),
+        "base_err_mm": {
+            "survey_fix": _stats(first_fix),
+            "final_estimate": _stats([r["base_err_mm"] for r in records]),
+        },
+        "iface_err_mm_all_fixes": _stats(iface),
+    }
+
+
+def summarise(records: list[dict], spec: CampaignSpec, elapsed_s: float, ran: int) -> dict:
+    """The campaign summary: success with its Wilson interval, failures by cause, errors,
+    throughput. ``episodes_per_min`` and ``real_time_factor`` are over the episodes this run
+    carried out (``ran``), the factor as simulated time over elapsed wall time."""
+    from ta40_task.bench import package_versions
+
+    new = records[-ran:] if ran else []
+    sim = sum(r["sim_time_s"] for r in new)
+    summary = {
+        "command": "campaign",
+        "env": spec.env,
+        "task": spec.task,
+        "mode": spec.mode.value,
+        "seed": spec.seed,
+        "backend": spec.backend.value,
+        "workers": spec.workers,
+        **_block(records),
+        "episodes_run_now": ran,
+        "elapsed_s": elapsed_s,
+        "episodes_per_min": 60.0 * ran / elapsed_s if ran and elapsed_s > 0 else None,
+        "real_time_factor": sim / elapsed_s if ran and elapsed_s > 0 else None,
+        "episode_real_time_factor": _stats([r["real_time_factor"] for r in new]),
+        "versions": package_versions(
+            "ta40_task", "numpy", "pybullet", "opencv-python-headless", "ruckig", "gymnasium"
+        ),
+    }
+    if spec.sweep is not None:
+        summary["sweep"] = {
+            "path": spec.sweep.path,
+            "values": list(spec.sweep.values),
+            "by_value": [
+                {"value": v, **_block([r for r in records if r.get("sweep_value") == v])}
+                for v in spec.sweep.values
+            ],
+        }
+    return summary
+
+
+def write_plots(records: list[dict], out: Path, sweep: Sweep | None) -> list[Path]:
+    """PNG plots: success against docking offset and against drift, the localisation error
+    histogram, and success against a swept parameter."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not records:
+        return []
+    ok = np.array([bool(r["success"]) for r in records])
+    offset_mm = np.array([1e3 * np.linalg.norm(r["docking_offset"][:3]) for r in records])
+    drift_mm = np.array([r["drift_rms_mm"] for r in records])
+    written = []
+
+    def save(fig, name: str) -> None:
+        path = out / name
+        write_atomic(path, lambda p: fig.savefig(p, dpi=100))
+        plt.close(fig)
+        written.append(path)
+
+    for x, label, name in ((offset_mm, "docking offset (mm)", "success_vs_offset.png"),
+                           (drift_mm, "base drift during the episode, RMS (mm)",
+                            "success_vs_drift.png")):  # fmt: skip
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        ax.scatter(x[ok], np.ones(ok.sum()), marker="o", label="success", alpha=0.6)
+        ax.scatter(x[~ok], np.zeros((~ok).sum()), marker="x", color="C3", label="failure")
+        ax.set_xlabel(label)
+        ax.set_yticks([0, 1], ["failure", "success"])
+        ax.set_ylim(-0.5, 1.5)
+        ax.set_title(f"{ok.sum()}/{len(ok)} succeeded")
+        ax.legend(loc="center right")
+        fig.tight_layout()
+        save(fig, name)
+    errs = [f["base_err_mm"] for r in records for f in r.get("fixes", [])[:1]]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    if errs:
+        ax.hist(errs, bins=30)
+    ax.set_xlabel("base position error of the survey fix (mm)")
+    ax.set_ylabel("episodes")
+    fig.tight_layout()
+    save(fig, "localisation_error.png")
+    if sweep is not None:
+        rates, los, his = [], [], []
+        for v in sweep.values:
+            sel = [r for r in records if r.get("sweep_value") == v]
+            k = sum(bool(r["success"]) for r in sel)
+            lo, hi = wilson95(k, len(sel))
+            rates.append(k / len(sel) if sel else math.nan)
+            los.append(lo)
+            his.append(hi)
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        rates_a = np.array(rates)
+        ax.errorbar(sweep.values, rates_a, yerr=[rates_a - los, np.array(his) - rates_a],
+                    marker="o", capsize=3)  # fmt: skip
+        ax.set_xlabel(sweep.path)
+        ax.set_ylabel("success rate (Wilson 95 %)")
+        ax.set_ylim(-0.05, 1.05)
+        fig.tight_layout()
+        save(fig, "success_vs_sweep.png")
+    return written

@@ -1,0 +1,145 @@
+"""Campaigns: durable records, resume after kill -9, determinism, Ray against local, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from ta40_task.campaign import (
+    EPISODES_FILE,
+    Backend,
+    CampaignError,
+    CampaignSpec,
+    Sweep,
+    plan_jobs,
+    read_records,
+    run_campaign,
+    run_job,
+    wilson95,
+)
+from ta40_task.executor import Mode
+
+TIMINGS = {"wall_time_s", "real_time_factor", "setup_s"}
+
+
+def _without_timings(record: dict) -> dict:
+    return {k: v for k, v in record.items() if k not in TIMINGS}
+
+
+def _spec(tmp_path, **kw) -> CampaignSpec:
+    base = dict(env="subsea_panel_docked", task="hot_stab", episodes=2, seed=0, mode=Mode.OPEN,
+                workers=1, backend=Backend.LOCAL, out=tmp_path / "c")  # fmt: skip
+    return CampaignSpec(**{**base, **kw})
+
+
+def test_wilson_interval():
+    lo, hi = wilson95(196, 200)
+    assert 0.949 < lo < 0.951 and 0.99 < hi < 1.0
+    assert wilson95(0, 10)[0] == 0.0 and wilson95(10, 10)[1] == pytest.approx(1.0)
+
+
+def test_same_seed_twice_gives_identical_records(tmp_path):
+    (job,) = plan_jobs(_spec(tmp_path, episodes=1, seed=3, mode=Mode.CLOSED))
+    a, b = run_job(job), run_job(job)
+    assert a["success"] and a["relocalisations"] >= 4
+    assert _without_timings(a) == _without_timings(b)
+
+
+def test_summary_plots_and_refusal_to_overwrite(tmp_path):
+    spec = _spec(tmp_path, episodes=3)
+    summary = run_campaign(spec, progress=False)
+    assert summary["episodes"] == 3 and summary["episodes_run_now"] == 3
+    assert summary["success_rate"] == summary["successes"] / 3
+    assert summary["episodes_per_min"] > 0 and summary["real_time_factor"] > 0
+    out = spec.out
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["wilson95"] == summary["wilson95"]
+    for name in ("success_vs_offset.png", "success_vs_drift.png", "localisation_error.png"):
+        assert (out / name).stat().st_size > 1000
+    records = read_records(out / EPISODES_FILE)
+    assert sorted(r["seed"] for r in records) == [0, 1, 2]
+    for r in records:
+        assert {"config_hash", "docking_offset", "drift_rms_mm", "reason", "wall_time_s"} <= set(r)
+    with pytest.raises(CampaignError, match="--resume"):
+        run_campaign(spec, progress=False)
+    assert len(read_records(out / EPISODES_FILE)) == 3  # nothing lost
+
+
+def test_kill_9_then_resume_holds_each_seed_once(tmp_path):
+    out = tmp_path / "c"
+    cmd = [sys.executable, "-m", "ta40_task.cli", "campaign", "--env", "subsea_panel_docked",
+           "--task", "hot_stab", "--episodes", "6", "--mode", "open", "--workers", "1",
+           "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)  # fmt: skip
+    path = out / EPISODES_FILE
+    try:
+        deadline = time.monotonic() + 240
+        while len(read_records(path)) < 2:
+            assert proc.poll() is None, "the campaign ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    killed_at = len(read_records(path))
+    assert 2 <= killed_at < 6
+    done = subprocess.run([*cmd, "--resume", "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    seeds = [r["seed"] for r in read_records(path)]
+    assert sorted(seeds) == list(range(6))  # each exactly once
+    assert summary["episodes"] == 6 and summary["episodes_run_now"] == 6 - killed_at
+
+
+def test_sweep_runs_every_value(tmp_path):
+    spec = _spec(tmp_path, episodes=1, sweep=Sweep.parse("drift.sigma_mm=0,20"),
+                 env="subsea_panel")  # fmt: skip
+    summary = run_campaign(spec, progress=False)
+    values = [v["value"] for v in summary["sweep"]["by_value"]]
+    assert values == [0.0, 20.0] and summary["episodes"] == 2
+    assert (spec.out / "success_vs_sweep.png").is_file()
+    hashes = {r["config_hash"] for r in read_records(spec.out / EPISODES_FILE)}
+    assert len(hashes) == 2
+
+
+def test_ray_backend_gives_the_local_records(tmp_path):
+    pytest.importorskip("ray")
+    local = run_campaign(_spec(tmp_path, out=tmp_path / "local", workers=2), progress=False)
+    ray_summary = run_campaign(_spec(tmp_path, out=tmp_path / "ray", workers=2,
+                                     backend=Backend.RAY), progress=False)  # fmt: skip
+    assert local["successes"] == ray_summary["successes"]
+
+    def by_seed(name):
+        return {
+            r["seed"]: _without_timings(r) for r in read_records(tmp_path / name / EPISODES_FILE)
+        }
+
+    assert by_seed("local") == by_seed("ray")
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--sweep", "drift.sigma_mm"], "--sweep"),
+        (["--sweep", "drift.nonsense=1,2"], "--sweep drift.nonsense"),
+        (["--address", "127.0.0.1:6379"], "--address"),
+        (["--episodes", "0"], "--episodes"),
+    ],
+)  # fmt: skip
+def test_campaign_bad_arguments_are_one_line(tmp_path, args, message):
+    proc = subprocess.run(
+        [sys.executable, "-m", "ta40_task.cli", "campaign", "--env", "subsea_panel_docked",
+         "--task", "hot_stab", "--out", str(tmp_path / "c"), *args],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode in (1, 2)
+    lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("pybullet build")]
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in proc.stderr, proc.stderr
+    assert not (tmp_path / "c" / EPISODES_FILE).exists()
