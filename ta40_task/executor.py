@@ -72,6 +72,10 @@ class ExecutorConfig:
             re-localisation.
         full_update_max_deg: An on-the-fly fix whose base rotation is known to this (1 sigma)
             replaces the estimate; a less certain one only moves the working point.
+        localisation_latency_s: Time from a capture to its estimate (the processing; the
+            simulation does not run while the executor computes, so this is where the time
+            goes). At rest the arm waits; on the fly it goes on along the old path meanwhile,
+            and the estimate, of the base at the capture, arrives late.
         survey_shifts_m: Alternative survey aims (panel x, y offsets) tried when localisation
             fails at the first one.
         gate_m: A re-localisation further than this from the current estimate is rejected (the
@@ -86,6 +90,7 @@ class ExecutorConfig:
     settle_s: float = 0.5
     correction_time_s: float = 0.3
     full_update_max_deg: float = 0.1
+    localisation_latency_s: float = 0.4
     survey_shifts_m: tuple[tuple[float, float], ...] = ((0.0, 0.0), (0.15, 0.0), (-0.15, 0.0))
     gate_m: float = 0.010
     gate_deg: float = 0.5
@@ -266,6 +271,7 @@ class Executor:
                 q = q_s
                 self._hold(q, cfg.settle_s)
                 fix = self._localise()
+                self._hold(q, cfg.localisation_latency_s)  # processing the pair
                 if fix is not None:
                     found = fix.T_panel_base
                     break
@@ -339,6 +345,8 @@ class Executor:
         cfg = self.config
         self._hold(q, cfg.settle_s)
         new = self._measure(mode, T_pb)
+        if mode is Mode.CLOSED:
+            self._hold(q, cfg.localisation_latency_s)  # processing the pair
         if new is None:
             return q, T_pb
         T_goal = np.linalg.inv(new) @ pose_in_panel(ref, self.cad)
@@ -388,6 +396,8 @@ class Executor:
         blend_start = 0
         q_prev = q
         history = [q, q, q]  # the last commands: a correction must join them smoothly
+        pending: list[tuple[int, Localisation]] = []  # fixes still being processed
+        latency_steps = round(cfg.localisation_latency_s / dt)
         # After the path, hold its end for the settle time (the tool may be engaged).
         for step in range(n + max(1, round(cfg.settle_s / dt))):
             k = min(step, n - 1)
@@ -401,21 +411,24 @@ class Executor:
                 if fixes and travelled[k] >= fixes[0]:
                     fixes.pop(0)
                     fix = self._localise(T_pb, T_panel_goal[:3, 3])
-                    if fix is not None:
-                        T_pb = self._updated(T_pb, fix, T_panel_goal[:3, 3])
-                        q_new, bad = ik_path(
-                            np.linalg.inv(T_pb) @ T_panel_path[k:] @ tool_inv, q_prev, self.model
-                        )
-                        if bad is not None:
-                            why = f"segment {i}: sample {bad[0]} {bad[1]}"
-                            return self._result(Cause.UNREACHABLE, why, T_pb, i)
-                        w_now = weights[min(step - blend_start, len(weights) - 1)]
-                        q_blended = q_from + w_now * (q_ref - q_from)
-                        q_target = q_ref.copy()
-                        q_target[k:] = q_new
-                        w_new = self._blend_weights(q_blended, q_target, k, np.stack(history))
-                        if w_new is not None:
-                            q_from, q_ref, weights, blend_start = q_blended, q_target, w_new, step
+                    if fix is not None:  # usable once processed; the arm goes on meanwhile
+                        pending.append((step + latency_steps, fix))
+                if pending and step >= pending[0][0]:
+                    _, fix = pending.pop(0)
+                    T_pb = self._updated(T_pb, fix, T_panel_goal[:3, 3])
+                    q_new, bad = ik_path(
+                        np.linalg.inv(T_pb) @ T_panel_path[k:] @ tool_inv, q_prev, self.model
+                    )
+                    if bad is not None:
+                        why = f"segment {i}: sample {bad[0]} {bad[1]}"
+                        return self._result(Cause.UNREACHABLE, why, T_pb, i)
+                    w_now = weights[min(step - blend_start, len(weights) - 1)]
+                    q_blended = q_from + w_now * (q_ref - q_from)
+                    q_target = q_ref.copy()
+                    q_target[k:] = q_new
+                    w_new = self._blend_weights(q_blended, q_target, k, np.stack(history))
+                    if w_new is not None:
+                        q_from, q_ref, weights, blend_start = q_blended, q_target, w_new, step
                 w = weights[min(step - blend_start, len(weights) - 1)]
                 q_cmd = q_from[k] + w * (q_ref[k] - q_from[k])
             self.robot.command_joints(q_cmd, (q_cmd - q_prev) / dt)

@@ -143,3 +143,17 @@ def test_campaign_bad_arguments_are_one_line(tmp_path, args, message):
     lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("pybullet build")]
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in proc.stderr, proc.stderr
     assert not (tmp_path / "c" / EPISODES_FILE).exists()
+
+
+def test_progress_bar_shows_count_and_eta():
+    import io
+
+    from ta40_task.campaign import _progress
+
+    buf = io.StringIO()
+    t0 = time.perf_counter() - 10.0  # 10 s for the first 2 of 6
+    _progress(2, 6, t0, buf)
+    line = buf.getvalue()
+    assert line.startswith("\r[") and "2/6" in line and "ETA 00:2" in line  # about 20 s left
+    _progress(6, 6, t0, buf)
+    assert buf.getvalue().endswith("6/6  ETA 00:00\n")
