@@ -5,6 +5,14 @@ dissertation's end-point equations give; ``tool`` is ``flange @ robot.tool``. Un
 radians.
 """
 
+from ta40_task.kinematics.calibration import (
+    CalibratedModel,
+    Identification,
+    IdentificationInputError,
+    fk_with_errors,
+    identification_jacobian,
+    identify,
+)
 from ta40_task.kinematics.fk import fk, fk_frames, fk_tool
 from ta40_task.kinematics.ik import (
     BRANCH_NAMES,
@@ -30,14 +38,20 @@ __all__ = [
     "EXACT_POS_TOL_M",
     "EXACT_ROT_TOL_RAD",
     "TA40",
+    "CalibratedModel",
     "IKBranches",
     "IKReason",
     "IKSolution",
+    "Identification",
+    "IdentificationInputError",
     "RobotDescription",
     "SingularityDistances",
     "fk",
     "fk_frames",
     "fk_tool",
+    "fk_with_errors",
+    "identification_jacobian",
+    "identify",
     "ik",
     "ik_all",
     "jacobian",

@@ -1,0 +1,420 @@
+"""Kinematic calibration by the GEC method (dissertation ch. 2 and 4.4): the error chain, its
+identification Jacobian, the independent parameters, identification and compensation.
+
+The chain is ``T = E0 A1 E1 ... A6 E6`` (``gec.error_transform``), 42 generalized errors ordered
+frame by frame as ``(x, y, z, s, r, p)``; ``s, r, p`` are rotations about y, z, x. Errors are
+named ``E<x|y|z|s|r|p><frame>`` as in the dissertation's Table 3 (``Ex0``, ``Ey0``, ``Es0``...).
+
+Pure NumPy and SciPy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import scipy.linalg
+
+from ta40_task.errors import KinematicsInputError
+from ta40_task.kinematics._arrays import as_joints
+from ta40_task.kinematics.gec import ERROR_NAMES, N_FRAMES, error_transform
+from ta40_task.kinematics.ik import ik
+from ta40_task.kinematics.robot import TA40, RobotDescription
+
+N_ERRORS = 6 * N_FRAMES
+ERROR_LABELS = tuple(f"E{name}{frame}" for frame in range(N_FRAMES) for name in ERROR_NAMES)
+"""The 42 generalized errors, in Jacobian column order."""
+DISSERTATION_REMOVED = (3, 5, 9, 11, 15, 17, 21, 23, 27, 29, 32, 33, 34, 35, 40, 41, 42)
+"""Columns (1-based) the dissertation removes for position measured on the joint-6 axis."""
+RANK_TOL = 1e-9
+"""Relative singular value (of column-scaled Jacobians) below which a direction is unobservable."""
+# Position of each error's rotation in the rotation vector w = (about x, about y, about z).
+_W_INDEX = {"s": 1, "r": 2, "p": 0}
+
+
+class IdentificationInputError(KinematicsInputError):
+    """Calibration data that cannot identify the errors; the message says why."""
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    K = np.zeros(v.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2] = -v[..., 2], v[..., 1]
+    K[..., 1, 0], K[..., 1, 2] = v[..., 2], -v[..., 0]
+    K[..., 2, 0], K[..., 2, 1] = -v[..., 1], v[..., 0]
+    return K
+
+
+def dh_transforms(q: np.ndarray, robot: RobotDescription = TA40) -> np.ndarray:
+    """The six DH transforms ``A_i = Rz(theta) Tz(d) Tx(a) Rx(alpha)``.
+
+    Args:
+        q: Joint positions, shape (..., 6), radians.
+        robot: The nominal DH table.
+
+    Returns:
+        ``A``, shape (..., 6, 4, 4).
+    """
+    q = as_joints(q)
+    th = q + robot.theta_offset
+    ct, st = np.cos(th), np.sin(th)
+    al = np.asarray(robot.alpha_rad)
+    ca, sa = np.cos(al), np.sin(al)
+    a, d = np.asarray(robot.a_m), np.asarray(robot.d_m)
+    A = np.zeros(q.shape + (4, 4))
+    A[..., 0, 0], A[..., 0, 1], A[..., 0, 2], A[..., 0, 3] = ct, -st * ca, st * sa, a * ct
+    A[..., 1, 0], A[..., 1, 1], A[..., 1, 2], A[..., 1, 3] = st, ct * ca, -ct * sa, a * st
+    A[..., 2, 1], A[..., 2, 2], A[..., 2, 3] = sa, ca, d
+    A[..., 3, 3] = 1.0
+    return A
+
+
+def _as_errors(eps: object) -> np.ndarray:
+    arr = np.zeros((N_FRAMES, 6)) if eps is None else np.asarray(eps, dtype=float)
+    if arr.shape == (N_ERRORS,):
+        arr = arr.reshape(N_FRAMES, 6)
+    if arr.shape != (N_FRAMES, 6) or not np.all(np.isfinite(arr)):
+        raise KinematicsInputError(
+            f"eps: expected finite errors of shape (7, 6) or (42,), got {np.shape(eps)}"
+        )
+    return arr
+
+
+def _chain(q: np.ndarray, eps: np.ndarray, robot: RobotDescription):
+    """Prefixes ``P_i = E0 A1 E1 ... A_i`` (before ``E_i``) and the error transforms."""
+    A = dh_transforms(q, robot)
+    E = error_transform(eps)  # (7, 4, 4)
+    batch = A.shape[:-3]
+    P = np.empty(batch + (N_FRAMES, 4, 4))
+    P[..., 0, :, :] = np.eye(4)
+    T = np.broadcast_to(E[0], batch + (4, 4))
+    for i in range(1, N_FRAMES):
+        P[..., i, :, :] = T @ A[..., i - 1, :, :]
+        T = P[..., i, :, :] @ E[i]
+    return P, E, T
+
+
+def fk_with_errors(q: np.ndarray, eps: object, robot: RobotDescription = TA40) -> np.ndarray:
+    """Flange pose of the arm with generalized errors: ``E0 A1 E1 ... A6 E6``.
+
+    Args:
+        q: Joint positions, shape (..., 6), radians.
+        eps: Errors of frames 0..6, shape (7, 6) or (42,), metres and radians.
+        robot: The nominal DH table.
+
+    Returns:
+        ``T_base_flange``, shape (..., 4, 4), metres.
+    """
+    return _chain(as_joints(q), _as_errors(eps), robot)[2]
+
+
+def _right_jacobian_so3(w: np.ndarray) -> np.ndarray:
+    theta = float(np.linalg.norm(w))
+    K = _skew(w)
+    if theta < 1e-8:
+        return np.eye(3) - 0.5 * K + K @ K / 6.0
+    return (np.eye(3) - (1 - math.cos(theta)) / theta**2 * K
+            + (theta - math.sin(theta)) / theta**3 * (K @ K))  # fmt: skip
+
+
+def identification_jacobian(
+    q: np.ndarray,
+    eps: object = None,
+    robot: RobotDescription = TA40,
+    *,
+    point_m: np.ndarray | None = None,
+    full_pose: bool = False,
+) -> np.ndarray:
+    """Analytic derivative of the measured point (and orientation) with respect to the 42
+    generalized errors, at errors ``eps``.
+
+    Args:
+        q: Joint positions, shape (..., 6), radians.
+        eps: Errors at which to linearise, shape (7, 6) or (42,); None is zero (the nominal).
+        robot: The nominal DH table.
+        point_m: The measured point in DH frame 6, (3,), metres; None is its origin.
+        full_pose: Also the orientation rows (a small rotation of the flange, in the base
+            frame, radians).
+
+    Returns:
+        ``J``, shape (..., 3, 42), or (..., 6, 42) with ``full_pose``: position rows (m per m
+        or per rad), then orientation rows.
+    """
+    q = as_joints(q)
+    eps_a = _as_errors(eps)
+    P, E, _ = _chain(q, eps_a, robot)
+    A = dh_transforms(q, robot)
+    p6 = np.zeros(3) if point_m is None else np.asarray(point_m, dtype=float).reshape(3)
+    batch = q.shape[:-1]
+    rows = 6 if full_pose else 3
+    J = np.zeros(batch + (rows, N_ERRORS))
+    # Suffix S_i = A_{i+1} E_{i+1} ... A6 E6 applied to the point, built backwards.
+    v = np.broadcast_to(np.append(p6, 1.0), batch + (4,)).copy()
+    R_suffix = np.broadcast_to(np.eye(3), batch + (3, 3)).copy()  # rotation of S_i
+    for i in range(N_FRAMES - 1, -1, -1):
+        if i < N_FRAMES - 1:
+            S_step = A[..., i, :, :] @ E[i + 1]  # A_{i+1} E_{i+1}
+            v = np.einsum("...ij,...j->...i", S_step, v)
+            R_suffix = S_step[..., :3, :3] @ R_suffix
+        R_P = P[..., i, :3, :3]
+        R_E = E[i, :3, :3]
+        w = np.array([eps_a[i, 5], eps_a[i, 3], eps_a[i, 4]])
+        Jr = _right_jacobian_so3(w)
+        point_in_child = v[..., :3]
+        for k, name in enumerate(ERROR_NAMES):
+            col = 6 * i + k
+            if k < 3:
+                J[..., :3, col] = R_P[..., :, k]
+                continue
+            axis = Jr[:, _W_INDEX[name]]  # d(rotation) in the child frame of E_i
+            dpos = -(R_E @ _skew(point_in_child)) @ axis
+            J[..., :3, col] = np.einsum("...ij,...j->...i", R_P, dpos)
+            if full_pose:
+                J[..., 3:, col] = np.einsum("...ij,j->...i", R_P, R_E @ axis)
+    return J
+
+
+def _scaled(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    norms = np.linalg.norm(J, axis=0)
+    scale = np.where(norms > 0, norms, 1.0)
+    return J / scale, scale
+
+
+def numerical_rank(J: np.ndarray) -> int:
+    """Rank of a stacked identification Jacobian (rows, n), by SVD on unit-norm columns."""
+    s = np.linalg.svd(_scaled(J)[0], compute_uv=False)
+    return int(np.sum(s > RANK_TOL * s[0])) if s.size else 0
+
+
+def independent_columns(J: np.ndarray) -> tuple[int, ...]:
+    """A set of independent columns, as many as the rank: QR with column pivoting on
+    unit-norm columns, the pivots returned in ascending order (0-based)."""
+    Js, _ = _scaled(J)
+    rank = numerical_rank(J)
+    _, _, piv = scipy.linalg.qr(Js, mode="economic", pivoting=True)
+    return tuple(sorted(int(c) for c in piv[:rank]))
+
+
+def dissertation_columns() -> tuple[int, ...]:
+    """The 25 columns (0-based) the dissertation keeps for position on the joint-6 axis."""
+    removed = {c - 1 for c in DISSERTATION_REMOVED}
+    return tuple(c for c in range(N_ERRORS) if c not in removed)
+
+
+@dataclasses.dataclass(frozen=True)
+class CalibratedModel:
+    """The arm with identified generalized errors.
+
+    Attributes:
+        robot: The nominal DH table (and tool).
+        eps: The identified errors of frames 0..6, (7, 6), metres and radians; the eliminated
+            ones are zero.
+    """
+
+    robot: RobotDescription
+    eps: np.ndarray
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """``T_base_flange`` with the identified errors, shape (..., 4, 4), metres."""
+        return fk_with_errors(q, self.eps, self.robot)
+
+    def ik(
+        self, T_base_flange: np.ndarray, q_ref: np.ndarray, *, tol_m: float = 1e-9,
+        max_iterations: int = 20,
+    ) -> tuple[np.ndarray, bool]:  # fmt: skip
+        """Compensated IK: the nominal analytic solution nearest ``q_ref``, refined by Newton
+        steps on the calibrated chain.
+
+        Args:
+            T_base_flange: Target flange pose, (4, 4), metres.
+            q_ref: Reference configuration (picks the branch), (6,), radians.
+            tol_m: Stop when the position error, and the rotation error times 1 m, are below.
+            max_iterations: Newton steps at most.
+
+        Returns:
+            ``(q, converged)``: joint positions (6,), radians.
+        """
+        T = np.asarray(T_base_flange, dtype=float)
+        sol = ik(T, q_ref, self.robot)
+        q = np.array(sol.q if sol.ok else q_ref, dtype=float)
+
+        def done(err: np.ndarray) -> bool:
+            return bool(np.linalg.norm(err[:3]) < tol_m and np.linalg.norm(err[3:]) < tol_m)
+
+        for _ in range(max_iterations):
+            err = _pose_error(self.fk(q), T)
+            if done(err):
+                return q, True
+            q = q + np.linalg.lstsq(self._joint_jacobian(q), err, rcond=None)[0]
+        return q, done(_pose_error(self.fk(q), T))
+
+    def _joint_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Geometric Jacobian of the calibrated chain, (6, 6): linear then angular rows."""
+        P, E, T = _chain(as_joints(q), self.eps, self.robot)
+        p_end = T[:3, 3]
+        J = np.zeros((6, 6))
+        for j in range(6):
+            F = P[j] @ E[j]  # the frame joint j+1 turns about (its z)
+            z, o = F[:3, 2], F[:3, 3]
+            J[:3, j] = np.cross(z, p_end - o)
+            J[3:, j] = z
+        return J
+
+
+def _pose_error(T: np.ndarray, T_goal: np.ndarray) -> np.ndarray:
+    """Position error (m) and rotation vector (rad, base frame) taking ``T`` to ``T_goal``."""
+    from scipy.spatial.transform import Rotation
+
+    dR = T_goal[:3, :3] @ T[:3, :3].T
+    return np.concatenate([T_goal[:3, 3] - T[:3, 3], Rotation.from_matrix(dR).as_rotvec()])
+
+
+@dataclasses.dataclass(frozen=True)
+class Identification:
+    """The result of ``identify``.
+
+    Attributes:
+        n_params: Independent errors identified.
+        names: Their names (``ERROR_LABELS``), in column order.
+        errors: Name -> identified value, metres or radians.
+        std: Name -> its standard deviation (from the residuals).
+        residual_rms: RMS of the position residuals after identification, metres.
+        condition_number: Of the column-scaled identification Jacobian at the poses.
+        observability: Borm and Menq's O1: the geometric mean of the scaled Jacobian's singular
+            values over the square root of the number of poses.
+        iterations: Levenberg-Marquardt iterations taken.
+        model: The calibrated model.
+    """
+
+    n_params: int
+    names: tuple[str, ...]
+    errors: dict[str, float]
+    std: dict[str, float]
+    residual_rms: float
+    condition_number: float
+    observability: float
+    iterations: int
+    model: CalibratedModel
+
+
+MAX_CONDITION = 1e8
+"""A scaled identification Jacobian worse conditioned than this cannot be trusted."""
+
+
+def observability_o1(J: np.ndarray, n_poses: int) -> float:
+    """Borm and Menq's O1 index of a stacked, column-scaled identification Jacobian."""
+    s = np.linalg.svd(_scaled(J)[0], compute_uv=False)
+    if s.size == 0 or s[-1] <= 0:
+        return 0.0
+    return float(np.exp(np.mean(np.log(s))) / math.sqrt(n_poses))
+
+
+def identify(
+    q: np.ndarray,
+    measured: np.ndarray,
+    robot: RobotDescription = TA40,
+    *,
+    point_m: np.ndarray | None = None,
+    max_iterations: int = 50,
+) -> Identification:
+    """Identify the independent generalized errors from measured positions.
+
+    Args:
+        q: Joint encoder readings at the measurements, shape (m, 6), radians.
+        measured: Measured positions of the point (default: the origin of DH frame 6) in the
+            base frame, shape (m, 3), metres.
+        robot: The nominal DH table.
+        point_m: The measured point in DH frame 6, (3,); None is its origin (on the joint-6
+            axis: 25 independent errors, the dissertation's; off the axis there are 27).
+        max_iterations: Levenberg-Marquardt iterations at most, after the linear solution.
+
+    Returns:
+        The identification, with its calibrated model.
+
+    Raises:
+        IdentificationInputError: For mis-shaped or non-finite data, fewer equations than
+            parameters, or poses that cannot separate the errors (near singularities).
+    """
+    try:
+        q = as_joints(q, "q")
+    except KinematicsInputError as exc:
+        raise IdentificationInputError(str(exc)) from None
+    meas = np.asarray(measured, dtype=float)
+    if q.ndim != 2 or meas.shape != (len(q), 3):
+        raise IdentificationInputError(
+            f"measured: expected shape ({len(q) if q.ndim == 2 else 'm'}, 3) to match q "
+            f"{q.shape}, got {meas.shape}"
+        )
+    if not np.all(np.isfinite(meas)):
+        raise IdentificationInputError("measured: expected finite positions (found NaN or inf)")
+    m = len(q)
+    on_axis = point_m is None or np.allclose(np.asarray(point_m, dtype=float)[:2], 0.0)
+    J0 = identification_jacobian(q, None, robot, point_m=point_m).reshape(3 * m, N_ERRORS)
+    cols = dissertation_columns() if on_axis else independent_columns(J0)
+    n = len(cols)
+    if 3 * m < n:
+        raise IdentificationInputError(
+            f"q: {m} poses give {3 * m} equations, fewer than the {n} parameters"
+        )
+    Js = _scaled(J0[:, cols])[0]
+    s = np.linalg.svd(Js, compute_uv=False)
+    cond = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+    if numerical_rank(J0[:, cols]) < n or cond > MAX_CONDITION:
+        raise IdentificationInputError(
+            f"q: the {m} poses cannot separate the {n} errors (condition number {cond:.3g}); "
+            "spread them over the workspace, away from singularities"
+        )
+    p6 = np.zeros(3) if point_m is None else np.asarray(point_m, dtype=float)
+
+    def predict(eps_full: np.ndarray) -> np.ndarray:
+        T = fk_with_errors(q, eps_full, robot)
+        return (T[:, :3, :3] @ p6 + T[:, :3, 3]).reshape(-1)
+
+    def full(x: np.ndarray) -> np.ndarray:
+        e = np.zeros(N_ERRORS)
+        e[list(cols)] = x
+        return e
+
+    # Linear solution (Eq. 2.4.7, on scaled columns), then Levenberg-Marquardt.
+    r = meas.reshape(-1) - predict(np.zeros(N_ERRORS))
+    Jc, scale = _scaled(J0[:, cols])
+    x = np.linalg.lstsq(Jc, r, rcond=None)[0] / scale
+    cost = float(np.sum((meas.reshape(-1) - predict(full(x))) ** 2))
+    lam = 1e-3
+    it = 0
+    while it < max_iterations:
+        it += 1
+        J = identification_jacobian(q, full(x), robot, point_m=point_m).reshape(3 * m, -1)
+        Jc, scale = _scaled(J[:, cols])
+        r = meas.reshape(-1) - predict(full(x))
+        H = Jc.T @ Jc
+        g = Jc.T @ r
+        improved = False
+        for _ in range(10):
+            step = np.linalg.solve(H + lam * np.diag(np.diag(H)), g) / scale
+            new_cost = float(np.sum((meas.reshape(-1) - predict(full(x + step))) ** 2))
+            if new_cost < cost:
+                x, lam, improved = x + step, max(lam / 10, 1e-12), True
+                break
+            lam *= 10
+        if not improved or abs(cost - new_cost) <= 1e-18 + 1e-12 * cost:
+            cost = min(cost, new_cost)
+            break
+        cost = new_cost
+    J = identification_jacobian(q, full(x), robot, point_m=point_m).reshape(3 * m, -1)[:, cols]
+    res = meas.reshape(-1) - predict(full(x))
+    dof = max(3 * m - n, 1)
+    sigma2 = float(res @ res) / dof
+    cov = sigma2 * np.linalg.pinv(J.T @ J)
+    names = tuple(ERROR_LABELS[c] for c in cols)
+    return Identification(
+        n_params=n,
+        names=names,
+        errors=dict(zip(names, x.tolist(), strict=True)),
+        std=dict(zip(names, np.sqrt(np.maximum(np.diag(cov), 0.0)).tolist(), strict=True)),
+        residual_rms=float(np.sqrt(np.mean(res.reshape(m, 3) ** 2) * 3)),
+        condition_number=cond,
+        observability=observability_o1(J0[:, cols], m),
+        iterations=it,
+        model=CalibratedModel(robot, full(x).reshape(N_FRAMES, 6)),
+    )

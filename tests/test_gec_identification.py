@@ -1,0 +1,154 @@
+"""GEC kinematic calibration: the error chain, its analytic Jacobian, ranks, identification,
+compensation and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from ta40_task.kinematics import TA40, fk
+from ta40_task.kinematics.calibration import (
+    ERROR_LABELS,
+    IdentificationInputError,
+    dissertation_columns,
+    fk_with_errors,
+    identification_jacobian,
+    identify,
+    independent_columns,
+    numerical_rank,
+)
+from ta40_task.kinematics.gec import error_transform
+
+RNG_SEED = 20061
+
+
+def _poses(rng, n):
+    return rng.uniform(TA40.q_min, TA40.q_max, (n, 6))
+
+
+def _errors(rng, mm=3.0, mrad=3.0):
+    return np.hstack([rng.uniform(-mm, mm, (7, 3)) * 1e-3, rng.uniform(-mrad, mrad, (7, 3)) * 1e-3])
+
+
+def test_error_chain_is_the_dh_chain_with_error_transforms():
+    rng = np.random.default_rng(RNG_SEED)
+    q = _poses(rng, 20)
+    np.testing.assert_allclose(fk_with_errors(q, None), fk(q), atol=1e-15)
+    eps = _errors(rng)
+    E = error_transform(eps)
+    from ta40_task.kinematics.calibration import dh_transforms
+
+    A = dh_transforms(q)
+    T = np.broadcast_to(E[0], (20, 4, 4))
+    for i in range(6):
+        T = T @ A[:, i] @ E[i + 1]
+    np.testing.assert_allclose(fk_with_errors(q, eps), T, atol=1e-15)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_analytic_identification_jacobian_equals_finite_differences(seed):
+    rng = np.random.default_rng(seed)
+    q = _poses(rng, 2)
+    eps = _errors(rng)
+    point = rng.uniform(-0.1, 0.1, 3)
+    J = identification_jacobian(q, eps, point_m=point, full_pose=True)
+    h = 1e-7
+    p = np.append(point, 1.0)
+    for c in range(42):
+        ep, em = eps.reshape(-1).copy(), eps.reshape(-1).copy()
+        ep[c] += h
+        em[c] -= h
+        Tp, Tm = fk_with_errors(q, ep), fk_with_errors(q, em)
+        dpos = ((Tp @ p) - (Tm @ p))[:, :3] / (2 * h)
+        drot = np.stack([Rotation.from_matrix(Tp[b, :3, :3] @ Tm[b, :3, :3].T).as_rotvec()
+                         for b in range(2)]) / (2 * h)  # fmt: skip
+        np.testing.assert_allclose(J[:, :3, c], dpos, atol=1e-7)
+        np.testing.assert_allclose(J[:, 3:, c], drot, atol=1e-7)
+
+
+def test_independent_parameters_25_on_axis_27_off_axis_30_full_pose():
+    q = _poses(np.random.default_rng(RNG_SEED), 40)
+    on_axis = identification_jacobian(q).reshape(-1, 42)
+    off_axis = identification_jacobian(q, point_m=[0.05, 0.03, 0.1]).reshape(-1, 42)
+    full = identification_jacobian(q, full_pose=True).reshape(-1, 42)
+    assert numerical_rank(on_axis) == 25
+    assert numerical_rank(off_axis) == 27
+    assert numerical_rank(full) == 30
+    # The dissertation's analytic elimination agrees with the numerical rank: its 25 columns are
+    # independent and span everything the 42 do.
+    keep = list(dissertation_columns())
+    assert len(keep) == 25 and numerical_rank(on_axis[:, keep]) == 25
+    assert len(independent_columns(on_axis)) == 25
+    names = [ERROR_LABELS[c] for c in keep]
+    assert names[:4] == ["Ex0", "Ey0", "Es0", "Ep0"]  # as in its Table 3
+
+
+def test_noise_free_identification_recovers_the_injected_errors():
+    rng = np.random.default_rng(RNG_SEED)
+    q = _poses(rng, 40)
+    keep = list(dissertation_columns())
+    truth = np.zeros(42)
+    truth[keep] = rng.uniform(-3e-3, 3e-3, 25)
+    # Linearised measurements: the linear solution is exact.
+    J0 = identification_jacobian(q).reshape(-1, 42)
+    p_lin = (fk(q)[:, :3, 3].reshape(-1) + J0 @ truth).reshape(-1, 3)
+    lin = identify(q, p_lin, max_iterations=0)
+    got = np.array([lin.errors[ERROR_LABELS[c]] for c in keep])
+    assert np.abs(got - truth[keep]).max() <= 1e-9 * np.abs(truth).max()
+    # Exact chain: after Levenberg-Marquardt the model is the simulator's arm.
+    res = identify(q, fk_with_errors(q, truth)[:, :3, 3])
+    assert res.n_params == 25 and res.iterations >= 1
+    held = _poses(rng, 200)
+    gap = np.linalg.norm(
+        res.model.fk(held)[:, :3, 3] - fk_with_errors(held, truth)[:, :3, 3], axis=1
+    )
+    assert gap.max() < 1e-6
+    assert res.residual_rms < 1e-9 and res.condition_number < 100 and res.observability > 0
+
+
+def test_noisy_identification_reaches_the_noise_floor():
+    rng = np.random.default_rng(RNG_SEED + 1)
+    q = _poses(rng, 40)
+    truth = _errors(rng)  # all 42, as a real arm has them
+    meas = fk_with_errors(q, truth)[:, :3, 3] + rng.normal(0, 1e-4, (40, 3))
+    res = identify(q, meas)
+    held = _poses(rng, 300)
+    true_p = fk_with_errors(held, truth)[:, :3, 3]
+    before = np.sqrt(np.mean(np.sum((fk(held)[:, :3, 3] - true_p) ** 2, axis=1)))
+    after = np.sqrt(np.mean(np.sum((res.model.fk(held)[:, :3, 3] - true_p) ** 2, axis=1)))
+    assert before > 3e-3 and after < 0.15e-3
+    assert all(s > 0 for s in res.std.values())
+
+
+def test_compensated_ik_converges_on_the_calibrated_chain():
+    rng = np.random.default_rng(RNG_SEED + 2)
+    q = _poses(rng, 40)
+    truth = _errors(rng)
+    res = identify(q, fk_with_errors(q, truth)[:, :3, 3])
+    for q_goal in _poses(rng, 20):
+        T = res.model.fk(q_goal)
+        q_sol, ok = res.model.ik(T, q_goal + 0.02)
+        assert ok
+        assert np.linalg.norm(res.model.fk(q_sol)[:3, 3] - T[:3, 3]) < 1e-9
+
+
+def test_bad_calibration_data_is_refused():
+    rng = np.random.default_rng(RNG_SEED)
+    q = _poses(rng, 40)
+    meas = fk(q)[:, :3, 3]
+    with pytest.raises(IdentificationInputError, match="fewer than the 25 parameters"):
+        identify(q[:8], meas[:8])
+    bad = meas.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(IdentificationInputError, match="NaN"):
+        identify(q, bad)
+    with pytest.raises(IdentificationInputError, match="shape"):
+        identify(q, meas[:, :2])
+    # Poses clustered at one configuration cannot separate the errors.
+    near = q[0] + rng.normal(0, 1e-5, (40, 6))
+    with pytest.raises(IdentificationInputError, match="cannot separate"):
+        identify(near, fk(near)[:, :3, 3])
