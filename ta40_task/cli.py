@@ -47,6 +47,16 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative number, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a non-negative number, got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="ta40", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -137,6 +147,19 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print the outcome as JSON")
     run.set_defaults(func=_cmd_run)
 
+    cal = sub.add_parser("calibrate", help="kinematic calibration of the arm (GEC method)")
+    cal.add_argument("--env", required=True, help="environment id, name or YAML path")
+    cal.add_argument("--poses", type=_positive_int, default=40, help="measured poses")
+    cal.add_argument("--noise-mm", type=_non_negative_float, default=0.1,
+                     help="tracker noise, 1 sigma per axis")  # fmt: skip
+    cal.add_argument("--method", choices=["tracker"], default="tracker",
+                     help="measurement: an external tracker on the flange origin")  # fmt: skip
+    cal.add_argument("--seed", type=_non_negative_int, default=0)
+    cal.add_argument("--out", type=Path, default=Path("ta40_arm_model.json"),
+                     help="where to save the identified model (JSON)")  # fmt: skip
+    cal.add_argument("--json", action="store_true", help="print the report as JSON")
+    cal.set_defaults(func=_cmd_calibrate)
+
     camp = sub.add_parser("campaign", help="many seeded episodes: success statistics under drift")
     camp.add_argument("--env", required=True, help="environment id, name or YAML path")
     camp.add_argument("--task", required=True, help="task name or YAML path")
@@ -153,6 +176,24 @@ def build_parser() -> argparse.ArgumentParser:
     camp.add_argument("--json", action="store_true", help="print the summary as JSON")
     camp.set_defaults(func=_cmd_campaign)
     return parser
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from ta40_task.config import load_env
+    from ta40_task.sim.arm_calibration import run_tracker_session, save_model
+
+    if args.out.suffix.lower() != ".json":
+        raise UsageError(f"--out {args.out}: expected a .json file name")
+    cfg = load_env(args.env)
+    result, report = run_tracker_session(cfg, args.seed, args.poses, args.noise_mm)
+    report["model_file"] = str(save_model(args.out, result, report))
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"{report['n_params']} errors from {args.poses} poses (condition "
+              f"{report['condition_number']:.1f}): held-out RMS {report['rms_before_mm']:.2f} mm "
+              f"before, {report['rms_after_mm']:.3f} mm after; model in {args.out}")  # fmt: skip
+    return 0
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:

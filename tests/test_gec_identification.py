@@ -152,3 +152,49 @@ def test_bad_calibration_data_is_refused():
     near = q[0] + rng.normal(0, 1e-5, (40, 6))
     with pytest.raises(IdentificationInputError, match="cannot separate"):
         identify(near, fk(near)[:, :3, 3])
+
+
+def test_pose_selection_beats_random_poses():
+    from ta40_task.kinematics.calibration import observability_o1, select_poses
+
+    rng = np.random.default_rng(RNG_SEED)
+    candidates = _poses(rng, 1500)
+    keep = list(dissertation_columns())
+
+    def o1(q):
+        return observability_o1(identification_jacobian(q).reshape(-1, 42)[:, keep], len(q))
+
+    chosen = candidates[select_poses(candidates, 40)]
+    randoms = [o1(candidates[rng.choice(1500, 40, replace=False)]) for _ in range(5)]
+    assert o1(chosen) > max(randoms)
+    with pytest.raises(IdentificationInputError, match="m: expected"):
+        select_poses(candidates, 0)
+
+
+def test_ta40_calibrate_tracker_restores_sub_0_15_mm_accuracy(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "arm.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "ta40_task.cli", "calibrate", "--env", "subsea_panel",
+         "--poses", "40", "--noise-mm", "0.1", "--method", "tracker", "--seed", "3",
+         "--out", str(out), "--json"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout)
+    assert r["n_params"] == 25 and r["condition_number"] < 20
+    assert r["rms_before_mm"] > 3.0 and r["rms_after_mm"] <= 0.15
+    assert r["observability_o1"] > r["observability_o1_random_poses"]
+    saved = json.loads(out.read_text())
+    assert np.array(saved["eps"]).shape == (7, 6) and len(saved["errors"]) == 25
+    few = subprocess.run(
+        [sys.executable, "-m", "ta40_task.cli", "calibrate", "--env", "subsea_panel",
+         "--poses", "8", "--out", str(tmp_path / "few.json")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    lines = [ln for ln in few.stderr.splitlines() if not ln.startswith("pybullet build")]
+    assert few.returncode == 1 and len(lines) == 1 and "fewer than the 25" in lines[0]
+    assert not (tmp_path / "few.json").exists()

@@ -418,3 +418,54 @@ def identify(
         iterations=it,
         model=CalibratedModel(robot, full(x).reshape(N_FRAMES, 6)),
     )
+
+
+def select_poses(
+    q_candidates: np.ndarray,
+    m: int,
+    robot: RobotDescription = TA40,
+    *,
+    point_m: np.ndarray | None = None,
+) -> np.ndarray:
+    """Choose ``m`` calibration poses from candidates to maximise observability.
+
+    Greedy D-optimal design on the dissertation's independent columns (scaled by their norms
+    over all candidates): each step adds the candidate that most increases ``det(J^T J)``,
+    which for a fixed number of poses is what maximises Borm and Menq's O1.
+
+    Args:
+        q_candidates: Candidate poses, (n, 6), radians (for example random, within limits).
+        m: Poses to choose (at most n).
+        robot: The nominal DH table.
+        point_m: The measured point in DH frame 6; None is its origin.
+
+    Returns:
+        Indices into ``q_candidates``, (m,), in the order chosen.
+
+    Raises:
+        IdentificationInputError: If ``m`` is not in 1..n.
+    """
+    q_c = as_joints(q_candidates, "q_candidates")
+    n = len(q_c)
+    if not 1 <= m <= n:
+        raise IdentificationInputError(f"m: expected 1..{n} poses, got {m}")
+    on_axis = point_m is None or np.allclose(np.asarray(point_m, dtype=float)[:2], 0.0)
+    J_all = identification_jacobian(q_c, None, robot, point_m=point_m)  # (n, 3, 42)
+    cols = (dissertation_columns() if on_axis
+            else independent_columns(J_all.reshape(-1, N_ERRORS)))  # fmt: skip
+    J = J_all[:, :, list(cols)]
+    J = J / _scaled(J.reshape(-1, len(cols)))[1]
+    k = len(cols)
+    info = 1e-9 * np.eye(k) * float(np.mean(np.sum(J**2, axis=(0, 1)))) * n
+    chosen: list[int] = []
+    free = np.ones(n, dtype=bool)
+    for _ in range(m):
+        inv = np.linalg.inv(info)
+        # det(info + Jc^T Jc) / det(info) = det(I_3 + Jc inv Jc^T), for every candidate at once.
+        G = np.einsum("nik,kl,njl->nij", J, inv, J) + np.eye(3)
+        gain = np.where(free, np.linalg.slogdet(G)[1], -np.inf)
+        best = int(np.argmax(gain))
+        chosen.append(best)
+        free[best] = False
+        info = info + J[best].T @ J[best]
+    return np.array(chosen)

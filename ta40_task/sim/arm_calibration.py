@@ -1,0 +1,155 @@
+"""A kinematic calibration session of the simulated arm with an external tracker (``ta40
+calibrate --method tracker``).
+
+The simulated arm is built from a seeded "true" set of generalized errors. At each pose the arm
+is held still, its encoders are read (averaged over a short wait), and a tracker registered to
+the base frame measures the flange origin (on the joint-6 axis) with Gaussian noise. The nominal
+model is identified from the selected poses and judged on held-out poses against the true
+positions. Nothing here feeds ground truth to the identification: it sees encoder readings and
+tracker measurements only.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ta40_task.config import EnvConfig
+from ta40_task.fileio import write_atomic
+from ta40_task.kinematics import TA40
+from ta40_task.kinematics.calibration import (
+    ERROR_LABELS,
+    CalibratedModel,
+    Identification,
+    dissertation_columns,
+    fk_with_errors,
+    identification_jacobian,
+    identify,
+    observability_o1,
+    select_poses,
+)
+from ta40_task.kinematics.gec import N_FRAMES
+
+ENCODER_SAMPLES = 16
+"""Encoder readings averaged at each still pose."""
+CANDIDATES = 2000
+HELD_OUT = 100
+MODEL_FORMAT = "ta40_task arm model v1"
+
+
+def true_error_set(
+    rng: np.random.Generator,
+    translation_mm: tuple[float, float] = (1.0, 3.0),
+    rotation_mrad: tuple[float, float] = (1.0, 3.0),
+) -> np.ndarray:
+    """Generalized errors of a large hydraulic arm: each translation 1-3 mm and each rotation
+    1-3 mrad in size, random sign, for frames 0..6.
+
+    Returns:
+        ``eps``, (7, 6), metres and radians.
+    """
+    size = np.hstack([rng.uniform(*translation_mm, (N_FRAMES, 3)) * 1e-3,
+                      rng.uniform(*rotation_mrad, (N_FRAMES, 3)) * 1e-3])  # fmt: skip
+    return size * rng.choice([-1.0, 1.0], size.shape)
+
+
+def _in_limits(rng: np.random.Generator, n: int, margin_rad: float = 0.05) -> np.ndarray:
+    lo, hi = TA40.q_min + margin_rad, TA40.q_max - margin_rad
+    return rng.uniform(lo, hi, (n, 6))
+
+
+def run_tracker_session(
+    cfg: EnvConfig, seed: int, n_poses: int, noise_mm: float
+) -> tuple[Identification, dict]:
+    """Calibrate the simulated arm from tracker measurements.
+
+    Args:
+        cfg: The environment (its arm and encoders; the vehicle is held still for the session).
+        seed: Seeds the true errors, the poses and the noise.
+        n_poses: Poses to measure, chosen from random candidates for observability.
+        noise_mm: Tracker noise, 1 sigma per axis, mm.
+
+    Returns:
+        The identification and the JSON-ready report.
+    """
+    from ta40_task.sim.world import SubseaWorld
+
+    rng = np.random.default_rng(seed)
+    eps_true = true_error_set(rng)
+    candidates = _in_limits(rng, CANDIDATES)
+    chosen = candidates[select_poses(candidates, n_poses)]
+    random_pick = candidates[rng.choice(CANDIDATES, n_poses, replace=False)]
+    held_out = _in_limits(rng, HELD_OUT)
+    still = cfg.with_overrides({"drift": {"profile": "none"}})
+    noise_m = noise_mm * 1e-3
+    with SubseaWorld(still, seed, true_frame_errors=eps_true) as w:
+        T_base_world = np.linalg.inv(w.true_T_world_base())
+
+        def measure(q_set: np.ndarray, noisy: bool) -> tuple[np.ndarray, np.ndarray]:
+            q_enc, p = [], []
+            for q in q_set:
+                w.arm.set_q(q)
+                q_enc.append(np.mean([w.read_joints() for _ in range(ENCODER_SAMPLES)], axis=0))
+                p_true = (T_base_world @ w.true_T_world_flange())[:3, 3]
+                p.append(p_true + (rng.normal(0.0, noise_m, 3) if noisy else 0.0))
+            return np.array(q_enc), np.array(p)
+
+        q_meas, p_meas = measure(chosen, noisy=True)
+        q_held, p_held = measure(held_out, noisy=False)
+    result = identify(q_meas, p_meas, w.robot)
+    nominal = CalibratedModel(w.robot, np.zeros((N_FRAMES, 6)))
+
+    def rms_max(model: CalibratedModel) -> tuple[float, float]:
+        d = np.linalg.norm(model.fk(q_held)[:, :3, 3] - p_held, axis=1)
+        return 1e3 * float(np.sqrt(np.mean(d**2))), 1e3 * float(d.max())
+
+    before, before_max = rms_max(nominal)
+    after, after_max = rms_max(result.model)
+    keep = list(dissertation_columns())
+    # The independent errors absorb the eliminated ones, so the truth to compare them with is
+    # the true arm's equivalent: identified from its exact kinematics at many poses.
+    truth_q = candidates[:200]
+    equivalent = identify(truth_q, fk_with_errors(truth_q, eps_true, w.robot)[:, :3, 3], w.robot)
+    err = 1e3 * (result.model.eps.reshape(-1)[keep] - equivalent.model.eps.reshape(-1)[keep])
+
+    def o1(q: np.ndarray) -> float:
+        J = identification_jacobian(q).reshape(-1, len(ERROR_LABELS))[:, keep]
+        return observability_o1(J, len(q))
+
+    report = {
+        "command": "calibrate",
+        "method": "tracker",
+        "env": cfg.id,
+        "seed": int(seed),
+        "poses": int(n_poses),
+        "noise_mm": float(noise_mm),
+        "n_params": result.n_params,
+        "condition_number": result.condition_number,
+        "observability_o1": result.observability,
+        "observability_o1_random_poses": o1(random_pick),
+        "rms_before_mm": before,
+        "max_before_mm": before_max,
+        "rms_after_mm": after,
+        "max_after_mm": after_max,
+        "held_out_poses": HELD_OUT,
+        "residual_rms_mm": 1e3 * result.residual_rms,
+        "param_err_rms": float(np.sqrt(np.mean(err**2))),
+        "param_err_units": "mm and mrad, against the true arm's equivalent independent errors",
+        "iterations": result.iterations,
+    }
+    return result, report
+
+
+def save_model(path: Path, result: Identification, report: dict) -> Path:
+    """Write the identified model as JSON (atomically): errors of frames 0..6 and provenance."""
+    data = {
+        "format": MODEL_FORMAT,
+        "robot": result.model.robot.name,
+        "eps": result.model.eps.tolist(),
+        "errors": result.errors,
+        "std": result.std,
+        "report": report,
+    }
+    return write_atomic(path, lambda p: p.write_text(json.dumps(data, indent=2)))
