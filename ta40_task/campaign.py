@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ta40_task.arm_model import load_arm_model
 from ta40_task.config import EnvConfig, load_env
 from ta40_task.errors import TA40Error
 from ta40_task.executor import Mode
@@ -102,6 +103,7 @@ class CampaignSpec:
         address: Ray cluster address (Ray only); None starts a local instance.
         resume: Continue the campaign recorded in ``out``.
         sweep: A swept environment parameter, or None.
+        robot_model: A calibrated arm model for the controller, or None (nominal).
     """
 
     env: str
@@ -115,6 +117,7 @@ class CampaignSpec:
     address: str | None = None
     resume: bool = False
     sweep: Sweep | None = None
+    robot_model: Path | None = None
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -139,13 +142,16 @@ class Job:
     """JSON of the environment overrides (the sweep value), ``"{}"`` for none."""
     sweep_value: float | None
     config_hash: str
+    robot_model: str | None = None
 
 
-def config_hash(cfg: EnvConfig, task_source: str) -> str:
+def config_hash(cfg: EnvConfig, task_source: str, robot_model: Path | None = None) -> str:
     """A short hash of what defines an episode besides its seed and mode: the environment's
-    configuration (with any overrides) and the task file."""
+    configuration (with any overrides), the task file and the controller's arm model."""
     h = hashlib.sha256(cfg.config_hash().encode())
     h.update(Path(task_source).read_bytes())
+    if robot_model is not None:
+        h.update(load_arm_model(robot_model).tobytes())
     return h.hexdigest()[:16]
 
 
@@ -165,10 +171,12 @@ def plan_jobs(spec: CampaignSpec) -> list[Job]:
             cfg_v = cfg.with_overrides(overrides) if overrides else cfg
         except TA40Error as exc:
             raise CampaignError(f"--sweep {spec.sweep.path}: {exc}") from None
-        digest = config_hash(cfg_v, program.source)
+        digest = config_hash(cfg_v, program.source, spec.robot_model)
+        model = None if spec.robot_model is None else str(spec.robot_model)
         for i in range(spec.episodes):
-            jobs.append(Job(spec.env, spec.task, spec.seed + i, spec.mode.value,
-                            json.dumps(overrides, sort_keys=True), value, digest))  # fmt: skip
+            over = json.dumps(overrides, sort_keys=True)
+            jobs.append(Job(spec.env, spec.task, spec.seed + i, spec.mode.value, over, value,
+                            digest, model))  # fmt: skip
     return jobs
 
 
@@ -179,12 +187,13 @@ def run_job(job: Job) -> dict:
     """Run one episode (in whichever process this is) and return its record."""
     from ta40_task.run import EpisodeRunner
 
-    key = (job.env, job.task, job.overrides)
+    key = (job.env, job.task, job.overrides, job.robot_model)
     if key not in _RUNNERS:
         overrides = json.loads(job.overrides)
         cfg = load_env(job.env)
+        model = None if job.robot_model is None else Path(job.robot_model)
         _RUNNERS[key] = EpisodeRunner(cfg.with_overrides(overrides) if overrides else cfg,
-                                      job.task)  # fmt: skip
+                                      job.task, robot_model=model)  # fmt: skip
     record = _RUNNERS[key].run(job.seed, Mode(job.mode))
     record["config_hash"] = job.config_hash
     record["sweep_value"] = job.sweep_value

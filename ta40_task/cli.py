@@ -142,6 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=_non_negative_int, default=0)
     run.add_argument("--mode", choices=["closed", "open", "oracle"], default="closed")
     run.add_argument("--gui", action="store_true", help="show PyBullet's GUI")
+    model_help = "calibrated arm model from ta40 calibrate (default: the nominal DH model)"
+    run.add_argument("--robot-model", type=Path, metavar="FILE", help=model_help)
     run.add_argument("--video", type=Path, metavar="FILE",
                      help="film the episode from behind the ROV into this MP4 file")  # fmt: skip
     run.add_argument("--json", action="store_true", help="print the outcome as JSON")
@@ -173,20 +175,22 @@ def build_parser() -> argparse.ArgumentParser:
     camp.add_argument("--resume", action="store_true", help="continue the campaign in --out")
     camp.add_argument("--sweep", metavar="FIELD=V1,V2,...",
                       help="sweep an environment field, e.g. drift.sigma_mm=0,5,10,20")  # fmt: skip
+    camp.add_argument("--robot-model", type=Path, metavar="FILE", help=model_help)
     camp.add_argument("--json", action="store_true", help="print the summary as JSON")
     camp.set_defaults(func=_cmd_campaign)
     return parser
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from ta40_task.arm_model import save_arm_model
     from ta40_task.config import load_env
-    from ta40_task.sim.arm_calibration import run_tracker_session, save_model
+    from ta40_task.sim.arm_calibration import run_tracker_session
 
     if args.out.suffix.lower() != ".json":
         raise UsageError(f"--out {args.out}: expected a .json file name")
     cfg = load_env(args.env)
     result, report = run_tracker_session(cfg, args.seed, args.poses, args.noise_mm)
-    report["model_file"] = str(save_model(args.out, result, report))
+    report["model_file"] = str(save_arm_model(args.out, result, report))
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -205,6 +209,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         mode=Mode(args.mode), workers=args.workers, backend=Backend(args.backend),
         out=args.out, address=args.address, resume=args.resume,
         sweep=None if args.sweep is None else Sweep.parse(args.sweep),
+        robot_model=args.robot_model,
     )  # fmt: skip
     summary = run_campaign(spec)
     if args.json:
@@ -243,7 +248,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.video is not None and args.video.suffix.lower() != ".mp4":
         raise UsageError(f"--video {args.video}: expected a .mp4 file name")
     result = run_episode(args.env, args.task, args.seed, Mode(args.mode), gui=args.gui,
-                         video=args.video)  # fmt: skip
+                         video=args.video, robot_model=args.robot_model)  # fmt: skip
     if args.json:
         print(json.dumps(result, indent=2, default=float))
     else:

@@ -151,6 +151,10 @@ class ArmConfig(_Model):
     encoder_resolution_rad: float = Field(default=2 * math.pi / 2**16, ge=0.0, le=0.01)
     position_gain: float = Field(default=0.3, gt=0.0, le=1.0)
     velocity_gain: float = Field(default=1.0, gt=0.0, le=2.0)
+    true_errors_seed: int | None = Field(default=None, ge=0)
+    """Build the simulated arm from a seeded "true" set of generalized errors (1-3 mm and
+    1-3 mrad per frame); None is the nominal arm. Controllers know only the nominal model or
+    a calibrated one."""
 
 
 class CameraIntrinsics(_Model):

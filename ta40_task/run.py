@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ta40_task.arm_model import load_arm_model
 from ta40_task.config import EnvConfig, load_env
 from ta40_task.executor import Executor, ExecutorConfig, Mode
 from ta40_task.fileio import write_atomic
@@ -28,10 +29,13 @@ class EpisodeRunner:
         task: Task name or YAML path.
         cache_dir: Where textures, maps and calibrations are cached; None is the default.
         executor_config: Executor settings; None is the default.
+        robot_model: A calibrated arm model (``ta40 calibrate``) for the controller; None is the
+            nominal DH model.
 
     Raises:
         ConfigError: For a bad environment file.
         TaskFileError: For a bad task file.
+        ArmModelError: For a bad arm model file.
     """
 
     def __init__(
@@ -41,6 +45,7 @@ class EpisodeRunner:
         *,
         cache_dir: Path | None = None,
         executor_config: ExecutorConfig | None = None,
+        robot_model: Path | None = None,
     ) -> None:
         from ta40_task.sim.calibration_site import calibration_for_env
         from ta40_task.sim.urdf import robot_with_tool
@@ -52,6 +57,8 @@ class EpisodeRunner:
         self.cache_dir = cache_dir or default_cache_dir()
         self.tool = ToolKind(self.program.tool.value)
         self.model = robot_with_tool(self.tool)
+        if robot_model is not None:
+            self.model = self.model.with_frame_errors(load_arm_model(robot_model))
         self.calib = calibration_for_env(self.cfg, seed=0)
         self.localiser = build_localiser(self.cfg, self.calib, self.model, self.cache_dir)
         self.cad = PanelCAD.from_config(self.cfg)
@@ -181,10 +188,10 @@ class EpisodeRunner:
 
 def run_episode(
     env: str, task: str | Path, seed: int, mode: Mode, *, gui: bool = False,
-    video: Path | None = None,
+    video: Path | None = None, robot_model: Path | None = None,
 ) -> dict:  # fmt: skip
-    """Run one seeded episode and score it (see ``EpisodeRunner.run``)."""
-    return EpisodeRunner(env, task).run(seed, mode, gui=gui, video=video)
+    """Run one seeded episode and score it (see ``EpisodeRunner``)."""
+    return EpisodeRunner(env, task, robot_model=robot_model).run(seed, mode, gui=gui, video=video)
 
 
 VIDEO_FPS = 10.0

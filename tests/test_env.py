@@ -22,7 +22,7 @@ def env():
 
 def test_one_registered_id_per_environment_file():
     ids = env_ids()
-    assert "ta40_task/SubseaPanel-v0" in ids and len(ids) == 4
+    assert "ta40_task/SubseaPanel-v0" in ids and len(ids) == 5
     for env_id in ids:
         assert env_id in gym.registry
 

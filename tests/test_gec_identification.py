@@ -198,3 +198,36 @@ def test_ta40_calibrate_tracker_restores_sub_0_15_mm_accuracy(tmp_path):
     lines = [ln for ln in few.stderr.splitlines() if not ln.startswith("pybullet build")]
     assert few.returncode == 1 and len(lines) == 1 and "fewer than the 25" in lines[0]
     assert not (tmp_path / "few.json").exists()
+
+
+def test_a_calibrated_description_drives_fk_and_ik():
+    rng = np.random.default_rng(RNG_SEED + 3)
+    eps = _errors(rng)
+    cal = TA40.with_frame_errors(eps)
+    q = rng.uniform(TA40.q_min + 0.1, TA40.q_max - 0.1, (30, 6))
+    np.testing.assert_allclose(fk(q, cal), fk_with_errors(q, eps), atol=1e-15)
+    from ta40_task.kinematics import ik
+
+    sol = ik(fk(q, cal), q + 0.01, cal)
+    assert np.all(sol.ok)
+    err = np.linalg.norm(fk(sol.q, cal)[:, :3, 3] - fk(q, cal)[:, :3, 3], axis=1)
+    assert err.max() < 1e-9
+    assert TA40.with_frame_errors(None) == TA40
+
+
+def test_arm_model_files_round_trip_and_bad_ones_are_named(tmp_path):
+    from ta40_task.arm_model import ArmModelError, load_arm_model, save_arm_model
+
+    rng = np.random.default_rng(RNG_SEED)
+    q = _poses(rng, 40)
+    res = identify(q, fk(q)[:, :3, 3])
+    path = save_arm_model(tmp_path / "m.json", res, {"note": "test"})
+    np.testing.assert_array_equal(load_arm_model(path), res.model.eps)
+    with pytest.raises(ArmModelError, match="not found"):
+        load_arm_model(tmp_path / "missing.json")
+    (tmp_path / "bad.json").write_text("{")
+    with pytest.raises(ArmModelError, match="bad.json: not a JSON"):
+        load_arm_model(tmp_path / "bad.json")
+    (tmp_path / "shape.json").write_text('{"format": "ta40_task arm model v1", "eps": [1, 2]}')
+    with pytest.raises(ArmModelError, match="shape.json: eps"):
+        load_arm_model(tmp_path / "shape.json")

@@ -469,3 +469,52 @@ def select_poses(
         free[best] = False
         info = info + J[best].T @ J[best]
     return np.array(chosen)
+
+
+REFINE_TOL_M = 1e-10
+"""Position error (and rotation error times 1 m) at which ``refine_on_errors`` stops."""
+
+
+def refine_on_errors(
+    T_base_flange: np.ndarray, q0: np.ndarray, robot: RobotDescription, max_iterations: int = 10
+) -> tuple[np.ndarray, np.ndarray]:
+    """Newton refinement of joint solutions on the calibrated chain of ``robot``.
+
+    Args:
+        T_base_flange: Target flange poses, (..., 4, 4), metres.
+        q0: Starting joint positions (usually the nominal analytic solution), (..., 6).
+        robot: A calibrated model (``robot.frame_errors`` set).
+        max_iterations: Newton steps at most.
+
+    Returns:
+        ``(q, converged)``: (..., 6) radians and (...) booleans.
+    """
+    from scipy.spatial.transform import Rotation
+
+    eps = robot.errors
+    T = np.asarray(T_base_flange, dtype=float)
+    q = np.array(q0, dtype=float)
+    batch = q.shape[:-1]
+    flat_T, flat_q = T.reshape(-1, 4, 4), q.reshape(-1, 6)
+    err = np.zeros((len(flat_q), 6))
+    for _ in range(max_iterations):
+        P, E, F = _chain(flat_q, eps, robot)
+        err[:, :3] = flat_T[:, :3, 3] - F[:, :3, 3]
+        dR = flat_T[:, :3, :3] @ np.swapaxes(F[:, :3, :3], -1, -2)
+        err[:, 3:] = Rotation.from_matrix(dR).as_rotvec()
+        if np.all(np.linalg.norm(err[:, :3], axis=1) < REFINE_TOL_M) and np.all(
+            np.linalg.norm(err[:, 3:], axis=1) < REFINE_TOL_M
+        ):
+            break
+        frames = P[:, :6] @ E[:6]  # joint j + 1 turns about z of frame j (errors included)
+        z, o = frames[:, :, :3, 2], frames[:, :, :3, 3]
+        J = np.empty((len(flat_q), 6, 6))
+        J[:, :3, :] = np.swapaxes(np.cross(z, F[:, None, :3, 3] - o), 1, 2)
+        J[:, 3:, :] = np.swapaxes(z, 1, 2)
+        flat_q = flat_q + np.linalg.solve(J, err[..., None])[..., 0]
+    P, E, F = _chain(flat_q, eps, robot)
+    pos = np.linalg.norm(flat_T[:, :3, 3] - F[:, :3, 3], axis=1)
+    dR = flat_T[:, :3, :3] @ np.swapaxes(F[:, :3, :3], -1, -2)
+    rot = np.linalg.norm(Rotation.from_matrix(dR).as_rotvec(), axis=1)
+    converged = (pos < 1e-9) & (rot < 1e-9)
+    return flat_q.reshape(batch + (6,)), converged.reshape(batch)

@@ -43,6 +43,7 @@ def fk(q: np.ndarray, robot: RobotDescription = TA40) -> np.ndarray:
     """Pose of DH frame 6 (the flange) in the base frame.
 
     This is the frame whose origin the dissertation's end-point equations (Appendix A) give.
+    A calibrated ``robot`` (``frame_errors``) follows its error chain.
 
     Args:
         q: Joint positions, shape (..., 6), radians.
@@ -55,6 +56,10 @@ def fk(q: np.ndarray, robot: RobotDescription = TA40) -> np.ndarray:
         KinematicsInputError: If ``q`` is mis-shaped or not finite.
     """
     q = as_joints(q)
+    if robot.frame_errors is not None:
+        from ta40_task.kinematics.calibration import fk_with_errors
+
+        return fk_with_errors(q, robot.errors, robot)
     c, s = _theta_cs(q, robot)
     return dh_chain(c, s, robot).to_matrix(q.shape[:-1])
 

@@ -373,7 +373,9 @@ def ik(
     """The exact, within-limits IK branch nearest to a reference configuration.
 
     At the wrist singularity (``q5 = 0``) ``q4`` keeps its reference value and the rotation about
-    the common axis goes into ``q6``, as the dissertation does.
+    the common axis goes into ``q6``, as the dissertation does. For a calibrated ``robot``
+    (``frame_errors``) the analytic branch is refined by Newton steps on the error chain (the
+    branch data stay nominal).
 
     Args:
         T: ``T_base_flange``, target poses of DH frame 6, shape (..., 4, 4), metres.
@@ -404,6 +406,15 @@ def ik(
         np.where(np.any(br.exact, axis=-1), IKReason.OUTSIDE_LIMITS, IKReason.UNREACHABLE),
     ).astype(np.int8)
     q_out = np.where(ok[..., None], q_best, ref)
+    if robot.frame_errors is not None:
+        from ta40_task.kinematics.calibration import refine_on_errors
+
+        # Where the nominal arm has no branch, Newton may still reach it from the reference.
+        q_out, converged = refine_on_errors(T, q_out, robot)
+        converged &= robot.within_limits(q_out)
+        reason = np.where(converged, np.where(ok, reason, IKReason.OK), IKReason.UNREACHABLE)
+        reason = reason.astype(np.int8)
+        ok = converged
     branch = np.where(ok, best, -1)
     if not batch:
         return IKSolution(q_out, bool(ok), IKReason(int(reason)), int(branch), br)

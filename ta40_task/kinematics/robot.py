@@ -54,6 +54,10 @@ class RobotDescription:
         T_flange_tool: Pose of the tool frame in DH frame 6 (the flange), shape (4, 4), metres,
             stored as a tuple of rows.
         limits_source: Where the limit values come from, for the record.
+        frame_errors: Identified generalized errors of DH frames 0..6 (a calibrated model,
+            ``ta40_task.kinematics.calibration``), (7, 6) as a tuple of rows, metres and
+            radians; None is the nominal DH model. With errors, ``fk`` follows the error chain
+            and ``ik`` refines the analytic solution on it.
     """
 
     name: str
@@ -74,6 +78,7 @@ class RobotDescription:
         (0.0, 0.0, 0.0, 1.0),
     )
     limits_source: str = ""
+    frame_errors: tuple[tuple[float, ...], ...] | None = None
 
     def __post_init__(self) -> None:
         for field in (
@@ -111,6 +116,11 @@ class RobotDescription:
         ):
             raise RobotDescriptionError("T_flange_tool: expected a rigid transform (orthonormal R)")
         object.__setattr__(self, "T_flange_tool", tuple(tuple(float(v) for v in r) for r in tool))
+        if self.frame_errors is not None:
+            eps = np.asarray(self.frame_errors, dtype=float)
+            if eps.shape != (7, 6) or not np.all(np.isfinite(eps)):
+                raise RobotDescriptionError("frame_errors: expected finite values of shape (7, 6)")
+            object.__setattr__(self, "frame_errors", tuple(tuple(float(v) for v in r) for r in eps))
 
     # Read-only array views, computed once: the dataclass stays hashable and immutable.
     @cached_property
@@ -160,6 +170,18 @@ class RobotDescription:
             T_flange_tool: Pose of the tool in DH frame 6, shape (4, 4), metres.
         """
         return dataclasses.replace(self, T_flange_tool=np.asarray(T_flange_tool, dtype=float))
+
+    @cached_property
+    def errors(self) -> np.ndarray | None:
+        """``frame_errors`` as an array, (7, 6), or None for the nominal model."""
+        return None if self.frame_errors is None else _frozen(self.frame_errors)
+
+    def with_frame_errors(self, eps: np.ndarray | None) -> RobotDescription:
+        """Return a copy that is calibrated with generalized errors ``eps``, (7, 6), metres
+        and radians (None: the nominal model)."""
+        return dataclasses.replace(
+            self, frame_errors=None if eps is None else np.asarray(eps, dtype=float)
+        )
 
     def within_limits(self, q: np.ndarray, margin_rad: float = 0.0) -> np.ndarray:
         """Whether joint vectors lie inside the limits shrunk by a margin.

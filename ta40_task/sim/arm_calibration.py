@@ -11,13 +11,9 @@ tracker measurements only.
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 
 from ta40_task.config import EnvConfig
-from ta40_task.fileio import write_atomic
 from ta40_task.kinematics import TA40
 from ta40_task.kinematics.calibration import (
     ERROR_LABELS,
@@ -36,7 +32,6 @@ ENCODER_SAMPLES = 16
 """Encoder readings averaged at each still pose."""
 CANDIDATES = 2000
 HELD_OUT = 100
-MODEL_FORMAT = "ta40_task arm model v1"
 
 
 def true_error_set(
@@ -67,7 +62,9 @@ def run_tracker_session(
 
     Args:
         cfg: The environment (its arm and encoders; the vehicle is held still for the session).
-        seed: Seeds the true errors, the poses and the noise.
+            Its arm's true errors (``arm.true_errors_seed``) are calibrated; without them the
+            arm gets true errors seeded by ``seed``.
+        seed: Seeds the poses and the noise (and the true errors, see ``cfg``).
         n_poses: Poses to measure, chosen from random candidates for observability.
         noise_mm: Tracker noise, 1 sigma per axis, mm.
 
@@ -78,6 +75,8 @@ def run_tracker_session(
 
     rng = np.random.default_rng(seed)
     eps_true = true_error_set(rng)
+    if cfg.arm.true_errors_seed is not None:  # the environment's own arm
+        eps_true = true_error_set(np.random.default_rng(cfg.arm.true_errors_seed))
     candidates = _in_limits(rng, CANDIDATES)
     chosen = candidates[select_poses(candidates, n_poses)]
     random_pick = candidates[rng.choice(CANDIDATES, n_poses, replace=False)]
@@ -140,16 +139,3 @@ def run_tracker_session(
         "iterations": result.iterations,
     }
     return result, report
-
-
-def save_model(path: Path, result: Identification, report: dict) -> Path:
-    """Write the identified model as JSON (atomically): errors of frames 0..6 and provenance."""
-    data = {
-        "format": MODEL_FORMAT,
-        "robot": result.model.robot.name,
-        "eps": result.model.eps.tolist(),
-        "errors": result.errors,
-        "std": result.std,
-        "report": report,
-    }
-    return write_atomic(path, lambda p: p.write_text(json.dumps(data, indent=2)))

@@ -253,7 +253,8 @@ class SubseaWorld:
         cache_dir: Where generated textures are kept; ``None`` is ``default_cache_dir()``.
         true_frame_errors: Generalized errors of DH frames 0..6, shape (7, 6), metres and
             radians (``ta40_task.kinematics.gec``): the simulated arm's true geometry. ``None``
-            is the nominal arm. A controller still knows only ``robot``, the nominal model.
+            is the environment's (``arm.true_errors_seed``), by default the nominal arm. A
+            controller still knows only ``robot``, the nominal model.
 
     The world is a context manager; ``close()`` is idempotent.
     """
@@ -277,6 +278,10 @@ class SubseaWorld:
         self.robot = robot_with_tool(tool, TA40)
         """The arm model a controller knows (nominal DH, this tool)."""
         self.rig = StereoRig.from_config(config)
+        if true_frame_errors is None and config.arm.true_errors_seed is not None:
+            from ta40_task.sim.arm_calibration import true_error_set
+
+            true_frame_errors = true_error_set(np.random.default_rng(config.arm.true_errors_seed))
         self.true_frame_errors = (
             None if true_frame_errors is None else np.array(true_frame_errors, dtype=float)
         )
