@@ -226,8 +226,8 @@ def test_arm_model_files_round_trip_and_bad_ones_are_named(tmp_path):
     with pytest.raises(ArmModelError, match="not found"):
         load_arm_model(tmp_path / "missing.json")
     (tmp_path / "bad.json").write_text("{")
-    with pytest.raises(ArmModelError, match="bad.json: not a JSON"):
+    with pytest.raises(ArmModelError, match=r"bad\.json: not a JSON"):
         load_arm_model(tmp_path / "bad.json")
     (tmp_path / "shape.json").write_text('{"format": "ta40_task arm model v1", "eps": [1, 2]}')
-    with pytest.raises(ArmModelError, match="shape.json: eps"):
+    with pytest.raises(ArmModelError, match=r"shape\.json: eps"):
         load_arm_model(tmp_path / "shape.json")
