@@ -153,9 +153,10 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--env", required=True, help="environment id, name or YAML path")
     cal.add_argument("--poses", type=_positive_int, default=40, help="measured poses")
     cal.add_argument("--noise-mm", type=_non_negative_float, default=0.1,
-                     help="tracker noise, 1 sigma per axis")  # fmt: skip
-    cal.add_argument("--method", choices=["tracker"], default="tracker",
-                     help="measurement: an external tracker on the flange origin")  # fmt: skip
+                     help="tracker noise, 1 sigma per axis (tracker method)")  # fmt: skip
+    cal.add_argument("--method", choices=["tracker", "camera"], default="tracker",
+                     help="tracker: an external tracker on the flange origin; camera: the wrist "
+                          "camera viewing a board on the ROV")  # fmt: skip
     cal.add_argument("--seed", type=_non_negative_int, default=0)
     cal.add_argument("--out", type=Path, default=Path("ta40_arm_model.json"),
                      help="where to save the identified model (JSON)")  # fmt: skip
@@ -184,12 +185,17 @@ def build_parser() -> argparse.ArgumentParser:
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from ta40_task.arm_model import save_arm_model
     from ta40_task.config import load_env
-    from ta40_task.sim.arm_calibration import run_tracker_session
+    from ta40_task.sim.arm_calibration import run_camera_session, run_tracker_session
+    from ta40_task.sim.calibration_site import calibration_for_env
 
     if args.out.suffix.lower() != ".json":
         raise UsageError(f"--out {args.out}: expected a .json file name")
     cfg = load_env(args.env)
-    result, report = run_tracker_session(cfg, args.seed, args.poses, args.noise_mm)
+    if args.method == "tracker":
+        result, report = run_tracker_session(cfg, args.seed, args.poses, args.noise_mm)
+    else:
+        calib = calibration_for_env(cfg, seed=0)
+        result, report = run_camera_session(cfg, args.seed, args.poses, calib)
     report["model_file"] = str(save_arm_model(args.out, result, report))
     if args.json:
         print(json.dumps(report, indent=2))

@@ -34,8 +34,11 @@ from ta40_task.tasks.schema import JointMove, Line, TaskProgram, Turn
 from ta40_task.vision.localise import Localisation, Localiser
 from ta40_task.vision.rig import StereoCalibration
 
-MAX_BLEND_STRETCHES = 5
-"""Times a correction's blend is doubled in length to keep within the limits."""
+MAX_BLEND_STRETCHES = 12
+"""Times a correction's blend is stretched (by ``BLEND_STRETCH``) to keep within the limits."""
+BLEND_STRETCH = 1.25
+BLEND_LIMIT_SHARE = 0.6
+"""Share of each joint limit a correction may first plan to use (the path uses the rest)."""
 
 
 class Mode(enum.Enum):
@@ -68,8 +71,8 @@ class ExecutorConfig:
     Attributes:
         control_dt_s: Control period.
         settle_s: Hold before a capture, so that the arm is still.
-        correction_time_s: Duration of the blend onto a path corrected by an on-the-fly
-            re-localisation.
+        correction_time_s: Shortest blend onto a path corrected by an on-the-fly
+            re-localisation (the joint limits may need a longer one).
         full_update_max_deg: An on-the-fly fix whose base rotation is known to this (1 sigma)
             replaces the estimate; a less certain one only moves the working point.
         localisation_latency_s: Time from a capture to its estimate (the processing; the
@@ -90,7 +93,7 @@ class ExecutorConfig:
     settle_s: float = 0.5
     correction_time_s: float = 0.3
     full_update_max_deg: float = 0.1
-    localisation_latency_s: float = 0.4
+    localisation_latency_s: float = 0.3
     survey_shifts_m: tuple[tuple[float, float], ...] = ((0.0, 0.0), (0.15, 0.0), (-0.15, 0.0))
     gate_m: float = 0.010
     gate_deg: float = 0.5
@@ -326,7 +329,18 @@ class Executor:
         slow one would not (the correction is then dropped)."""
         cfg = self.config
         dt = cfg.control_dt_s
-        duration = cfg.correction_time_s
+        # The shortest blend the limits allow for this offset (the blend's speed, acceleration
+        # and jerk peak at 2, 8 and 64 times the offset over T, T^2 and T^3), using the share
+        # of each limit the path leaves free; then stretched until the commands pass the check.
+        delta = np.abs(q_to[k] - q_from[k])
+        m = self.model
+        share = BLEND_LIMIT_SHARE
+        duration = max(
+            cfg.correction_time_s,
+            float(np.max(2.0 * delta / (share * np.asarray(m.qd_max_rad_s)))),
+            float(np.max(np.sqrt(8.0 * delta / (share * np.asarray(m.qdd_max_rad_s2))))),
+            float(np.max(np.cbrt(64.0 * delta / (share * np.asarray(m.qddd_max_rad_s3))))),
+        )
         for _ in range(MAX_BLEND_STRETCHES):
             w = blend_profile(duration, dt)
             n = min(len(q_from) - k, len(w) + 2)
@@ -337,7 +351,7 @@ class Executor:
             t = np.arange(len(qdd)) * dt
             if check_limits(JointTrajectory(t, q[2:], qd[1:], qdd), self.model).ok:
                 return w
-            duration *= 2.0
+            duration *= BLEND_STRETCH
         return None
 
     def _checkpoint(self, q, T_pb, ref, mode):
@@ -374,6 +388,7 @@ class Executor:
                 speed_m_s=seg.speed_m_s, accel_m_s2=seg.accel_m_s2, jerk_m_s3=seg.jerk_m_s3
             )
             fixes = sorted(seg.relocalise_at_m) if mode is Mode.CLOSED else []
+            track = seg.track_period_s if mode is Mode.CLOSED else 0.0
         else:
             assert isinstance(seg, Turn)
             T_panel_goal = T_panel_start.copy()
@@ -381,6 +396,7 @@ class Executor:
                 [0.0, 0.0, -math.radians(seg.angle_deg)]).as_matrix()  # fmt: skip
             speed = dict(speed_m_s=0.01, angular_speed_rad_s=math.radians(seg.speed_deg_s))
             fixes = []
+            track = seg.track_period_s if mode is Mode.CLOSED else 0.0
         plan = plan_line(T_base_tool0, np.linalg.inv(T_pb) @ T_panel_goal, q, self.model, dt,
                          **speed)  # fmt: skip
         if not plan.ok:
@@ -398,8 +414,12 @@ class Executor:
         history = [q, q, q]  # the last commands: a correction must join them smoothly
         pending: list[tuple[int, Localisation]] = []  # fixes still being processed
         latency_steps = round(cfg.localisation_latency_s / dt)
-        # After the path, hold its end for the settle time (the tool may be engaged).
-        for step in range(n + max(1, round(cfg.settle_s / dt))):
+        track_steps = max(1, round(track / dt)) if track > 0 else 0
+        last_capture = None  # step of the last on-the-fly capture
+        # At the end of the program, hold the end for the settle time (the tool is engaged); a
+        # segment that another follows hands over at once.
+        last = i == len(program.segments) - 1
+        for step in range(n + (max(1, round(cfg.settle_s / dt)) if last else 1)):
             k = min(step, n - 1)
             if mode is Mode.ORACLE:
                 T_pb = self._measure(mode, T_pb)
@@ -408,8 +428,17 @@ class Executor:
                     return self._result(Cause.UNREACHABLE, f"segment {i}: {sol.reason}", T_pb, i)
                 q_cmd = sol.q
             else:
-                if fixes and travelled[k] >= fixes[0]:
+                due = bool(fixes) and travelled[k] >= fixes[0]
+                if due:
                     fixes.pop(0)
+                elif (
+                    track_steps
+                    and not fixes
+                    and (last_capture is None or step - last_capture >= track_steps)
+                ):
+                    due = True
+                if due:
+                    last_capture = step
                     fix = self._localise(T_pb, T_panel_goal[:3, 3])
                     if fix is not None:  # usable once processed; the arm goes on meanwhile
                         pending.append((step + latency_steps, fix))

@@ -80,7 +80,9 @@ class ToolCompliance:
     re-centres. Roll about the tool axis is stiff, so a torque tool still turns what it holds.
 
     A stiff position-servoed arm cannot follow a guide funnel or a drifting base: this unit is
-    what lets a receptacle's guide do its job.
+    what lets a receptacle's guide do its job. Its stroke is sized for the vehicle's drift while
+    the tool is engaged and the cameras cannot see the panel (a few seconds of station keeping,
+    about 8 mm 1-sigma per axis): 40 mm is about 5 sigma.
 
     Attributes:
         lateral_force_n: Breakaway force across the tool axis (x and y of the tool frame).
@@ -96,9 +98,9 @@ class ToolCompliance:
     axial_force_n: float = 400.0
     tilt_torque_nm: float = 10.0
     recentre_time_s: float = 0.2
-    lateral_travel_m: float = 0.025
-    axial_travel_m: float = 0.025
-    tilt_travel_rad: float = math.radians(6.0)
+    lateral_travel_m: float = 0.040
+    axial_travel_m: float = 0.040
+    tilt_travel_rad: float = math.radians(8.0)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -139,3 +139,107 @@ def run_tracker_session(
         "iterations": result.iterations,
     }
     return result, report
+
+
+MIN_CORNERS = 12
+"""ChArUco corners a view needs for its board pose to count as a measurement."""
+
+
+def run_camera_session(
+    cfg: EnvConfig, seed: int, n_poses: int, calib
+) -> tuple[Identification, dict]:
+    """Calibrate the simulated arm with its own wrist camera (Zhuang and Roth's camera-aided
+    procedure): the left camera views the ChArUco board bolted to the ROV at its design mount,
+    and the board's pose in the camera (PnP with the calibrated intrinsics) puts the camera
+    centre in the base frame. That point is off the joint-6 axis, so 27 errors are identified,
+    with the design camera mount as the measured point (its error goes into them too).
+
+    Args:
+        cfg: The environment (the vehicle is held still for the session).
+        seed: Seeds the poses and the image noise (and the true errors, see
+            ``run_tracker_session``).
+        n_poses: Board views to measure (the view planner's, chosen to see the board).
+        calib: The calibrated rig (``StereoCalibration``): intrinsics and distortion.
+
+    Returns:
+        The identification and the JSON-ready report (as ``run_tracker_session``'s; held-out
+        poses are judged at the camera centre).
+    """
+    import cv2
+
+    from ta40_task.sim.calibration_site import (
+        CalibrationSettings,
+        capture_views,
+        plan_views,
+    )
+    from ta40_task.sim.world import SubseaWorld
+
+    rng = np.random.default_rng(seed)
+    eps_true = true_error_set(rng)
+    if cfg.arm.true_errors_seed is not None:
+        eps_true = true_error_set(np.random.default_rng(cfg.arm.true_errors_seed))
+    settings = CalibrationSettings()
+    spec = settings.spec
+    T_base_face = settings.mount.T_base_face(cfg)
+    T_base_board = T_base_face @ spec.T_face_board
+    point = np.asarray(cfg.cameras.T_flange_left.T)[:3, 3]  # the design mount
+    still = cfg.with_overrides({"drift": {"profile": "none"}})
+    held_out = _in_limits(rng, HELD_OUT)
+    with SubseaWorld(still, seed, true_frame_errors=eps_true) as w:
+        board = w.add_textured_plate(settings.mount.texture(spec), spec.size_m,
+                                     w.true_T_world_base() @ T_base_face)  # fmt: skip
+        qs = plan_views(still, w.robot, w.read_joints(), n_poses, rng, spec=spec,
+                        mount=settings.mount, params=settings.plan)  # fmt: skip
+        captures = capture_views(w, board, T_base_face, qs, spec, water=True)
+        T_base_world = np.linalg.inv(w.true_T_world_base())
+        q_held, p_held = [], []
+        for q in held_out:
+            w.arm.set_q(q)
+            q_held.append(np.mean([w.read_joints() for _ in range(ENCODER_SAMPLES)], axis=0))
+            p_held.append((T_base_world @ w.true_T_world_cameras()[0])[:3, 3])
+    q_meas, p_meas = [], []
+    for cap in captures:
+        det = cap.left
+        if det.ids.size < MIN_CORNERS:
+            continue
+        ok, rvec, tvec = cv2.solvePnP(
+            spec.object_points(det.ids), det.corners_px.astype(np.float64), calib.left.K,
+            calib.dist_left, flags=cv2.SOLVEPNP_ITERATIVE,
+        )  # fmt: skip
+        if not ok:
+            continue
+        R, _ = cv2.Rodrigues(rvec)
+        # Camera centre in the board frame, then in the base frame.
+        centre_board = -R.T @ tvec.reshape(3)
+        q_meas.append(cap.q_rad)
+        p_meas.append((T_base_board @ np.append(centre_board, 1.0))[:3])
+    q_meas, p_meas = np.array(q_meas), np.array(p_meas)
+    result = identify(q_meas, p_meas, w.robot, point_m=point)
+    q_held, p_held = np.array(q_held), np.array(p_held)
+
+    def rms_max(eps: np.ndarray) -> tuple[float, float]:
+        T = fk_with_errors(q_held, eps, w.robot)
+        d = np.linalg.norm(T[:, :3, :3] @ point + T[:, :3, 3] - p_held, axis=1)
+        return 1e3 * float(np.sqrt(np.mean(d**2))), 1e3 * float(d.max())
+
+    before, before_max = rms_max(np.zeros((N_FRAMES, 6)))
+    after, after_max = rms_max(result.model.eps)
+    report = {
+        "command": "calibrate",
+        "method": "camera",
+        "env": cfg.id,
+        "seed": int(seed),
+        "poses": int(n_poses),
+        "poses_used": len(q_meas),
+        "n_params": result.n_params,
+        "condition_number": result.condition_number,
+        "observability_o1": result.observability,
+        "rms_before_mm": before,
+        "max_before_mm": before_max,
+        "rms_after_mm": after,
+        "max_after_mm": after_max,
+        "held_out_poses": HELD_OUT,
+        "residual_rms_mm": 1e3 * result.residual_rms,
+        "iterations": result.iterations,
+    }
+    return result, report

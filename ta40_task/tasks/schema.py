@@ -69,6 +69,9 @@ class Line(_Model):
     relocalise_at_m: tuple[Annotated[float, Field(gt=0.0)], ...] = ()
     """Distances along the line, from its start, at which to re-localise on the fly (closed
     loop); the rest of the line is corrected smoothly. Distances past its end are not reached."""
+    track_period_s: float = Field(default=0.0, ge=0.0, le=10.0)
+    """After the last of ``relocalise_at_m``, re-localise every this often until the segment
+    ends (0: never): the tool is engaged and the base still drifts."""
 
 
 class Turn(_Model):
@@ -78,6 +81,8 @@ class Turn(_Model):
     type: Literal["turn"]
     angle_deg: float = Field(ge=-360.0, le=360.0)
     speed_deg_s: float = Field(default=8.0, gt=0.0, le=60.0)
+    track_period_s: float = Field(default=0.0, ge=0.0, le=10.0)
+    """Re-localise every this often during the turn (0: never), as for a line."""
 
 
 Segment = Annotated[JointMove | Line | Turn, Field(discriminator="type")]

@@ -317,7 +317,7 @@
     <child link="compliance_x_link"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.025" upper="0.025" effort="60.0" velocity="1.0"/>
+    <limit lower="-0.04" upper="0.04" effort="60.0" velocity="1.0"/>
     <dynamics damping="0.0" friction="0.0"/>
   </joint>
   <link name="compliance_x_link">
@@ -332,7 +332,7 @@
     <child link="compliance_y_link"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.025" upper="0.025" effort="60.0" velocity="1.0"/>
+    <limit lower="-0.04" upper="0.04" effort="60.0" velocity="1.0"/>
     <dynamics damping="0.0" friction="0.0"/>
   </joint>
   <link name="compliance_y_link">
@@ -347,7 +347,7 @@
     <child link="compliance_z_link"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 0.0 1.0"/>
-    <limit lower="-0.025" upper="0.025" effort="400.0" velocity="1.0"/>
+    <limit lower="-0.04" upper="0.04" effort="400.0" velocity="1.0"/>
     <dynamics damping="0.0" friction="0.0"/>
   </joint>
   <link name="compliance_z_link">
@@ -362,7 +362,7 @@
     <child link="compliance_rx_link"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="1.0 0.0 0.0"/>
-    <limit lower="-0.10471975511965978" upper="0.10471975511965978" effort="10.0" velocity="1.0"/>
+    <limit lower="-0.13962634015954636" upper="0.13962634015954636" effort="10.0" velocity="1.0"/>
     <dynamics damping="0.0" friction="0.0"/>
   </joint>
   <link name="compliance_rx_link">
@@ -377,7 +377,7 @@
     <child link="tool"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.10471975511965978" upper="0.10471975511965978" effort="10.0" velocity="1.0"/>
+    <limit lower="-0.13962634015954636" upper="0.13962634015954636" effort="10.0" velocity="1.0"/>
     <dynamics damping="0.0" friction="0.0"/>
   </joint>
   <link name="tool">

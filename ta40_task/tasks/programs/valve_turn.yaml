@@ -1,16 +1,22 @@
-# Open valve V-101 a quarter turn with the class-4 torque tool: stand off 200 mm in front of
-# the bucket and re-localise; then go straight in, re-localising on the way (100 mm and 30 mm
-# short of the mouth, then 20 mm and 60 mm inside, before the nose enters the guide bore), drop
-# the slot over the paddle (its base is 120 mm down) and turn 90 deg.
+# Open valve V-101 a quarter turn with the class-4 torque tool:
+# - stand off 200 mm in front of the bucket and re-localise at rest;
+# - approach the mouth at 0.1 m/s, re-localising on the way 145 and 70 mm out;
+# - go in slowly (25 mm/s), re-localising every 0.6 s: the conical entry catches the nose and
+#   the guide bore centres the slot over the paddle (its base is 120 mm down);
+# - turn 90 deg, re-localising every 0.6 s while engaged: the base still drifts and the float
+#   must not run out of travel.
 name: valve_turn
 description: Class-4 rotary valve V-101, a quarter turn (ISO 13628-8 style bucket).
 tool: torque_tool
 poses:
   standoff: {frame: V-101, xyz_m: [0.0, 0.0, 0.20], rpy_deg: [180.0, 0.0, 0.0]}
+  mouth: {frame: V-101, xyz_m: [0.0, 0.0, 0.005], rpy_deg: [180.0, 0.0, 0.0]}
   seated: {frame: V-101, xyz_m: [0.0, 0.0, -0.117], rpy_deg: [180.0, 0.0, 0.0]}
 segments:
   - {type: joint_move, to: standoff, speed_scale: 0.5, checkpoint: true}
-  - {type: line, to: seated, speed_m_s: 0.1, accel_m_s2: 0.5, jerk_m_s3: 5.0,
-     relocalise_at_m: [0.10, 0.17, 0.22, 0.26]}
-  - {type: turn, angle_deg: 90.0, speed_deg_s: 30.0}
+  - {type: line, to: mouth, speed_m_s: 0.1, accel_m_s2: 0.5, jerk_m_s3: 5.0,
+     relocalise_at_m: [0.05, 0.125], track_period_s: 0.6}
+  - {type: line, to: seated, speed_m_s: 0.025, accel_m_s2: 0.5, jerk_m_s3: 5.0,
+     track_period_s: 0.6}
+  - {type: turn, angle_deg: 90.0, speed_deg_s: 60.0, track_period_s: 0.6}
 success: {kind: valve, interface: V-101, angle_deg: 90.0}
