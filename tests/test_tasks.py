@@ -48,7 +48,7 @@ def _write(tmp_path, mutate):
         (lambda r: r["segments"][1].update(speed_m_s=-0.02), "segments.1.speed_m_s"),
         (lambda r: r.pop("tool"), "tool: missing field"),
         (lambda r: r.update(colour="red"), "colour: unknown field"),
-        (lambda r: r["segments"].append({"type": "fly", "to": "seated"}), "segments.2"),
+        (lambda r: r["segments"].append({"type": "fly", "to": "seated"}), "segments.3"),
     ],
 )  # fmt: skip
 def test_malformed_task_files_name_the_field(tmp_path, mutate, match):
@@ -103,7 +103,7 @@ def test_validate_feasible_program():
     assert proc.returncode == 0, proc.stderr
     r = json.loads(proc.stdout)
     assert r["feasible"] and r["n"] == 64
-    assert r["waypoint_pass_rate"] == {"standoff": 1.0, "seated": 1.0}
+    assert r["waypoint_pass_rate"] == {"standoff": 1.0, "mouth": 1.0, "seated": 1.0}
     assert r["duration_s"]["max"] > 5.0
 
 
