@@ -417,9 +417,16 @@ class Executor:
         track_steps = max(1, round(track / dt)) if track > 0 else 0
         last_capture = None  # step of the last on-the-fly capture
         # At the end of the program, hold the end for the settle time (the tool is engaged); a
-        # segment that another follows hands over at once.
+        # segment that another follows hands over as soon as any correction has blended in, so
+        # that the next one starts from rest.
         last = i == len(program.segments) - 1
-        for step in range(n + (max(1, round(cfg.settle_s / dt)) if last else 1)):
+        hold = max(1, round(cfg.settle_s / dt)) if last else 1
+        step = -1
+        while True:
+            step += 1
+            blending = step - blend_start < len(weights) - 1
+            if step >= n + hold and not blending:
+                break
             k = min(step, n - 1)
             if mode is Mode.ORACLE:
                 T_pb = self._measure(mode, T_pb)
@@ -428,12 +435,14 @@ class Executor:
                     return self._result(Cause.UNREACHABLE, f"segment {i}: {sol.reason}", T_pb, i)
                 q_cmd = sol.q
             else:
-                due = bool(fixes) and travelled[k] >= fixes[0]
+                ending = step >= n + hold  # only letting a blend finish: no new fixes
+                due = bool(fixes) and travelled[k] >= fixes[0] and not ending
                 if due:
                     fixes.pop(0)
                 elif (
                     track_steps
                     and not fixes
+                    and not ending
                     and (last_capture is None or step - last_capture >= track_steps)
                 ):
                     due = True
@@ -442,7 +451,7 @@ class Executor:
                     fix = self._localise(T_pb, T_panel_goal[:3, 3])
                     if fix is not None:  # usable once processed; the arm goes on meanwhile
                         pending.append((step + latency_steps, fix))
-                if pending and step >= pending[0][0]:
+                if pending and step >= pending[0][0] and not ending:
                     _, fix = pending.pop(0)
                     T_pb = self._updated(T_pb, fix, T_panel_goal[:3, 3])
                     q_new, bad = ik_path(

@@ -209,8 +209,9 @@ def test_oracle_turns_the_valve():
 
 def test_torque_tool_outside_the_engage_tolerance_cannot_seat():
     out = _turn_valve(10.0)
+    # It lands on the paddle; the tool's float takes up the push, and the paddle does not turn.
     assert not out.success
-    assert out.damaged  # it lands on the paddle and the arm drives into it
+    assert abs(out.angle_rad) < 0.1 * out.commanded_rad
 
 
 def test_velocity_control_tracks_and_brakes_at_the_limits(world):
