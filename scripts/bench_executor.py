@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import multiprocessing
 import sys
 import time
@@ -25,17 +24,6 @@ from pathlib import Path
 import numpy as np
 
 _RUNNERS: dict = {}
-
-
-def wilson95(successes: int, n: int) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion at 95 %."""
-    if n == 0:
-        return (0.0, 1.0)
-    z = 1.959963984540054
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def _episode(job: tuple[str, str, int, str]) -> dict:
@@ -49,6 +37,8 @@ def _episode(job: tuple[str, str, int, str]) -> dict:
 
 
 def _summary(records: list[dict]) -> dict:
+    from ta40_task.campaign import wilson95
+
     n = len(records)
     wins = sum(r["success"] for r in records)
     rtf = np.array([r["real_time_factor"] for r in records])

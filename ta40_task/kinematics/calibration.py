@@ -218,55 +218,21 @@ class CalibratedModel:
         """``T_base_flange`` with the identified errors, shape (..., 4, 4), metres."""
         return fk_with_errors(q, self.eps, self.robot)
 
-    def ik(
-        self, T_base_flange: np.ndarray, q_ref: np.ndarray, *, tol_m: float = 1e-9,
-        max_iterations: int = 20,
-    ) -> tuple[np.ndarray, bool]:  # fmt: skip
+    def ik(self, T_base_flange: np.ndarray, q_ref: np.ndarray) -> tuple[np.ndarray, bool]:
         """Compensated IK: the nominal analytic solution nearest ``q_ref``, refined by Newton
-        steps on the calibrated chain.
+        steps on the calibrated chain (``ik`` of the calibrated description).
 
         Args:
             T_base_flange: Target flange pose, (4, 4), metres.
             q_ref: Reference configuration (picks the branch), (6,), radians.
-            tol_m: Stop when the position error, and the rotation error times 1 m, are below.
-            max_iterations: Newton steps at most.
 
         Returns:
-            ``(q, converged)``: joint positions (6,), radians.
+            ``(q, converged)``: joint positions (6,), radians, and whether the calibrated
+            chain reaches the pose to 1e-9 m (and 1e-9 rad) within the limits.
         """
-        T = np.asarray(T_base_flange, dtype=float)
-        sol = ik(T, q_ref, self.robot)
-        q = np.array(sol.q if sol.ok else q_ref, dtype=float)
-
-        def done(err: np.ndarray) -> bool:
-            return bool(np.linalg.norm(err[:3]) < tol_m and np.linalg.norm(err[3:]) < tol_m)
-
-        for _ in range(max_iterations):
-            err = _pose_error(self.fk(q), T)
-            if done(err):
-                return q, True
-            q = q + np.linalg.lstsq(self._joint_jacobian(q), err, rcond=None)[0]
-        return q, done(_pose_error(self.fk(q), T))
-
-    def _joint_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """Geometric Jacobian of the calibrated chain, (6, 6): linear then angular rows."""
-        P, E, T = _chain(as_joints(q), self.eps, self.robot)
-        p_end = T[:3, 3]
-        J = np.zeros((6, 6))
-        for j in range(6):
-            F = P[j] @ E[j]  # the frame joint j+1 turns about (its z)
-            z, o = F[:3, 2], F[:3, 3]
-            J[:3, j] = np.cross(z, p_end - o)
-            J[3:, j] = z
-        return J
-
-
-def _pose_error(T: np.ndarray, T_goal: np.ndarray) -> np.ndarray:
-    """Position error (m) and rotation vector (rad, base frame) taking ``T`` to ``T_goal``."""
-    from scipy.spatial.transform import Rotation
-
-    dR = T_goal[:3, :3] @ T[:3, :3].T
-    return np.concatenate([T_goal[:3, 3] - T[:3, 3], Rotation.from_matrix(dR).as_rotvec()])
+        sol = ik(np.asarray(T_base_flange, dtype=float), q_ref,
+                 self.robot.with_frame_errors(self.eps))  # fmt: skip
+        return np.asarray(sol.q, dtype=float), bool(sol.ok)
 
 
 @dataclasses.dataclass(frozen=True)

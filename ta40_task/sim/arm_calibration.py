@@ -50,6 +50,15 @@ def true_error_set(
     return size * rng.choice([-1.0, 1.0], size.shape)
 
 
+def _session_errors(cfg: EnvConfig, rng: np.random.Generator) -> np.ndarray:
+    """The arm being calibrated: the environment's own (``arm.true_errors_seed``), else one drawn
+    from ``rng`` (drawn either way, so that the rest of the session's draws do not shift)."""
+    eps = true_error_set(rng)
+    if cfg.arm.true_errors_seed is not None:
+        eps = true_error_set(np.random.default_rng(cfg.arm.true_errors_seed))
+    return eps
+
+
 def _in_limits(rng: np.random.Generator, n: int, margin_rad: float = 0.05) -> np.ndarray:
     lo, hi = TA40.q_min + margin_rad, TA40.q_max - margin_rad
     return rng.uniform(lo, hi, (n, 6))
@@ -74,9 +83,7 @@ def run_tracker_session(
     from ta40_task.sim.world import SubseaWorld
 
     rng = np.random.default_rng(seed)
-    eps_true = true_error_set(rng)
-    if cfg.arm.true_errors_seed is not None:  # the environment's own arm
-        eps_true = true_error_set(np.random.default_rng(cfg.arm.true_errors_seed))
+    eps_true = _session_errors(cfg, rng)
     candidates = _in_limits(rng, CANDIDATES)
     chosen = candidates[select_poses(candidates, n_poses)]
     random_pick = candidates[rng.choice(CANDIDATES, n_poses, replace=False)]
@@ -175,9 +182,7 @@ def run_camera_session(
     from ta40_task.sim.world import SubseaWorld
 
     rng = np.random.default_rng(seed)
-    eps_true = true_error_set(rng)
-    if cfg.arm.true_errors_seed is not None:
-        eps_true = true_error_set(np.random.default_rng(cfg.arm.true_errors_seed))
+    eps_true = _session_errors(cfg, rng)
     settings = CalibrationSettings()
     spec = settings.spec
     T_base_face = settings.mount.T_base_face(cfg)
