@@ -211,3 +211,46 @@ def test_rigid_3d_initialisation_gives_the_same_answer(survey):
     assert res.ok, res.reason
     T_est = T_world_panel @ res.T_panel_base
     assert np.linalg.norm(T_est[:3, 3] - T_world_base[:3, 3]) < 0.003
+
+
+def test_guided_matching_recovers_from_a_first_pose_a_degree_off(survey):
+    """A first pose 2 deg and 15 mm off must not leave the final fit biased (a survey showed a
+    38 mm base error, reported as good, from a PnP start 1.2 deg off): guided matching is
+    repeated until the pose stops moving. One pass stays centimetres off, unflagged."""
+    import dataclasses
+    import time
+
+    from ta40_task.kinematics import fk
+    from ta40_task.vision.features import detect_pair
+    from ta40_task.vision.localise import Localiser
+    from ta40_task.vision.pose import PanelPose, PoseStatus
+
+    loc, frame, q, T_world_panel, T_world_base = survey
+    T_base_left = fk(q, loc.robot) @ loc.calib.T_flange_left
+    T_panel_base = np.linalg.inv(T_world_panel) @ T_world_base
+    T_left_panel = np.linalg.inv(T_base_left) @ np.linalg.inv(T_panel_base)
+    T_off = T_left_panel @ _T(np.radians(2.0), 0.0, 0.0, [0.0, 0.0, 0.015])
+    start = PanelPose(PoseStatus.OK, T_off, np.eye(6) * 1e-8, 300, 300, 600)
+    fl, fr = detect_pair(frame.left.rgb, frame.right.rgb, loc.config.features)
+    t = time.perf_counter()
+
+    def final(localiser):
+        res = localiser._finish(start, fl, fr, (0, 0), 0, T_base_left, None, (t, t, t))
+        return np.linalg.norm((T_world_panel @ res.T_panel_base)[:3, 3] - T_world_base[:3, 3])
+
+    one_pass = Localiser(
+        loc.calib, loc.map, loc.robot, dataclasses.replace(loc.config, guided_passes=1)
+    )
+    assert final(loc) < 0.003
+    assert final(one_pass) > 0.01
+
+
+def test_detect_pair_equals_two_detections(survey):
+    from ta40_task.vision.features import detect_pair
+
+    _, frame, *_ = survey
+    pair = detect_pair(frame.left.rgb, frame.right.rgb, FeatureParams())
+    for img, f in zip((frame.left.rgb, frame.right.rgb), pair, strict=True):
+        one = detect(img, FeatureParams())
+        np.testing.assert_array_equal(f.uv_px, one.uv_px)
+        np.testing.assert_array_equal(f.descriptors, one.descriptors)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -121,6 +122,34 @@ def detect(image: np.ndarray, params: FeatureParams) -> Features:
     uv = np.array([k.pt for k in kps], dtype=float)
     size = np.array([k.size for k in kps], dtype=float)
     return Features(uv, size, desc)
+
+
+def detect_pair(
+    left: np.ndarray, right: np.ndarray, params: FeatureParams
+) -> tuple[Features, Features]:
+    """``detect`` on both images of a stereo pair at once, one thread each.
+
+    SIFT spreads little of its work over OpenCV's threads: two single-threaded detections side
+    by side take about two thirds of the time of two multi-threaded ones in turn on two cores.
+    OpenCV's thread count is set to one for the call and restored after it.
+
+    Args:
+        left: Left image, as for ``detect``.
+        right: Right image, likewise.
+        params: Settings.
+
+    Returns:
+        The features of (left, right), as two ``detect`` calls would give them.
+    """
+    n_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            fut = pool.submit(detect, right, params)
+            f_left = detect(left, params)
+            return f_left, fut.result()
+    finally:
+        cv2.setNumThreads(n_threads)
 
 
 class DescriptorIndex:

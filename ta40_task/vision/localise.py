@@ -23,6 +23,7 @@ import time
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ta40_task.errors import TA40Error
 from ta40_task.kinematics import RobotDescription, fk
 from ta40_task.kinematics._arrays import as_joints
 from ta40_task.vision.features import (
@@ -31,6 +32,7 @@ from ta40_task.vision.features import (
     Features,
     check_image,
     detect,
+    detect_pair,
     stereo_match,
     undistort_px,
 )
@@ -46,6 +48,10 @@ from ta40_task.vision.pose import (
     vector_from_pose,
 )
 from ta40_task.vision.rig import StereoCalibration
+
+
+class LocaliserConfigError(TA40Error, ValueError):
+    """A localiser setting out of its range."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +70,9 @@ class LocaliserConfig:
         guided_max_matches: Keep at most this many guided matches per image, the closest first:
             beyond a few hundred well spread points the pose gains little and costs time.
         prior_radius_px: Search radius around the map points a prior estimate projects.
+        guided_passes: Most rounds of guided matching and refinement.
+        guided_converged_px: Guided matching stops once a round moves the matched map points
+            by less than this in the left image, pixels.
     """
 
     features: FeatureParams = dataclasses.field(default_factory=FeatureParams)
@@ -75,6 +84,24 @@ class LocaliserConfig:
     guided_max_distance: float = 0.45
     guided_max_matches: int = 700
     prior_radius_px: float = 60.0
+    guided_passes: int = 3
+    guided_converged_px: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.min_features < 0 or self.guided_max_matches < 1 or self.guided_passes < 1:
+            raise LocaliserConfigError(
+                "LocaliserConfig: min_features must be >= 0, guided_max_matches and "
+                "guided_passes >= 1"
+            )
+        for name in ("max_sigma_base_m", "guided_max_distance", "prior_radius_px",
+                     "guided_converged_px"):  # fmt: skip
+            value = getattr(self, name)
+            if not value > 0:
+                raise LocaliserConfigError(f"LocaliserConfig.{name}: expected > 0, got {value}")
+        if not self.guided_radius_px >= 0:
+            raise LocaliserConfigError(
+                f"LocaliserConfig.guided_radius_px: expected >= 0, got {self.guided_radius_px}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,8 +151,6 @@ GUIDED_NEIGHBOURS = 8
 """Projected map points compared with each keypoint in guided matching."""
 GUIDED_NEIGHBOURS_WIDE = 48
 """Likewise for the wide search around a prior estimate."""
-GUIDED_CHUNK = 256
-"""Keypoints compared at once (bounds the memory of the descriptor differences)."""
 
 
 class Localiser:
@@ -192,8 +217,7 @@ class Localiser:
         right = check_image(right, "right", size)
         q = as_joints(q, "q")
         t0 = time.perf_counter()
-        # One after the other: OpenCV already spreads SIFT over the cores.
-        fl, fr = detect(left, cfg.features), detect(right, cfg.features)
+        fl, fr = detect_pair(left, right, cfg.features)
         t1 = time.perf_counter()
         if len(fl) + len(fr) < cfg.min_features:
             return self._fail(PoseStatus.TOO_FEW_FEATURES, fl, fr, (0, 0), 0, (t0, t1, t1, t1))
@@ -218,23 +242,21 @@ class Localiser:
             # A prior too far off: search the whole map after all.
         ratio = cfg.features.ratio
         il, ml = self._index.match(fl.descriptors, ratio)
-        sl, sr = stereo_match(fl, fr, self.calib, cfg.features)
-        # The right image gets its first map matches through its left partners; guided matching
-        # then finds the rest in both images.
-        left_map = dict(zip(il.tolist(), ml.tolist(), strict=True))
-        right_map = {b: left_map[a] for a, b in zip(sl.tolist(), sr.tolist(), strict=True)
-                     if a in left_map}  # fmt: skip
-        ir = np.array(list(right_map.keys()), dtype=int)
-        mr = np.array(list(right_map.values()), dtype=int)
+        # PnP needs the left image's map matches only: guided matching then finds the matches
+        # in both images. The rigid 3-D start triangulates, so it needs left-right pairs too.
+        ir = mr = np.zeros(0, dtype=int)
+        T_init, n_stereo = None, 0
+        if cfg.init is PoseInit.RIGID_3D:
+            sl, sr = stereo_match(fl, fr, self.calib, cfg.features)
+            n_stereo = len(sl)
+            left_map = dict(zip(il.tolist(), ml.tolist(), strict=True))
+            T_init = self._rigid_init(fl, fr, sl, sr, left_map, rng)
         t2 = time.perf_counter()
         uv_l = undistort_px(fl.uv_px[il], self.calib, "left")
         uv_r = undistort_px(fr.uv_px[ir], self.calib, "right")
         P_l, P_r = self.map.points_panel[ml], self.map.points_panel[mr]
-        T_init = None
-        if cfg.init is PoseInit.RIGID_3D:
-            T_init = self._rigid_init(fl, fr, sl, sr, left_map, rng)
         panel = estimate_panel_pose(uv_l, P_l, uv_r, P_r, self.calib, cfg.pose, T_init)
-        return self._finish(panel, fl, fr, (len(il), len(ir)), len(sl), T_base_left,
+        return self._finish(panel, fl, fr, (len(il), len(ir)), n_stereo, T_base_left,
                             p_check_panel, (t0, t1, t2))  # fmt: skip
 
     def _finish(self, panel, fl, fr, counts, n_stereo, T_base_left, p_check_panel, times):
@@ -249,13 +271,28 @@ class Localiser:
         ):
             # Guided matching: with the pose known, every keypoint near a projected map point
             # with a close descriptor is a match, far more than the ratio test lets through.
-            gl = self._guided(fl, panel.T_left_panel, "left")
-            gr = self._guided(fr, self.calib.T_right_left @ panel.T_left_panel, "right")
-            panel = estimate_panel_pose(
-                undistort_px(fl.uv_px[gl[0]], self.calib, "left"), self.map.points_panel[gl[1]],
-                undistort_px(fr.uv_px[gr[0]], self.calib, "right"), self.map.points_panel[gr[1]],
-                self.calib, cfg.pose, panel.T_left_panel,
-            )  # fmt: skip
+            # A first pose a degree off finds matches only where it projects well, and the fit
+            # to them can stay biased: match again from the new pose until it stops moving.
+            for _ in range(cfg.guided_passes):
+                T_from = panel.T_left_panel
+                gl = self._guided(fl, T_from, "left")
+                gr = self._guided(fr, self.calib.T_right_left @ T_from, "right")
+                refined = estimate_panel_pose(
+                    undistort_px(fl.uv_px[gl[0]], self.calib, "left"),
+                    self.map.points_panel[gl[1]],
+                    undistort_px(fr.uv_px[gr[0]], self.calib, "right"),
+                    self.map.points_panel[gr[1]],
+                    self.calib, cfg.pose, T_from,
+                )  # fmt: skip
+                if refined.status not in (PoseStatus.OK, PoseStatus.COVARIANCE_TOO_LARGE):
+                    panel = refined
+                    break
+                moved_px = self._shift_px(
+                    T_from, refined.T_left_panel, self.map.points_panel[gl[1]]
+                )
+                panel = refined
+                if moved_px <= cfg.guided_converged_px:
+                    break
         t3 = time.perf_counter()
         # With a working point, the panel pose's own uncertainty is not the test: the point is.
         judged_at_point = (
@@ -299,6 +336,19 @@ class Localiser:
             _timings((t0, t1, t2, t4)),
         )  # fmt: skip
 
+    def _shift_px(self, T_a: np.ndarray, T_b: np.ndarray, P_panel: np.ndarray) -> float:
+        """Largest left-image shift of the panel points ``P_panel`` (N, 3) between two poses of
+        the panel in the left camera, pixels."""
+        if len(P_panel) == 0:
+            return 0.0
+        cam = self.calib.left
+        uv = []
+        for T in (T_a, T_b):
+            P = P_panel @ T[:3, :3].T + T[:3, 3]
+            z = np.maximum(P[:, 2], 1e-6)
+            uv.append(np.column_stack([cam.fx * P[:, 0] / z, cam.fy * P[:, 1] / z]))
+        return float(np.max(np.linalg.norm(uv[0] - uv[1], axis=1)))
+
     def _guided(
         self, feats: Features, T_cam_panel: np.ndarray, side: str, radius_px: float | None = None
     ):
@@ -312,7 +362,8 @@ class Localiser:
                                  & (uv[:, 1] > -5) & (uv[:, 1] < cam.height_px + 5))  # fmt: skip
         if idx_map.size == 0 or len(feats) == 0:
             return np.zeros(0, int), np.zeros(0, int)
-        tree = cKDTree(uv[idx_map])
+        # Built afresh for every pose: the unbalanced tree builds twice as fast, queries as fast.
+        tree = cKDTree(uv[idx_map], leafsize=32, balanced_tree=False, compact_nodes=False)
         kp = undistort_px(feats.uv_px, self.calib, side)
         r = self.config.guided_radius_px if radius_px is None else radius_px
         # The nearest projected points within the radius (a wide search keeps more of them).
@@ -320,17 +371,20 @@ class Localiser:
         k_near = min(k_near, idx_map.size)
         _, near = tree.query(kp, k=k_near, distance_upper_bound=r)
         near = near.reshape(len(kp), k_near)
-        inside = near < idx_map.size
-        cand = idx_map[np.where(inside, near, 0)]
+        # Only the (keypoint, map point) pairs within the radius: a few per keypoint at most.
+        ki, slot = np.nonzero(near < idx_map.size)
+        mi = idx_map[near[ki, slot]]
+        diff = self.map.descriptors[mi] - feats.descriptors[ki]
+        d = np.sqrt(np.einsum("nd,nd->n", diff, diff))
+        # The closest map point of each keypoint: sort by (keypoint, distance), keep the first.
+        order = np.lexsort((d, ki))
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = ki[order][1:] != ki[order][:-1]
+        pick = order[first]
         best_d = np.full(len(kp), np.inf)
         best_m = np.zeros(len(kp), dtype=int)
-        for lo in range(0, len(kp), GUIDED_CHUNK):  # bounded memory: (chunk, k, D) at a time
-            sl = slice(lo, lo + GUIDED_CHUNK)
-            diff = self.map.descriptors[cand[sl]] - feats.descriptors[sl, None, :]
-            d = np.where(inside[sl], np.einsum("nkd,nkd->nk", diff, diff), np.inf)
-            j = np.argmin(d, axis=1)
-            best_d[sl] = np.sqrt(d[np.arange(len(j)), j])
-            best_m[sl] = cand[sl][np.arange(len(j)), j]
+        best_d[ki[pick]] = d[pick]
+        best_m[ki[pick]] = mi[pick]
         qi_a = np.flatnonzero(best_d < self.config.guided_max_distance)
         mi_a = best_m[qi_a]
         if len(qi_a) > self.config.guided_max_matches:  # the closest descriptors carry the fit
