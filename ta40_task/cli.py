@@ -157,6 +157,11 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--method", choices=["tracker", "camera"], default="tracker",
                      help="tracker: an external tracker on the flange origin; camera: the wrist "
                           "camera viewing a board on the ROV")  # fmt: skip
+    cal.add_argument("--measure", choices=["position", "pose"], default="position",
+                     help="tracker method: the flange origin's position (25 errors), or its "
+                          "full pose with a 6-DOF probe (30 errors, the flange's orientation "
+                          "among them: what the wrist cameras need); noise --noise-mm in mm "
+                          "and the same number in mrad")  # fmt: skip
     cal.add_argument("--seed", type=_non_negative_int, default=0)
     cal.add_argument("--out", type=Path, default=Path("ta40_arm_model.json"),
                      help="where to save the identified model (JSON)")  # fmt: skip
@@ -192,8 +197,12 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         raise UsageError(f"--out {args.out}: expected a .json file name")
     cfg = load_env(args.env)
     if args.method == "tracker":
-        result, report = run_tracker_session(cfg, args.seed, args.poses, args.noise_mm)
+        result, report = run_tracker_session(
+            cfg, args.seed, args.poses, args.noise_mm, measure_pose=args.measure == "pose"
+        )
     else:
+        if args.measure != "position":
+            raise UsageError("ta40 calibrate: --measure pose needs --method tracker")
         calib = calibration_for_env(cfg, seed=0)
         result, report = run_camera_session(cfg, args.seed, args.poses, calib)
     report["model_file"] = str(save_arm_model(args.out, result, report))

@@ -57,9 +57,11 @@ class EpisodeRunner:
         self.cache_dir = cache_dir or default_cache_dir()
         self.tool = ToolKind(self.program.tool.value)
         self.model = robot_with_tool(self.tool)
-        if robot_model is not None:
-            self.model = self.model.with_frame_errors(load_arm_model(robot_model))
-        self.calib = calibration_for_env(self.cfg, seed=0)
+        frame_errors = load_arm_model(robot_model) if robot_model is not None else None
+        self.model = self.model.with_frame_errors(frame_errors)
+        # The hand-eye is solved with the forward kinematics the controller uses: a hand-eye
+        # found with the nominal model has soaked up part of the arm's errors.
+        self.calib = calibration_for_env(self.cfg, seed=0, frame_errors=frame_errors)
         self.localiser = build_localiser(self.cfg, self.calib, self.model, self.cache_dir)
         self.cad = PanelCAD.from_config(self.cfg)
         self.executor_config = executor_config or ExecutorConfig()

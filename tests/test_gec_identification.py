@@ -124,6 +124,45 @@ def test_noisy_identification_reaches_the_noise_floor():
     assert all(s > 0 for s in res.std.values())
 
 
+def test_full_pose_identification_recovers_the_flange_orientation():
+    """A six-degree-of-freedom tracker: 30 errors, and the calibrated flange orientation is the
+    true one. From positions alone the orientation stays wrong (the wrist cameras see that)."""
+    rng = np.random.default_rng(RNG_SEED + 3)
+    q = _poses(rng, 40)
+    truth = _errors(rng)
+    T_meas = fk_with_errors(q, truth)
+    pose = identify(q, T_meas)
+    assert pose.n_params == 30 and pose.residual_rot_rms < 1e-12
+    held = _poses(rng, 200)
+    T_true = fk_with_errors(held, truth)
+
+    def rot_err(model):
+        R = T_true[:, :3, :3] @ np.swapaxes(model.fk(held)[:, :3, :3], -1, -2)
+        return Rotation.from_matrix(R).magnitude().max()
+
+    assert rot_err(pose.model) < 1e-9
+    assert np.abs(pose.model.fk(held)[:, :3, 3] - T_true[:, :3, 3]).max() < 1e-9
+    position_only = identify(q, T_meas[:, :3, 3])
+    assert np.isnan(position_only.residual_rot_rms)
+    assert rot_err(position_only.model) > 1e-3
+    # Noisy (0.1 mm, 0.1 mrad): both reach the noise floor.
+    noisy = T_meas.copy()
+    noisy[:, :3, 3] += rng.normal(0, 1e-4, (40, 3))
+    noisy[:, :3, :3] = (
+        Rotation.from_rotvec(rng.normal(0, 1e-4, (40, 3))).as_matrix() @ noisy[:, :3, :3]
+    )
+    fit = identify(q, noisy)
+    assert rot_err(fit.model) < 0.5e-3
+    assert (
+        np.sqrt(np.mean(np.sum((fit.model.fk(held)[:, :3, 3] - T_true[:, :3, 3]) ** 2, 1)))
+        < 0.15e-3
+    )
+    with pytest.raises(IdentificationInputError, match="point_m"):
+        identify(q, T_meas, point_m=np.array([0.1, 0.0, 0.0]))
+    with pytest.raises(IdentificationInputError, match="fewer than the 30"):
+        identify(q[:4], T_meas[:4])
+
+
 def test_compensated_ik_converges_on_the_calibrated_chain():
     rng = np.random.default_rng(RNG_SEED + 2)
     q = _poses(rng, 40)
@@ -231,3 +270,44 @@ def test_arm_model_files_round_trip_and_bad_ones_are_named(tmp_path):
     (tmp_path / "shape.json").write_text('{"format": "ta40_task arm model v1", "eps": [1, 2]}')
     with pytest.raises(ArmModelError, match=r"shape\.json: eps"):
         load_arm_model(tmp_path / "shape.json")
+
+
+def test_ta40_calibrate_pose_measurement_identifies_the_orientation(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "arm.json"
+    base = [
+        sys.executable, "-m", "ta40_task.cli", "calibrate", "--env", "subsea_panel_arm_errors",
+        "--poses", "40", "--noise-mm", "0.1", "--seed", "1",
+    ]  # fmt: skip
+    proc = subprocess.run(
+        [*base, "--measure", "pose", "--out", str(out), "--json"], capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout)
+    assert r["measure"] == "pose" and r["n_params"] == 30
+    assert r["rms_after_mm"] <= 0.15 and r["rot_rms_after_mrad"] <= 0.2
+    assert r["rot_rms_before_mrad"] > 3.0
+    assert len(json.loads(out.read_text())["errors"]) == 30
+    bad = subprocess.run(
+        [*base, "--measure", "pose", "--method", "camera", "--out", str(tmp_path / "c.json")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    lines = [ln for ln in bad.stderr.splitlines() if not ln.startswith("pybullet build")]
+    assert bad.returncode != 0 and len(lines) == 1 and "--measure pose" in lines[0]
+
+
+def test_camera_calibration_cache_follows_the_controllers_arm_model():
+    from ta40_task.config import load_env
+    from ta40_task.sim.calibration_site import calibration_cache_key
+
+    cfg = load_env("subsea_panel_arm_errors")
+    eps = np.full((7, 6), 1e-3)
+    nominal = calibration_cache_key(cfg, 0)
+    assert calibration_cache_key(cfg, 0, frame_errors=None) == nominal
+    assert calibration_cache_key(cfg, 0, frame_errors=eps) != nominal
+    assert calibration_cache_key(cfg, 0, frame_errors=eps) != calibration_cache_key(
+        cfg, 0, frame_errors=2 * eps
+    )

@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 import scipy.linalg
+from scipy.spatial.transform import Rotation
 
 from ta40_task.errors import KinematicsInputError
 from ta40_task.kinematics._arrays import as_joints
@@ -245,6 +246,8 @@ class Identification:
         errors: Name -> identified value, metres or radians.
         std: Name -> its standard deviation (from the residuals).
         residual_rms: RMS of the position residuals after identification, metres.
+        residual_rot_rms: RMS of the orientation residuals (measured poses), radians; NaN for
+            measured positions.
         condition_number: Of the column-scaled identification Jacobian at the poses.
         observability: Borm and Menq's O1: the geometric mean of the scaled Jacobian's singular
             values over the square root of the number of poses.
@@ -261,6 +264,7 @@ class Identification:
     observability: float
     iterations: int
     model: CalibratedModel
+    residual_rot_rms: float = math.nan
 
 
 MAX_CONDITION = 1e8
@@ -275,6 +279,15 @@ def observability_o1(J: np.ndarray, n_poses: int) -> float:
     return float(np.exp(np.mean(np.log(s))) / math.sqrt(n_poses))
 
 
+REFERENCE_POSES = 60
+"""Poses, spread over the joint ranges, on which the independent errors are chosen."""
+
+
+def _reference_poses(robot: RobotDescription) -> np.ndarray:
+    rng = np.random.default_rng(0)  # a fixed design, not a random draw per call
+    return rng.uniform(robot.q_min, robot.q_max, (REFERENCE_POSES, 6))
+
+
 def identify(
     q: np.ndarray,
     measured: np.ndarray,
@@ -283,19 +296,23 @@ def identify(
     point_m: np.ndarray | None = None,
     max_iterations: int = 50,
 ) -> Identification:
-    """Identify the independent generalized errors from measured positions.
+    """Identify the independent generalized errors from measured positions or poses.
 
     Args:
         q: Joint encoder readings at the measurements, shape (m, 6), radians.
         measured: Measured positions of the point (default: the origin of DH frame 6) in the
-            base frame, shape (m, 3), metres.
+            base frame, shape (m, 3), metres; or measured poses of DH frame 6 in the base frame,
+            shape (m, 4, 4) (a six-degree-of-freedom tracker: 30 independent errors, the
+            flange's orientation errors among them).
         robot: The nominal DH table.
         point_m: The measured point in DH frame 6, (3,); None is its origin (on the joint-6
             axis: 25 independent errors, the dissertation's; off the axis there are 27).
+            Positions only.
         max_iterations: Levenberg-Marquardt iterations at most, after the linear solution.
 
     Returns:
-        The identification, with its calibrated model.
+        The identification, with its calibrated model. Pose residuals weigh a radian as a
+        metre: give both noises in the same numbers (e.g. 0.1 mm and 0.1 mrad).
 
     Raises:
         IdentificationInputError: For mis-shaped or non-finite data, fewer equations than
@@ -306,21 +323,33 @@ def identify(
     except KinematicsInputError as exc:
         raise IdentificationInputError(str(exc)) from None
     meas = np.asarray(measured, dtype=float)
-    if q.ndim != 2 or meas.shape != (len(q), 3):
+    m = len(q) if q.ndim == 2 else "m"
+    full_pose = meas.ndim == 3
+    if q.ndim != 2 or meas.shape not in ((len(q), 3), (len(q), 4, 4)):
         raise IdentificationInputError(
-            f"measured: expected shape ({len(q) if q.ndim == 2 else 'm'}, 3) to match q "
-            f"{q.shape}, got {meas.shape}"
+            f"measured: expected shape ({m}, 3) or ({m}, 4, 4) to match q {q.shape}, "
+            f"got {meas.shape}"
         )
     if not np.all(np.isfinite(meas)):
-        raise IdentificationInputError("measured: expected finite positions (found NaN or inf)")
+        raise IdentificationInputError("measured: expected finite values (found NaN or inf)")
+    if full_pose and point_m is not None:
+        raise IdentificationInputError("point_m: measured poses are of DH frame 6 itself")
     m = len(q)
+    rows = 6 if full_pose else 3
     on_axis = point_m is None or np.allclose(np.asarray(point_m, dtype=float)[:2], 0.0)
-    J0 = identification_jacobian(q, None, robot, point_m=point_m).reshape(3 * m, N_ERRORS)
-    cols = dissertation_columns() if on_axis else independent_columns(J0)
+    J0 = identification_jacobian(q, None, robot, point_m=point_m, full_pose=full_pose)
+    J0 = J0.reshape(rows * m, N_ERRORS)
+    if on_axis and not full_pose:
+        cols = dissertation_columns()
+    else:  # which errors are independent is a property of the chain, not of these poses
+        J_ref = identification_jacobian(
+            _reference_poses(robot), None, robot, point_m=point_m, full_pose=full_pose
+        )
+        cols = independent_columns(J_ref.reshape(-1, N_ERRORS))
     n = len(cols)
-    if 3 * m < n:
+    if rows * m < n:
         raise IdentificationInputError(
-            f"q: {m} poses give {3 * m} equations, fewer than the {n} parameters"
+            f"q: {m} poses give {rows * m} equations, fewer than the {n} parameters"
         )
     Js = _scaled(J0[:, cols])[0]
     s = np.linalg.svd(Js, compute_uv=False)
@@ -331,10 +360,17 @@ def identify(
             "spread them over the workspace, away from singularities"
         )
     p6 = np.zeros(3) if point_m is None else np.asarray(point_m, dtype=float)
+    p_meas = meas[:, :3, 3] if full_pose else meas
 
-    def predict(eps_full: np.ndarray) -> np.ndarray:
+    def residual(eps_full: np.ndarray) -> np.ndarray:
+        """Measured minus predicted, (rows * m,): per pose the position, then (poses) the
+        small rotation from the predicted to the measured orientation, base frame."""
         T = fk_with_errors(q, eps_full, robot)
-        return (T[:, :3, :3] @ p6 + T[:, :3, 3]).reshape(-1)
+        r_pos = p_meas - (T[:, :3, :3] @ p6 + T[:, :3, 3])
+        if not full_pose:
+            return r_pos.reshape(-1)
+        r_rot = Rotation.from_matrix(meas[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2))
+        return np.hstack([r_pos, r_rot.as_rotvec()]).reshape(-1)
 
     def full(x: np.ndarray) -> np.ndarray:
         e = np.zeros(N_ERRORS)
@@ -342,23 +378,23 @@ def identify(
         return e
 
     # Linear solution (Eq. 2.4.7, on scaled columns), then Levenberg-Marquardt.
-    r = meas.reshape(-1) - predict(np.zeros(N_ERRORS))
+    r = residual(np.zeros(N_ERRORS))
     Jc, scale = _scaled(J0[:, cols])
     x = np.linalg.lstsq(Jc, r, rcond=None)[0] / scale
-    cost = float(np.sum((meas.reshape(-1) - predict(full(x))) ** 2))
+    cost = float(np.sum(residual(full(x)) ** 2))
     lam = 1e-3
     it = 0
     while it < max_iterations:
         it += 1
-        J = identification_jacobian(q, full(x), robot, point_m=point_m).reshape(3 * m, -1)
-        Jc, scale = _scaled(J[:, cols])
-        r = meas.reshape(-1) - predict(full(x))
+        J = identification_jacobian(q, full(x), robot, point_m=point_m, full_pose=full_pose)
+        Jc, scale = _scaled(J.reshape(rows * m, -1)[:, cols])
+        r = residual(full(x))
         H = Jc.T @ Jc
         g = Jc.T @ r
         improved = False
         for _ in range(10):
             step = np.linalg.solve(H + lam * np.diag(np.diag(H)), g) / scale
-            new_cost = float(np.sum((meas.reshape(-1) - predict(full(x + step))) ** 2))
+            new_cost = float(np.sum(residual(full(x + step)) ** 2))
             if new_cost < cost:
                 x, lam, improved = x + step, max(lam / 10, 1e-12), True
                 break
@@ -367,9 +403,10 @@ def identify(
             cost = min(cost, new_cost)
             break
         cost = new_cost
-    J = identification_jacobian(q, full(x), robot, point_m=point_m).reshape(3 * m, -1)[:, cols]
-    res = meas.reshape(-1) - predict(full(x))
-    dof = max(3 * m - n, 1)
+    J = identification_jacobian(q, full(x), robot, point_m=point_m, full_pose=full_pose)
+    J = J.reshape(rows * m, -1)[:, cols]
+    res = residual(full(x))
+    dof = max(rows * m - n, 1)
     sigma2 = float(res @ res) / dof
     cov = sigma2 * np.linalg.pinv(J.T @ J)
     names = tuple(ERROR_LABELS[c] for c in cols)
@@ -378,7 +415,10 @@ def identify(
         names=names,
         errors=dict(zip(names, x.tolist(), strict=True)),
         std=dict(zip(names, np.sqrt(np.maximum(np.diag(cov), 0.0)).tolist(), strict=True)),
-        residual_rms=float(np.sqrt(np.mean(res.reshape(m, 3) ** 2) * 3)),
+        residual_rms=float(np.sqrt(np.mean(res.reshape(m, rows)[:, :3] ** 2) * 3)),
+        residual_rot_rms=(
+            float(np.sqrt(np.mean(res.reshape(m, rows)[:, 3:] ** 2) * 3)) if full_pose else math.nan
+        ),
         condition_number=cond,
         observability=observability_o1(J0[:, cols], m),
         iterations=it,

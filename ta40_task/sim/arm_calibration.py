@@ -19,7 +19,6 @@ from ta40_task.kinematics.calibration import (
     ERROR_LABELS,
     CalibratedModel,
     Identification,
-    dissertation_columns,
     fk_with_errors,
     identification_jacobian,
     identify,
@@ -65,7 +64,7 @@ def _in_limits(rng: np.random.Generator, n: int, margin_rad: float = 0.05) -> np
 
 
 def run_tracker_session(
-    cfg: EnvConfig, seed: int, n_poses: int, noise_mm: float
+    cfg: EnvConfig, seed: int, n_poses: int, noise_mm: float, measure_pose: bool = False
 ) -> tuple[Identification, dict]:
     """Calibrate the simulated arm from tracker measurements.
 
@@ -75,11 +74,18 @@ def run_tracker_session(
             arm gets true errors seeded by ``seed``.
         seed: Seeds the poses and the noise (and the true errors, see ``cfg``).
         n_poses: Poses to measure, chosen from random candidates for observability.
-        noise_mm: Tracker noise, 1 sigma per axis, mm.
+        noise_mm: Tracker noise, 1 sigma per axis, mm (and, with ``measure_pose``, the same
+            number in mrad about each axis).
+        measure_pose: A six-degree-of-freedom probe on the flange: the tracker measures its
+            orientation too, which identifies the flange's orientation errors (30 errors
+            instead of 25). Wrist cameras need those: a position-only model leaves the camera
+            mount's orientation as wrong as the nominal model does.
 
     Returns:
         The identification and the JSON-ready report.
     """
+    from scipy.spatial.transform import Rotation
+
     from ta40_task.sim.world import SubseaWorld
 
     rng = np.random.default_rng(seed)
@@ -89,44 +95,55 @@ def run_tracker_session(
     random_pick = candidates[rng.choice(CANDIDATES, n_poses, replace=False)]
     held_out = _in_limits(rng, HELD_OUT)
     still = cfg.with_overrides({"drift": {"profile": "none"}})
-    noise_m = noise_mm * 1e-3
+    noise = noise_mm * 1e-3
     with SubseaWorld(still, seed, true_frame_errors=eps_true) as w:
         T_base_world = np.linalg.inv(w.true_T_world_base())
 
         def measure(q_set: np.ndarray, noisy: bool) -> tuple[np.ndarray, np.ndarray]:
-            q_enc, p = [], []
+            q_enc, T = [], []
             for q in q_set:
                 w.arm.set_q(q)
                 q_enc.append(np.mean([w.read_joints() for _ in range(ENCODER_SAMPLES)], axis=0))
-                p_true = (T_base_world @ w.true_T_world_flange())[:3, 3]
-                p.append(p_true + (rng.normal(0.0, noise_m, 3) if noisy else 0.0))
-            return np.array(q_enc), np.array(p)
+                T_m = T_base_world @ w.true_T_world_flange()
+                if noisy:
+                    T_m[:3, 3] += rng.normal(0.0, noise, 3)
+                    if measure_pose:
+                        dR = Rotation.from_rotvec(rng.normal(0.0, noise, 3)).as_matrix()
+                        T_m[:3, :3] = dR @ T_m[:3, :3]
+                T.append(T_m)
+            return np.array(q_enc), np.array(T)
 
-        q_meas, p_meas = measure(chosen, noisy=True)
-        q_held, p_held = measure(held_out, noisy=False)
-    result = identify(q_meas, p_meas, w.robot)
+        q_meas, T_meas = measure(chosen, noisy=True)
+        q_held, T_held = measure(held_out, noisy=False)
+    result = identify(q_meas, T_meas if measure_pose else T_meas[:, :3, 3], w.robot)
     nominal = CalibratedModel(w.robot, np.zeros((N_FRAMES, 6)))
 
-    def rms_max(model: CalibratedModel) -> tuple[float, float]:
-        d = np.linalg.norm(model.fk(q_held)[:, :3, 3] - p_held, axis=1)
-        return 1e3 * float(np.sqrt(np.mean(d**2))), 1e3 * float(d.max())
+    def rms_max(model: CalibratedModel) -> tuple[float, float, float]:
+        T = model.fk(q_held)
+        d = np.linalg.norm(T[:, :3, 3] - T_held[:, :3, 3], axis=1)
+        rot = Rotation.from_matrix(T_held[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2))
+        a = rot.magnitude()
+        return (1e3 * float(np.sqrt(np.mean(d**2))), 1e3 * float(d.max()),
+                1e3 * float(np.sqrt(np.mean(a**2))))  # fmt: skip
 
-    before, before_max = rms_max(nominal)
-    after, after_max = rms_max(result.model)
-    keep = list(dissertation_columns())
+    before, before_max, rot_before = rms_max(nominal)
+    after, after_max, rot_after = rms_max(result.model)
     # The independent errors absorb the eliminated ones, so the truth to compare them with is
     # the true arm's equivalent: identified from its exact kinematics at many poses.
     truth_q = candidates[:200]
-    equivalent = identify(truth_q, fk_with_errors(truth_q, eps_true, w.robot)[:, :3, 3], w.robot)
+    T_exact = fk_with_errors(truth_q, eps_true, w.robot)
+    equivalent = identify(truth_q, T_exact if measure_pose else T_exact[:, :3, 3], w.robot)
+    keep = [ERROR_LABELS.index(name) for name in result.names]
     err = 1e3 * (result.model.eps.reshape(-1)[keep] - equivalent.model.eps.reshape(-1)[keep])
 
     def o1(q: np.ndarray) -> float:
-        J = identification_jacobian(q).reshape(-1, len(ERROR_LABELS))[:, keep]
-        return observability_o1(J, len(q))
+        J = identification_jacobian(q, full_pose=measure_pose)
+        return observability_o1(J.reshape(-1, len(ERROR_LABELS))[:, keep], len(q))
 
     report = {
         "command": "calibrate",
         "method": "tracker",
+        "measure": "pose" if measure_pose else "position",
         "env": cfg.id,
         "seed": int(seed),
         "poses": int(n_poses),
@@ -139,6 +156,8 @@ def run_tracker_session(
         "max_before_mm": before_max,
         "rms_after_mm": after,
         "max_after_mm": after_max,
+        "rot_rms_before_mrad": rot_before,
+        "rot_rms_after_mrad": rot_after,
         "held_out_poses": HELD_OUT,
         "residual_rms_mm": 1e3 * result.residual_rms,
         "param_err_rms": float(np.sqrt(np.mean(err**2))),

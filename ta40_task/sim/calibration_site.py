@@ -8,7 +8,8 @@ once the encoders show the arm at rest, the joint encoders are read and both cam
 The calibrator (``calibrate_from_captures``) then uses only what a real team has:
 
 - the images (ChArUco corners, sub-pixel),
-- the encoder readings and the NOMINAL kinematic model (``fk(q, world.robot)``),
+- the encoder readings and the controller's kinematic model (``fk(q, world.robot)``: nominal,
+  or calibrated with the arm's identified errors),
 - the board's known geometry (``CharucoBoardSpec``).
 
 Intrinsics and stereo extrinsics come from ``calibrate_stereo``; the hand-eye transform from the
@@ -572,11 +573,11 @@ def calibrate_from_captures(
     robot: RobotDescription,
     settings: CalibrationSettings | None = None,
 ) -> CalibrationOutcome:
-    """The calibrator proper: images, encoders, the nominal model and the board geometry only.
+    """The calibrator proper: images, encoders, the arm model and the board geometry only.
 
     Args:
         captures: The calibration poses (encoder readings and detected corners).
-        robot: The nominal arm model (its forward kinematics gives the flange poses).
+        robot: The controller's arm model (its forward kinematics gives the flange poses).
         settings: Procedure choices (default ``CalibrationSettings()``).
 
     Returns:
@@ -628,12 +629,13 @@ def calibrate_from_captures(
                 f"{init.name}, then refined with the board pose in the base on both cameras' "
                 f"corner reprojection ({ref.rms_px:.3f} px rms)"
             )
+    fk_kind = "nominal" if robot.frame_errors is None else "calibrated"
     source = (
         f"ChArUco {spec.squares_x}x{spec.squares_y} x {spec.square_length_m * 1000:g} mm "
         f"{spec.dictionary.value} fixed on the vehicle; {len(captures)} arm poses "
         f"({len(stereo.view_indices)} stereo views); cv2.calibrateCamera "
         f"({settings.distortion.value}) + cv2.stereoCalibrate ({settings.refinement.value}), "
-        f"{stereo.rms_px:.3f} px rms; hand-eye from encoder readings (nominal FK) and board PnP: "
+        f"{stereo.rms_px:.3f} px rms; hand-eye from encoder readings ({fk_kind} FK) and board PnP: "
         f"{how}"
     )
     return CalibrationOutcome(
@@ -684,6 +686,7 @@ def run_calibration(
     *,
     settings: CalibrationSettings | None = None,
     cache_dir: Path | None = None,
+    frame_errors: np.ndarray | None = None,
 ) -> tuple[StereoCalibration, dict]:
     """A full calibration session in the simulator, then scored against the true rig.
 
@@ -694,6 +697,9 @@ def run_calibration(
         water: Apply the underwater image model to the captures.
         settings: Procedure choices (default ``CalibrationSettings()``).
         cache_dir: Texture cache root of the world (``None``: ``default_cache_dir()``).
+        frame_errors: The controller's identified arm errors (``ta40 calibrate``), (7, 6),
+            metres and radians: the hand-eye is then solved with the calibrated forward
+            kinematics, as the controller will use it. None is the nominal model.
 
     Returns:
         The calibration (what a localiser loads) and a JSON-ready report with the keys
@@ -722,7 +728,9 @@ def run_calibration(
         )  # fmt: skip
         captures = capture_views(world, board, T_base_face, qs, spec, water=water)
         try:
-            outcome = calibrate_from_captures(captures, world.robot, settings)
+            outcome = calibrate_from_captures(
+                captures, world.robot.with_frame_errors(frame_errors), settings
+            )
         except (CalibrationFailedError, CalibrationInputError) as exc:
             raise CalibrationSiteError(f"calibration failed: {exc}") from exc
         # --- scoring against the simulator's truth: report only, after the calibration ---
@@ -746,20 +754,26 @@ def run_calibration(
 
 
 def calibration_cache_key(
-    config: EnvConfig, seed: int, n_views: int = DEFAULT_N_VIEWS, water: bool = True
+    config: EnvConfig,
+    seed: int,
+    n_views: int = DEFAULT_N_VIEWS,
+    water: bool = True,
+    frame_errors: np.ndarray | None = None,
 ) -> str:
-    """Name of a cached calibration: the environment's config hash, seed, view count, water and
-    ``CALIBRATION_VERSION``, hashed."""
-    text = json.dumps(
-        {
-            "config": config.config_hash(),
-            "seed": int(seed),
-            "n_views": int(n_views),
-            "water": bool(water),
-            "version": CALIBRATION_VERSION,
-        },
-        sort_keys=True,
-    )
+    """Name of a cached calibration: the environment's config hash, seed, view count, water,
+    the controller's arm errors (if any) and ``CALIBRATION_VERSION``, hashed."""
+    key = {
+        "config": config.config_hash(),
+        "seed": int(seed),
+        "n_views": int(n_views),
+        "water": bool(water),
+        "version": CALIBRATION_VERSION,
+    }
+    if frame_errors is not None:  # keys of nominal-model calibrations stay as they were
+        key["frame_errors"] = hashlib.sha256(
+            np.ascontiguousarray(frame_errors, dtype=np.float64).tobytes()
+        ).hexdigest()
+    text = json.dumps(key, sort_keys=True)
     return f"{config.id}_{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
@@ -770,6 +784,7 @@ def calibration_for_env(
     *,
     n_views: int = DEFAULT_N_VIEWS,
     water: bool = True,
+    frame_errors: np.ndarray | None = None,
 ) -> StereoCalibration:
     """The rig calibration of an environment, from the on-disk cache or a fresh session.
 
@@ -784,6 +799,7 @@ def calibration_for_env(
         cache_dir: Cache root; ``None`` is ``ta40_task.sim.world.default_cache_dir()``.
         n_views: Arm poses of the session.
         water: Calibrate with the underwater image model on.
+        frame_errors: The controller's identified arm errors (see ``run_calibration``).
 
     Returns:
         The calibration.
@@ -794,13 +810,16 @@ def calibration_for_env(
         else load_env(env_name_or_config)
     )
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    path = root / "calibration" / f"{calibration_cache_key(config, seed, n_views, water)}.json"
+    key = calibration_cache_key(config, seed, n_views, water, frame_errors)
+    path = root / "calibration" / f"{key}.json"
     if path.is_file():
         try:
             return StereoCalibration.load(path)
         except CalibrationFileError:
             pass
-    calib, report = run_calibration(config, seed, n_views, water, cache_dir=root)
+    calib, report = run_calibration(
+        config, seed, n_views, water, cache_dir=root, frame_errors=frame_errors
+    )
     calib.save(path)
     text = json.dumps(report, indent=2)
     write_atomic(path.with_name(path.stem + "_report.json"), lambda p: p.write_text(text))
