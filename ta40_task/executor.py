@@ -87,6 +87,13 @@ class ExecutorConfig:
         gate_deg: Likewise for rotation.
         gate_growth_m_s: The gate widens by this for every second since the last accepted
             estimate (the base keeps drifting meanwhile).
+        drift_lead_s: On-the-fly fixes are extrapolated along the base's drift (its velocity
+            from the last two fixes at the working point) to this long after they take effect:
+            about a blend plus half a fix period, the middle of the time the estimate is used.
+            0 turns the extrapolation off.
+        drift_window_s: Two fixes further apart than this give no drift velocity.
+        drift_max_m_s: Drift velocities above this are taken as this (a bad pair of fixes must
+            not throw the arm).
     """
 
     control_dt_s: float = 1.0 / 60.0
@@ -98,6 +105,9 @@ class ExecutorConfig:
     gate_m: float = 0.010
     gate_deg: float = 0.5
     gate_growth_m_s: float = 0.010
+    drift_lead_s: float = 0.5
+    drift_window_s: float = 1.5
+    drift_max_m_s: float = 0.05
 
 
 @dataclasses.dataclass(frozen=True)
@@ -165,6 +175,7 @@ class Executor:
         self._reloc_fails = 0
         self._last_fix_s = 0.0
         self._fixes: list[tuple[float, np.ndarray]] = []
+        self._last_update: tuple[float, np.ndarray] | None = None  # (capture time, estimate)
 
     # --- the base estimate ----------------------------------------------------------------
 
@@ -320,6 +331,26 @@ class Executor:
             return fix.T_panel_base
         return _at_working_point(T_prior, fix.T_panel_base, p_work)
 
+    def _extrapolated(self, T_new: np.ndarray, t_capture: float, p_work: np.ndarray) -> np.ndarray:
+        """An updated estimate, captured at ``t_capture``, moved along the base's drift to
+        ``drift_lead_s`` after now: the velocity is that of the working point ``p_work`` (3,),
+        panel frame, as seen from the base, between the previous update and this one."""
+        cfg = self.config
+        prev, self._last_update = self._last_update, (t_capture, T_new)
+        if prev is None or cfg.drift_lead_s <= 0:
+            return T_new
+        dt = t_capture - prev[0]
+        if not 0.0 < dt <= cfg.drift_window_s:
+            return T_new
+        p = np.append(p_work, 1.0)
+        v = (np.linalg.inv(T_new) @ p - np.linalg.inv(prev[1]) @ p)[:3] / dt
+        speed = float(np.linalg.norm(v))
+        if speed > cfg.drift_max_m_s:
+            v *= cfg.drift_max_m_s / speed
+        shift = np.eye(4)
+        shift[:3, 3] = -v * (self.robot.time_s - t_capture + cfg.drift_lead_s)
+        return T_new @ shift
+
     def _blend_weights(
         self, q_from: np.ndarray, q_to: np.ndarray, k: int, q_sent: np.ndarray
     ) -> np.ndarray | None:
@@ -412,7 +443,7 @@ class Executor:
         blend_start = 0
         q_prev = q
         history = [q, q, q]  # the last commands: a correction must join them smoothly
-        pending: list[tuple[int, Localisation]] = []  # fixes still being processed
+        pending: list[tuple[int, Localisation, float]] = []  # fixes being processed
         latency_steps = round(cfg.localisation_latency_s / dt)
         track_steps = max(1, round(track / dt)) if track > 0 else 0
         last_capture = None  # step of the last on-the-fly capture
@@ -450,10 +481,13 @@ class Executor:
                     last_capture = step
                     fix = self._localise(T_pb, T_panel_goal[:3, 3])
                     if fix is not None:  # usable once processed; the arm goes on meanwhile
-                        pending.append((step + latency_steps, fix))
+                        pending.append((step + latency_steps, fix, self.robot.time_s))
                 if pending and step >= pending[0][0] and not ending:
-                    _, fix = pending.pop(0)
-                    T_pb = self._updated(T_pb, fix, T_panel_goal[:3, 3])
+                    _, fix, t_capture = pending.pop(0)
+                    T_pb = self._extrapolated(
+                        self._updated(T_pb, fix, T_panel_goal[:3, 3]), t_capture,
+                        T_panel_goal[:3, 3],
+                    )  # fmt: skip
                     q_new, bad = ik_path(
                         np.linalg.inv(T_pb) @ T_panel_path[k:] @ tool_inv, q_prev, self.model
                     )

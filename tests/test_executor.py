@@ -146,3 +146,35 @@ def test_ta40_run_rejects_a_video_name_that_is_not_mp4(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 2 and "--video" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "ep.avi").exists()
+
+
+def test_fixes_are_extrapolated_along_the_drift():
+    """A base drifting at constant velocity: the second fix, carried forward, lands on where the
+    base will be ``drift_lead_s`` after now; a fast pair is capped, an old pair is not used."""
+    import types
+
+    from ta40_task.executor import Executor, ExecutorConfig
+
+    def T_at(t, v):  # the panel seen from a base that moves at v (panel frame), m/s
+        T = np.eye(4)
+        T[:3, 3] = np.array([1.0, 0.2, -0.3]) + v * t
+        return T
+
+    p_work = np.array([0.1, -0.2, 0.05])
+    v = np.array([0.01, -0.004, 0.002])
+    ex = Executor.__new__(Executor)
+    ex.config = ExecutorConfig()
+    ex.robot = types.SimpleNamespace(time_s=2.9)
+    ex._last_update = None
+    assert np.array_equal(ex._extrapolated(T_at(2.0, v), 2.0, p_work), T_at(2.0, v))
+    got = ex._extrapolated(T_at(2.6, v), 2.6, p_work)
+    want = T_at(2.9 + ex.config.drift_lead_s, v)
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    fast = 10 * v
+    ex._last_update = (3.0, T_at(3.0, fast))
+    ex.robot.time_s = 3.9
+    got = ex._extrapolated(T_at(3.6, fast), 3.6, p_work)
+    moved = np.linalg.norm(got[:3, 3] - T_at(3.6, fast)[:3, 3])
+    assert moved == pytest.approx(ex.config.drift_max_m_s * (0.3 + ex.config.drift_lead_s))
+    ex._last_update = (0.0, T_at(0.0, v))
+    assert np.array_equal(ex._extrapolated(T_at(3.6, v), 3.6, p_work), T_at(3.6, v))

@@ -1,6 +1,7 @@
 # Open valve V-101 a quarter turn with the class-4 torque tool:
 # - stand off 200 mm in front of the bucket and re-localise at rest;
-# - approach the mouth at 0.1 m/s, re-localising on the way 145 and 70 mm out;
+# - approach to 40 mm short of the mouth at 0.1 m/s, re-localising on the way 150 and 75 mm
+#   out (short of the entry: see hot_stab.yaml);
 # - go in slowly (25 mm/s), re-localising every 0.6 s: the conical entry catches the nose and
 #   the guide bore centres the slot over the paddle (its base is 120 mm down);
 # - turn 90 deg, re-localising every 0.6 s while engaged: the base still drifts and the float
@@ -10,7 +11,7 @@ description: Class-4 rotary valve V-101, a quarter turn (ISO 13628-8 style bucke
 tool: torque_tool
 poses:
   standoff: {frame: V-101, xyz_m: [0.0, 0.0, 0.20], rpy_deg: [180.0, 0.0, 0.0]}
-  mouth: {frame: V-101, xyz_m: [0.0, 0.0, 0.005], rpy_deg: [180.0, 0.0, 0.0]}
+  mouth: {frame: V-101, xyz_m: [0.0, 0.0, 0.04], rpy_deg: [180.0, 0.0, 0.0]}
   seated: {frame: V-101, xyz_m: [0.0, 0.0, -0.117], rpy_deg: [180.0, 0.0, 0.0]}
 segments:
   - {type: joint_move, to: standoff, speed_scale: 0.5, checkpoint: true}
