@@ -195,14 +195,14 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
     if args.out.suffix.lower() != ".json":
         raise UsageError(f"--out {args.out}: expected a .json file name")
+    if args.method != "tracker" and args.measure != "position":
+        raise UsageError("ta40 calibrate: --measure pose needs --method tracker")
     cfg = load_env(args.env)
     if args.method == "tracker":
         result, report = run_tracker_session(
             cfg, args.seed, args.poses, args.noise_mm, measure_pose=args.measure == "pose"
         )
     else:
-        if args.measure != "position":
-            raise UsageError("ta40 calibrate: --measure pose needs --method tracker")
         calib = calibration_for_env(cfg, seed=0)
         result, report = run_camera_session(cfg, args.seed, args.poses, calib)
     report["model_file"] = str(save_arm_model(args.out, result, report))

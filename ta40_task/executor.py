@@ -419,7 +419,6 @@ class Executor:
                 speed_m_s=seg.speed_m_s, accel_m_s2=seg.accel_m_s2, jerk_m_s3=seg.jerk_m_s3
             )
             fixes = sorted(seg.relocalise_at_m) if mode is Mode.CLOSED else []
-            track = seg.track_period_s if mode is Mode.CLOSED else 0.0
         else:
             assert isinstance(seg, Turn)
             T_panel_goal = T_panel_start.copy()
@@ -427,7 +426,7 @@ class Executor:
                 [0.0, 0.0, -math.radians(seg.angle_deg)]).as_matrix()  # fmt: skip
             speed = dict(speed_m_s=0.01, angular_speed_rad_s=math.radians(seg.speed_deg_s))
             fixes = []
-            track = seg.track_period_s if mode is Mode.CLOSED else 0.0
+        track = seg.track_period_s if mode is Mode.CLOSED else 0.0
         plan = plan_line(T_base_tool0, np.linalg.inv(T_pb) @ T_panel_goal, q, self.model, dt,
                          **speed)  # fmt: skip
         if not plan.ok:

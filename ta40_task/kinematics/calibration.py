@@ -323,11 +323,11 @@ def identify(
     except KinematicsInputError as exc:
         raise IdentificationInputError(str(exc)) from None
     meas = np.asarray(measured, dtype=float)
-    m = len(q) if q.ndim == 2 else "m"
     full_pose = meas.ndim == 3
     if q.ndim != 2 or meas.shape not in ((len(q), 3), (len(q), 4, 4)):
+        m_text = len(q) if q.ndim == 2 else "m"
         raise IdentificationInputError(
-            f"measured: expected shape ({m}, 3) or ({m}, 4, 4) to match q {q.shape}, "
+            f"measured: expected shape ({m_text}, 3) or ({m_text}, 4, 4) to match q {q.shape}, "
             f"got {meas.shape}"
         )
     if not np.all(np.isfinite(meas)):

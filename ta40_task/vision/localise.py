@@ -284,14 +284,11 @@ class Localiser:
                     self.map.points_panel[gr[1]],
                     self.calib, cfg.pose, T_from,
                 )  # fmt: skip
-                if refined.status not in (PoseStatus.OK, PoseStatus.COVARIANCE_TOO_LARGE):
-                    panel = refined
-                    break
-                moved_px = self._shift_px(
-                    T_from, refined.T_left_panel, self.map.points_panel[gl[1]]
-                )
                 panel = refined
-                if moved_px <= cfg.guided_converged_px:
+                if panel.status not in (PoseStatus.OK, PoseStatus.COVARIANCE_TOO_LARGE) or (
+                    self._shift_px(T_from, panel.T_left_panel, self.map.points_panel[gl[1]])
+                    <= cfg.guided_converged_px
+                ):
                     break
         t3 = time.perf_counter()
         # With a working point, the panel pose's own uncertainty is not the test: the point is.
@@ -341,13 +338,8 @@ class Localiser:
         the panel in the left camera, pixels."""
         if len(P_panel) == 0:
             return 0.0
-        cam = self.calib.left
-        uv = []
-        for T in (T_a, T_b):
-            P = P_panel @ T[:3, :3].T + T[:3, 3]
-            z = np.maximum(P[:, 2], 1e-6)
-            uv.append(np.column_stack([cam.fx * P[:, 0] / z, cam.fy * P[:, 1] / z]))
-        return float(np.max(np.linalg.norm(uv[0] - uv[1], axis=1)))
+        uv_a, uv_b = (self.calib.left.project(P_panel @ T[:3, :3].T + T[:3, 3]) for T in (T_a, T_b))
+        return float(np.max(np.linalg.norm(uv_a - uv_b, axis=1)))
 
     def _guided(
         self, feats: Features, T_cam_panel: np.ndarray, side: str, radius_px: float | None = None
