@@ -61,7 +61,7 @@ from ta40_task.config import EnvConfig, load_env
 from ta40_task.kinematics import fk, ik
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
-from ta40_task.robot_interface import StereoPair
+from ta40_task.robot_interface import LeftImage, StereoPair
 from ta40_task.tasks.plan import pose_in_panel
 from ta40_task.tasks.schema import Line, load_task
 
@@ -283,6 +283,12 @@ class SubseaPanelEnv(gym.Env):
         left, right = self._capture()
         return StereoPair(left, right, self._world.time_s)
 
+    def capture_left(self) -> LeftImage:
+        """An image from the left wrist camera alone, as the robot would give it (no truth)."""
+        if self._world is None:
+            raise gym.error.ResetNeeded("call reset() before capture_left()")
+        return LeftImage(self._world.capture_left(water=True).rgb, self._world.time_s)
+
     def _capture(self) -> tuple[np.ndarray, np.ndarray]:
         frame = self._world.capture_stereo(water=True)
         return frame.left.rgb, frame.right.rgb
@@ -456,6 +462,9 @@ class EnvRobot:
 
     def capture_stereo(self) -> StereoPair:
         return self._u.capture_stereo()
+
+    def capture_left(self) -> LeftImage:
+        return self._u.capture_left()
 
     def advance(self, dt_s: float) -> None:
         m = self._u.model

@@ -33,10 +33,13 @@ from ta40_task.tasks.plan import pose_in_panel, survey_joints
 from ta40_task.tasks.schema import JointMove, Line, TaskProgram, Turn
 from ta40_task.vision.localise import Localisation, Localiser
 from ta40_task.vision.rig import StereoCalibration
+from ta40_task.vision.track import PanelTracker
 
 MAX_BLEND_STRETCHES = 12
 """Times a correction's blend is stretched (by ``BLEND_STRETCH``) to keep within the limits."""
 BLEND_STRETCH = 1.25
+MAX_BACKOFF = 4
+"""After failed on-the-fly fixes, the wait before the next grows up to this many periods."""
 BLEND_LIMIT_SHARE = 0.6
 """Share of each joint limit a correction may first plan to use (the path uses the rest)."""
 
@@ -86,7 +89,8 @@ class ExecutorConfig:
             confident but wrong pose).
         gate_deg: Likewise for rotation.
         gate_growth_m_s: The gate widens by this for every second since the last accepted
-            estimate (the base keeps drifting meanwhile).
+            estimate (the base keeps drifting meanwhile; at 10 mm/s a good track 34 mm from
+            an estimate 2 s old was turned away).
         drift_lead_s: On-the-fly fixes are extrapolated along the base's drift (its velocity
             from the last two fixes at the working point) to this long after they take effect:
             about a blend plus half a fix period, the middle of the time the estimate is used.
@@ -94,6 +98,11 @@ class ExecutorConfig:
         drift_window_s: Two fixes further apart than this give no drift velocity.
         drift_max_m_s: Drift velocities above this are taken as this (a bad pair of fixes must
             not throw the arm).
+        track_latency_s: Time from a capture to the estimate for an on-the-fly fix made by
+            the tracker (one image, no feature search: a tenth of a full localisation's work).
+        track_min_points: A track that leaves the tracker fewer points than this is followed by
+            a feature search of the same image around the tracked pose, which gives it new ones
+            (the view closes in as the tool nears the interface, and points leave it).
     """
 
     control_dt_s: float = 1.0 / 60.0
@@ -104,10 +113,12 @@ class ExecutorConfig:
     survey_shifts_m: tuple[tuple[float, float], ...] = ((0.0, 0.0), (0.15, 0.0), (-0.15, 0.0))
     gate_m: float = 0.010
     gate_deg: float = 0.5
-    gate_growth_m_s: float = 0.010
+    gate_growth_m_s: float = 0.020
     drift_lead_s: float = 0.5
     drift_window_s: float = 1.5
     drift_max_m_s: float = 0.05
+    track_latency_s: float = 0.1
+    track_min_points: int = 150
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,10 +130,12 @@ class ExecutionResult:
         cause: Why it stopped early, or ``NONE``.
         detail: An explanation.
         T_panel_base: The last base estimate, (4, 4) (NaN if there was none).
-        relocalisations: Successful localisations made.
-        localisation_failures: Failed attempts.
+        relocalisations: Successful localisations made (tracked ones included).
+        localisation_failures: Failed attempts (a failed track followed by a full
+            localisation counts once, if that fails too).
         segments_done: Segments carried out.
-        fixes: Every accepted localisation: ``(time_s, T_panel_base)``.
+        fixes: Every accepted localisation: ``(time_s, T_panel_base, tracked)``.
+        tracked: Accepted on-the-fly fixes that came from the tracker.
     """
 
     completed: bool
@@ -132,7 +145,8 @@ class ExecutionResult:
     relocalisations: int
     localisation_failures: int
     segments_done: int
-    fixes: tuple[tuple[float, np.ndarray], ...] = ()
+    fixes: tuple[tuple[float, np.ndarray, bool], ...] = ()
+    tracked: int = 0
 
 
 class Executor:
@@ -148,6 +162,8 @@ class Executor:
         survey_distance_m: Camera distance of the survey pose.
         config: Settings.
         base_oracle: For ``Mode.ORACLE`` only: returns the true ``T_panel_base``.
+        tracker: Follows the panel between full localisations on the fly (left camera only);
+            None makes every fix a full localisation.
     """
 
     def __init__(
@@ -161,6 +177,7 @@ class Executor:
         survey_distance_m: float,
         config: ExecutorConfig | None = None,
         base_oracle: Callable[[], np.ndarray] | None = None,
+        tracker: PanelTracker | None = None,
     ) -> None:
         self.robot = robot
         self.model = model
@@ -171,10 +188,12 @@ class Executor:
         self.survey_distance_m = survey_distance_m
         self.config = config or ExecutorConfig()
         self.base_oracle = base_oracle
+        self.tracker = tracker
+        self._tracked = 0
         self._relocs = 0
         self._reloc_fails = 0
         self._last_fix_s = 0.0
-        self._fixes: list[tuple[float, np.ndarray]] = []
+        self._fixes: list[tuple[float, np.ndarray, bool]] = []
         self._last_update: tuple[float, np.ndarray] | None = None  # (capture time, estimate)
 
     # --- the base estimate ----------------------------------------------------------------
@@ -182,16 +201,61 @@ class Executor:
     def _localise(
         self, current: np.ndarray | None = None, p_work: np.ndarray | None = None
     ) -> Localisation | None:
-        """Capture and localise.
+        """Capture a stereo pair and localise; the tracker follows the panel from this fix.
 
-        With ``current``, accept only an estimate consistent with it: an innovation gate that
-        widens with the time since the last accepted fix, on the base pose, or with ``p_work``
-        (3,), panel frame, on where the two put that working point in the base frame."""
+        With ``current``, accept only an estimate consistent with it (``_accept``)."""
         pair = self.robot.capture_stereo()
         q = self.robot.read_joints()
         res = self.localiser.localise(
             pair.left, pair.right, q, p_check_panel=p_work, prior_T_panel_base=current
         )
+        if not self._accept(res, current, p_work):
+            return None
+        if self.tracker is not None:
+            self.tracker.start(pair.left, res.track)
+        return res
+
+    def _fix_on_the_fly(
+        self, current: np.ndarray, p_work: np.ndarray
+    ) -> tuple[Localisation | None, float, bool]:
+        """A fix while moving: ``(fix or None, its latency, whether a good estimate was only
+        turned away by the gate)``.
+
+        Tracked while the tracker follows points, else (or if the track fails) a stereo
+        localisation, which restarts the tracker. When a track leaves fewer than
+        ``track_min_points``, the same image's features are matched around the tracked pose to
+        give the tracker new ones. (Localising from the left image alone was tried: close to
+        the panel it was 2.4 mm off at the 95th percentile, against 0.7 mm for a track or a
+        stereo fix.) A good track that the gate turns away is not followed by a stereo fix:
+        that would be turned away too (the estimate has fallen behind a fast drift, and the
+        gate widens with time); the tracker keeps its points."""
+        cfg = self.config
+        tr = self.tracker
+        if tr is not None and tr.active:
+            frame = self.robot.capture_left()
+            res = tr.track(frame.image, self.robot.read_joints(), current, p_work)
+            if res.ok:
+                if not self._accept(res, current, p_work, tracked=True):
+                    return None, 0.0, True
+                self._tracked += 1
+                if tr.n_points < cfg.track_min_points:
+                    fresh = self.localiser.left_matches(frame.image, res.panel.T_left_panel)
+                    if len(fresh) > tr.n_points:
+                        tr.start(frame.image, fresh)
+                return res, cfg.track_latency_s, False
+        return self._localise(current, p_work), cfg.localisation_latency_s, False
+
+    def _accept(
+        self,
+        res: Localisation,
+        current: np.ndarray | None,
+        p_work: np.ndarray | None,
+        tracked: bool = False,
+    ) -> bool:
+        """Whether a localisation is usable (and record it). With ``current``, only one
+        consistent with it is: an innovation gate that widens with the time since the last
+        accepted fix, on the base pose, or with ``p_work`` (3,), panel frame, on where the two
+        put that working point in the base frame."""
         ok = res.ok
         if ok and current is not None:
             d = np.linalg.inv(current) @ res.T_panel_base
@@ -207,11 +271,11 @@ class Executor:
                 ok = np.linalg.norm(b_cur[:3] - b_new[:3]) <= gate
         if not ok:
             self._reloc_fails += 1
-            return None
+            return False
         self._relocs += 1
         self._last_fix_s = self.robot.time_s
-        self._fixes.append((self.robot.time_s, res.T_panel_base))
-        return res
+        self._fixes.append((self.robot.time_s, res.T_panel_base, tracked))
+        return True
 
     def _measure(self, mode: Mode, current: np.ndarray) -> np.ndarray | None:
         if mode is Mode.OPEN:
@@ -249,7 +313,7 @@ class Executor:
         Returns:
             The result; on failure the arm is left holding its last commanded position.
         """
-        self._relocs = self._reloc_fails = 0
+        self._relocs = self._reloc_fails = self._tracked = 0
         self._fixes = []
         cfg = self.config
         q = self.robot.read_joints()
@@ -318,7 +382,7 @@ class Executor:
     def _result(self, cause: Cause, detail: str, T_pb: np.ndarray, done: int) -> ExecutionResult:
         return ExecutionResult(
             cause is Cause.NONE, cause, detail, T_pb, self._relocs, self._reloc_fails, done,
-            tuple(self._fixes),
+            tuple(self._fixes), self._tracked,
         )  # fmt: skip
 
     def _updated(self, T_prior: np.ndarray, fix: Localisation, p_work: np.ndarray) -> np.ndarray:
@@ -443,9 +507,9 @@ class Executor:
         q_prev = q
         history = [q, q, q]  # the last commands: a correction must join them smoothly
         pending: list[tuple[int, Localisation, float]] = []  # fixes being processed
-        latency_steps = round(cfg.localisation_latency_s / dt)
         track_steps = max(1, round(track / dt)) if track > 0 else 0
         last_capture = None  # step of the last on-the-fly capture
+        wait_steps = track_steps  # doubled after each failed fix (the view may be too small)
         # At the end of the program, hold the end for the settle time (the tool is engaged); a
         # segment that another follows hands over as soon as any correction has blended in, so
         # that the next one starts from rest.
@@ -473,14 +537,17 @@ class Executor:
                     track_steps
                     and not fixes
                     and not ending
-                    and (last_capture is None or step - last_capture >= track_steps)
+                    and (last_capture is None or step - last_capture >= wait_steps)
                 ):
                     due = True
                 if due:
                     last_capture = step
-                    fix = self._localise(T_pb, T_panel_goal[:3, 3])
+                    fix, latency_s, gated = self._fix_on_the_fly(T_pb, T_panel_goal[:3, 3])
                     if fix is not None:  # usable once processed; the arm goes on meanwhile
-                        pending.append((step + latency_steps, fix, self.robot.time_s))
+                        pending.append((step + round(latency_s / dt), fix, self.robot.time_s))
+                        wait_steps = track_steps
+                    elif not gated:
+                        wait_steps = min(MAX_BACKOFF * track_steps, 2 * wait_steps)
                 if pending and step >= pending[0][0] and not ending:
                     _, fix, t_capture = pending.pop(0)
                     T_pb = self._extrapolated(

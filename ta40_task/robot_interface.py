@@ -28,6 +28,19 @@ class StereoPair:
     time_s: float
 
 
+@dataclasses.dataclass(frozen=True)
+class LeftImage:
+    """An image from the left wrist camera alone (a tracking frame).
+
+    Attributes:
+        image: Shape (H, W, 3), uint8 RGB.
+        time_s: Capture time, seconds since the episode started.
+    """
+
+    image: np.ndarray
+    time_s: float
+
+
 @runtime_checkable
 class RobotInterface(Protocol):
     """An arm with joint encoders and a wrist stereo pair."""
@@ -52,6 +65,10 @@ class RobotInterface(Protocol):
 
     def capture_stereo(self) -> StereoPair:
         """Take a stereo pair now."""
+        ...
+
+    def capture_left(self) -> LeftImage:
+        """Take an image with the left camera only, now."""
         ...
 
     def advance(self, dt_s: float) -> None:
@@ -86,6 +103,9 @@ class RobotPassThrough:
 
     def capture_stereo(self) -> StereoPair:
         return self._robot.capture_stereo()
+
+    def capture_left(self) -> LeftImage:
+        return self._robot.capture_left()
 
     def advance(self, dt_s: float) -> None:
         self._robot.advance(dt_s)

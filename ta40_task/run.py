@@ -18,6 +18,7 @@ from ta40_task.panel.interfaces import ToolKind
 from ta40_task.robot_interface import RobotInterface, RobotPassThrough
 from ta40_task.survey import build_localiser
 from ta40_task.tasks.schema import load_task
+from ta40_task.vision.track import PanelTracker, TrackerConfig
 
 
 class EpisodeRunner:
@@ -31,6 +32,8 @@ class EpisodeRunner:
         executor_config: Executor settings; None is the default.
         robot_model: A calibrated arm model (``ta40 calibrate``) for the controller; None is the
             nominal DH model.
+        tracker_config: Settings of the panel tracker used between full localisations; None is
+            the default.
 
     Raises:
         ConfigError: For a bad environment file.
@@ -46,6 +49,7 @@ class EpisodeRunner:
         cache_dir: Path | None = None,
         executor_config: ExecutorConfig | None = None,
         robot_model: Path | None = None,
+        tracker_config: TrackerConfig | None = None,
     ) -> None:
         from ta40_task.sim.calibration_site import calibration_for_env
         from ta40_task.sim.urdf import robot_with_tool
@@ -65,6 +69,7 @@ class EpisodeRunner:
         self.localiser = build_localiser(self.cfg, self.calib, self.model, self.cache_dir)
         self.cad = PanelCAD.from_config(self.cfg)
         self.executor_config = executor_config or ExecutorConfig()
+        self.tracker_config = tracker_config or TrackerConfig()
         self.T_world_panel = self.cfg.site.panel.T_world_panel.T
         self.T_panel_dock = np.linalg.inv(self.T_world_panel) @ self.cfg.rov.T_world_dock.T
         self.setup_s = time.perf_counter() - t0
@@ -128,6 +133,10 @@ class EpisodeRunner:
             ex = Executor(
                 robot, self.model, self.localiser, self.cad, self.calib, self.T_panel_dock,
                 self.cfg.cameras.survey_distance_m, self.executor_config, base_oracle=oracle,
+                tracker=PanelTracker(
+                    self.calib, self.localiser.map, self.model, self.tracker_config,
+                    self.localiser.config,
+                ),
             )  # fmt: skip
             try:
                 result = ex.run(self.program, mode)
@@ -165,12 +174,13 @@ class EpisodeRunner:
         t_log, T_log = w.true_base_trajectory()
         p_iface = self.cad.interfaces[crit.interface].T_panel_iface[:3, 3]
         fixes = []
-        for t_fix, T_est in result.fixes:
+        for t_fix, T_est, tracked in result.fixes:
             k = min(int(np.searchsorted(t_log, t_fix - 1e-9)), len(t_log) - 1)
             T_at = T_panel_world @ T_log[k]
             E = T_at @ np.linalg.inv(T_est)
             fixes.append({
                 "t_s": float(t_fix),
+                "tracked": bool(tracked),
                 "base_err_mm": 1e3 * float(np.linalg.norm(T_est[:3, 3] - T_at[:3, 3])),
                 "iface_err_mm": 1e3 * float(np.linalg.norm(E[:3, :3] @ p_iface + E[:3, 3]
                                                            - p_iface)),
@@ -185,6 +195,7 @@ class EpisodeRunner:
             "fixes": fixes, "sim_time_s": w.time_s, "setup_s": self.setup_s,
             "relocalisations": result.relocalisations,
             "localisation_failures": result.localisation_failures,
+            "tracked_fixes": result.tracked,
         }  # fmt: skip
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ta40_task.robot_interface import StereoPair
+from ta40_task.robot_interface import LeftImage, StereoPair
 from ta40_task.sim.world import SubseaWorld
 
 
@@ -35,6 +35,9 @@ class SimRobot:
     def capture_stereo(self) -> StereoPair:
         frame = self._world.capture_stereo(water=True)
         return StereoPair(frame.left.rgb, frame.right.rgb, frame.time_s)
+
+    def capture_left(self) -> LeftImage:
+        return LeftImage(self._world.capture_left(water=True).rgb, self._world.time_s)
 
     def advance(self, dt_s: float) -> None:
         self._world.step(max(1, round(dt_s / self._world.dt_s)))

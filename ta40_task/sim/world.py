@@ -520,6 +520,15 @@ class SubseaWorld:
         )
         return StereoFrame(left, right, self._time_s)
 
+    def capture_left(self, *, water: bool = True) -> CameraImage:
+        """Render the left wrist camera alone at the arm's true pose (a tracking frame).
+
+        Args:
+            water: Apply the environment's underwater image model.
+        """
+        T_world_left = self.true_T_world_flange() @ self.rig.T_flange_left
+        return self.render_view(self.rig.left, T_world_left, water)
+
     def render_view(
         self, cam: PinholeCamera, T_world_cam: np.ndarray, water: bool = True, seg: bool = False
     ) -> CameraImage:

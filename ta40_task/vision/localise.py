@@ -105,6 +105,26 @@ class LocaliserConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class TrackPoints:
+    """Image points of the panel map in one (left) image.
+
+    Attributes:
+        uv_px: Pixel positions as imaged (distorted), (N, 2), float32.
+        map_index: The map point of each, (N,), int.
+    """
+
+    uv_px: np.ndarray
+    map_index: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.map_index)
+
+    @classmethod
+    def empty(cls) -> TrackPoints:
+        return cls(np.zeros((0, 2), np.float32), np.zeros(0, dtype=int))
+
+
+@dataclasses.dataclass(frozen=True)
 class Localisation:
     """A base pose estimate, or a failure with its reason.
 
@@ -119,6 +139,9 @@ class Localisation:
         map_matches: Matches to the map in the (left, right) images.
         stereo_matches: Left-right matches.
         timings_ms: Time spent in ``features``, ``matching``, ``estimation`` and ``total``.
+        track: The left image's inlier matches to the map, for ``PanelTracker.start``.
+        sigma_check_m: Largest 1-sigma position uncertainty of the tested point (the working
+            point, or the base origin), metres.
     """
 
     status: PoseStatus
@@ -129,6 +152,8 @@ class Localisation:
     map_matches: tuple[int, int]
     stereo_matches: int
     timings_ms: dict[str, float]
+    track: TrackPoints = dataclasses.field(default_factory=lambda: TrackPoints.empty())
+    sigma_check_m: float = math.nan
 
     @property
     def ok(self) -> bool:
@@ -264,6 +289,7 @@ class Localiser:
         its uncertainty test."""
         cfg = self.config
         t0, t1, t2 = times
+        gl = None
         # A first pose that is only too uncertain still aims the guided matching well.
         if (
             panel.status in (PoseStatus.OK, PoseStatus.COVARIANCE_TOO_LARGE)
@@ -297,41 +323,40 @@ class Localiser:
         )
         if not (panel.ok or judged_at_point):
             return self._fail(panel.status, fl, fr, counts, n_stereo, (t0, t1, t2, t3), panel)
-        x0 = vector_from_pose(panel.T_left_panel)
-
-        def base_vec(x: np.ndarray) -> np.ndarray:
-            return vector_from_pose(np.linalg.inv(pose_from_vector(x)) @ np.linalg.inv(T_base_left))
-
-        J = np.empty((6, 6))
-        for k in range(6):
-            h = np.zeros(6)
-            h[k] = 1e-6
-            J[:, k] = (base_vec(x0 + h) - base_vec(x0 - h)) / 2e-6
-        cov_base = J @ panel.covariance @ J.T
-        T_panel_base = np.linalg.inv(panel.T_left_panel) @ np.linalg.inv(T_base_left)
-        status = PoseStatus.OK
-        if p_check_panel is None:
-            cov_check = cov_base[3:, 3:]
-        else:
-            p = np.append(np.asarray(p_check_panel, dtype=float), 1.0)
-            Jp = np.empty((3, 6))
-            for k in range(6):
-                h = np.zeros(6)
-                h[k] = 1e-6
-                Jp[:, k] = (
-                    (T_base_left @ pose_from_vector(x0 + h) @ p)[:3]
-                    - (T_base_left @ pose_from_vector(x0 - h) @ p)[:3]
-                ) / 2e-6
-            cov_check = Jp @ panel.covariance @ Jp.T
-        sigma = math.sqrt(max(np.linalg.eigvalsh(cov_check).max(), 0.0))
-        if not sigma <= cfg.max_sigma_base_m:
-            status = PoseStatus.COVARIANCE_TOO_LARGE
+        status, T_panel_base, cov_base, sigma = base_from_panel(
+            panel, T_base_left, p_check_panel, cfg.max_sigma_base_m
+        )
+        # The left image's inlier matches, for a tracker to follow from here.
+        track = (
+            TrackPoints.empty() if gl is None
+            else inlier_track(panel, fl.uv_px[gl[0]], gl[1], self.map, self.calib, cfg.pose)
+        )  # fmt: skip
         t4 = time.perf_counter()
         return Localisation(
-            status, T_panel_base if status is PoseStatus.OK else np.full((4, 4), np.nan),
-            cov_base, panel, (len(fl), len(fr)), counts, n_stereo,
-            _timings((t0, t1, t2, t4)),
+            status, T_panel_base, cov_base, panel, (len(fl), len(fr)), counts, n_stereo,
+            _timings((t0, t1, t2, t4)), track, sigma,
         )  # fmt: skip
+
+    def left_matches(self, left: np.ndarray, T_left_panel: np.ndarray) -> TrackPoints:
+        """The left image's features matched to the map around where a known panel pose
+        projects it (guided matching only, no search): new points for a tracker.
+
+        Args:
+            left: Left image, (H, W, 3) uint8 RGB, of the calibrated size.
+            T_left_panel: The panel in the left camera when it was taken, (4, 4), metres
+                (from a track: good to a fraction of a pixel).
+
+        Returns:
+            The matches the pose reprojects within the inlier threshold.
+
+        Raises:
+            ImageInputError: For an image of the wrong size, type, or blank.
+        """
+        size = (self.calib.left.width_px, self.calib.left.height_px)
+        fl = detect(check_image(left, "left", size), self.config.features)
+        gl = self._guided(fl, T_left_panel, "left")
+        panel = PanelPose(PoseStatus.OK, T_left_panel, np.zeros((6, 6)))
+        return inlier_track(panel, fl.uv_px[gl[0]], gl[1], self.map, self.calib, self.config.pose)
 
     def _shift_px(self, T_a: np.ndarray, T_b: np.ndarray, P_panel: np.ndarray) -> float:
         """Largest left-image shift of the panel points ``P_panel`` (N, 3) between two poses of
@@ -407,6 +432,70 @@ class Localiser:
             status, nan, np.full((6, 6), np.nan), panel or PanelPose.failure(status),
             (len(fl), len(fr)), counts, n_stereo, _timings(times),
         )  # fmt: skip
+
+
+def base_from_panel(
+    panel: PanelPose,
+    T_base_left: np.ndarray,
+    p_check_panel: np.ndarray | None,
+    max_sigma_m: float,
+) -> tuple[PoseStatus, np.ndarray, np.ndarray, float]:
+    """The base pose from the panel's pose in the left camera, with its covariance and the
+    uncertainty test.
+
+    Args:
+        panel: The panel pose in the left camera (OK, or only too uncertain).
+        T_base_left: The left camera in the base frame at the capture, from the encoders, (4, 4).
+        p_check_panel: A working point, (3,), metres, panel frame, on which the uncertainty test
+            is made instead of the base origin; or None.
+        max_sigma_m: Largest accepted 1-sigma position uncertainty of the tested point, metres.
+
+    Returns:
+        ``(status, T_panel_base (4, 4) or NaN, covariance (6, 6) of (rotation vector rad,
+        position m) of the base in the panel frame, the tested point's largest 1-sigma
+        position uncertainty in metres)``.
+    """
+    x0 = vector_from_pose(panel.T_left_panel)
+
+    def base_vec(x: np.ndarray) -> np.ndarray:
+        return vector_from_pose(np.linalg.inv(pose_from_vector(x)) @ np.linalg.inv(T_base_left))
+
+    J = np.empty((6, 6))
+    for k in range(6):
+        h = np.zeros(6)
+        h[k] = 1e-6
+        J[:, k] = (base_vec(x0 + h) - base_vec(x0 - h)) / 2e-6
+    cov_base = J @ panel.covariance @ J.T
+    T_panel_base = np.linalg.inv(panel.T_left_panel) @ np.linalg.inv(T_base_left)
+    if p_check_panel is None:
+        cov_check = cov_base[3:, 3:]
+    else:
+        p = np.append(np.asarray(p_check_panel, dtype=float), 1.0)
+        Jp = np.empty((3, 6))
+        for k in range(6):
+            h = np.zeros(6)
+            h[k] = 1e-6
+            Jp[:, k] = (
+                (T_base_left @ pose_from_vector(x0 + h) @ p)[:3]
+                - (T_base_left @ pose_from_vector(x0 - h) @ p)[:3]
+            ) / 2e-6
+        cov_check = Jp @ panel.covariance @ Jp.T
+    sigma = math.sqrt(max(np.linalg.eigvalsh(cov_check).max(), 0.0))
+    if not sigma <= max_sigma_m:
+        return PoseStatus.COVARIANCE_TOO_LARGE, np.full((4, 4), np.nan), cov_base, sigma
+    return PoseStatus.OK, T_panel_base, cov_base, sigma
+
+
+def inlier_track(panel, uv_px, map_index, panel_map, calib, params) -> TrackPoints:
+    """The matches (distorted pixels (N, 2), map indices (N,)) that the pose reprojects
+    within the inlier threshold."""
+    if not np.all(np.isfinite(panel.T_left_panel)) or len(map_index) == 0:
+        return TrackPoints.empty()
+    T = panel.T_left_panel
+    uv_pred = calib.left.project(panel_map.points_panel[map_index] @ T[:3, :3].T + T[:3, 3])
+    err = np.linalg.norm(undistort_px(uv_px, calib, "left") - uv_pred, axis=1)
+    keep = err < params.inlier_px
+    return TrackPoints(uv_px[keep].astype(np.float32), np.asarray(map_index)[keep])
 
 
 def _timings(t: tuple[float, float, float, float]) -> dict[str, float]:

@@ -1,0 +1,108 @@
+"""The panel tracker: following a localisation's map points into the next left image."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ta40_task.vision.localise import TrackPoints
+from ta40_task.vision.rig import StereoCalibration
+from ta40_task.vision.track import PanelTracker, TrackerConfig, TrackerConfigError, _spread
+
+
+@pytest.fixture(scope="module")
+def moved():
+    """A survey localisation, then the arm turned a little and the left image taken again."""
+    from ta40_task.config import load_env
+    from ta40_task.panel.texture import make_panel_texture
+    from ta40_task.sim.world import SubseaWorld
+    from ta40_task.vision.localise import Localiser
+    from ta40_task.vision.panel_map import PanelMapSpec, build_panel_map
+
+    cfg = load_env("subsea_panel_docked")
+    with SubseaWorld(cfg, seed=11) as w:
+        tex = make_panel_texture(w.texture_spec)
+        excl = tuple(
+            (*e["center_m"], e["spec"].outer_radius_m + 0.06) for e in w.interfaces.values()
+        )
+        panel_map = build_panel_map(
+            tex, PanelMapSpec(size_m=cfg.site.panel.size_m, exclusions=excl)
+        )
+        calib = StereoCalibration(
+            w.rig.left, w.rig.right, np.zeros(5), np.zeros(5), w.rig.T_left_right,
+            w.rig.T_flange_left,
+        )  # fmt: skip
+        loc = Localiser(calib, panel_map, w.robot)
+        frame = w.capture_stereo()
+        q0 = w.read_joints()
+        fix = loc.localise(frame.left.rgb, frame.right.rgb, q0)
+        # About 20 px of image motion: joint 1 by 0.6 deg, joint 5 by 0.5 deg.
+        w.command_joints(q0 + np.radians([0.6, 0.0, 0.0, 0.0, 0.5, 0.0]))
+        w.step(round(1.5 / w.dt_s))
+        later = w.capture_left()
+        T_panel_base = np.linalg.inv(w.T_world_panel) @ w.true_T_world_base()
+        yield loc, frame.left.rgb, fix, later.rgb, w.read_joints(), T_panel_base
+
+
+def _tracker(loc):
+    return PanelTracker(loc.calib, loc.map, loc.robot, localiser_config=loc.config)
+
+
+def test_a_track_follows_the_points_and_finds_the_base(moved):
+    loc, left0, fix, left1, q1, T_true = moved
+    assert fix.ok, fix.reason
+    assert len(fix.track) > 200  # the left image's inliers come with the fix
+    tr = _tracker(loc)
+    tr.start(left0, fix.track)
+    assert tr.active and tr.n_points == min(len(fix.track), tr.config.max_points)
+    res = tr.track(left1, q1, fix.T_panel_base)
+    assert res.ok, res.reason
+    assert np.linalg.norm(res.T_panel_base[:3, 3] - T_true[:3, 3]) < 0.003
+    # The points it followed are the next start, each still tied to its map point.
+    assert len(res.track) >= tr.config.min_points and tr.n_points == len(res.track)
+    assert set(res.track.map_index.tolist()) <= set(fix.track.map_index.tolist())
+    assert res.sigma_check_m < loc.config.max_sigma_base_m
+
+
+def test_a_track_from_a_bad_prediction_is_never_silently_wrong(moved):
+    """A prior 8 cm off predicts the points ~50 px away: the track fails or is still right."""
+    loc, left0, fix, left1, q1, T_true = moved
+    tr = _tracker(loc)
+    tr.start(left0, fix.track)
+    prior = fix.T_panel_base.copy()
+    prior[:3, 3] += (0.08, -0.05, 0.0)
+    res = tr.track(left1, q1, prior)
+    if res.ok:
+        assert np.linalg.norm(res.T_panel_base[:3, 3] - T_true[:3, 3]) < 0.003
+    else:
+        assert np.isnan(res.T_panel_base).all() and not tr.active
+
+
+def test_a_tracker_without_points_fails_with_a_reason(moved):
+    loc, left0, fix, left1, q1, _ = moved
+    tr = _tracker(loc)
+    res = tr.track(left1, q1, fix.T_panel_base)
+    assert not res.ok and res.reason == "too few matches"
+    tr.start(left0, TrackPoints(fix.track.uv_px[:10], fix.track.map_index[:10]))
+    assert not tr.active
+    tr.start(left0, fix.track)
+    tr.reset()
+    assert not tr.active and tr.n_points == 0
+
+
+def test_tracker_config_is_validated():
+    for bad in (dict(window_px=20), dict(window_px=3), dict(pyramid_levels=-1),
+                dict(max_fb_error_px=0.0), dict(min_points=5),
+                dict(min_points=100, max_points=50)):  # fmt: skip
+        with pytest.raises(TrackerConfigError, match="TrackerConfig"):
+            TrackerConfig(**bad)
+
+
+def test_spread_keeps_one_point_per_cell_first(rng):
+    uv = np.vstack([rng.uniform(0, 40, (500, 2)), rng.uniform(0, 640, (100, 2)) * [1, 0.75]])
+    pts = TrackPoints(uv.astype(np.float32), np.arange(len(uv)))
+    kept = _spread(pts, 64, (640, 480))
+    assert len(kept) == 64 and len(set(kept.map_index.tolist())) == 64
+    # The dense clump in one corner does not crowd out the rest of the image.
+    in_clump = np.all(kept.uv_px < 40, axis=1).sum()
+    assert in_clump < 10
