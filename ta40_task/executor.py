@@ -118,7 +118,7 @@ class ExecutorConfig:
     drift_window_s: float = 1.5
     drift_max_m_s: float = 0.05
     track_latency_s: float = 0.1
-    track_min_points: int = 150
+    track_min_points: int = 100
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,8 +131,9 @@ class ExecutionResult:
         detail: An explanation.
         T_panel_base: The last base estimate, (4, 4) (NaN if there was none).
         relocalisations: Successful localisations made (tracked ones included).
-        localisation_failures: Failed attempts (a failed track followed by a full
-            localisation counts once, if that fails too).
+        localisation_failures: Failed attempts: fixes turned away by the gate, and stereo
+            localisations that failed (a failed track is followed by one, and counts only
+            through it).
         segments_done: Segments carried out.
         fixes: Every accepted localisation: ``(time_s, T_panel_base, tracked)``.
         tracked: Accepted on-the-fly fixes that came from the tracker.

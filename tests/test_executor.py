@@ -178,3 +178,91 @@ def test_fixes_are_extrapolated_along_the_drift():
     assert moved == pytest.approx(ex.config.drift_max_m_s * (0.3 + ex.config.drift_lead_s))
     ex._last_update = (0.0, T_at(0.0, v))
     assert np.array_equal(ex._extrapolated(T_at(3.6, v), 3.6, p_work), T_at(3.6, v))
+
+
+def _fake_fix(T_panel_base, ok=True):
+    import types
+
+    from ta40_task.vision.pose import PoseStatus
+
+    return types.SimpleNamespace(
+        ok=ok, status=PoseStatus.OK if ok else PoseStatus.TOO_FEW_INLIERS,
+        T_panel_base=T_panel_base if ok else np.full((4, 4), np.nan),
+        panel=types.SimpleNamespace(T_left_panel=np.eye(4)), track=(),
+    )  # fmt: skip
+
+
+class _FakeTracker:
+    def __init__(self, result, n_points=300):
+        self.result, self.n_points, self.calls, self.resets = result, n_points, 0, 0
+
+    @property
+    def active(self):
+        return self.n_points > 0
+
+    def track(self, image, q, prior, p_work):
+        self.calls += 1
+        if not self.result.ok:
+            self.n_points = 0
+        return self.result
+
+    def start(self, image, points):
+        self.n_points = 300
+
+    def reset(self):
+        self.resets += 1
+        self.n_points = 0
+
+
+def _executor_with(tracker, stereo_result):
+    import types
+
+    from ta40_task.executor import Executor, ExecutorConfig
+
+    ex = Executor.__new__(Executor)
+    ex.config = ExecutorConfig()
+    frame = types.SimpleNamespace(image=None, left=None, right=None)
+    ex.robot = types.SimpleNamespace(
+        time_s=5.0, capture_left=lambda: frame, capture_stereo=lambda: frame,
+        read_joints=lambda: np.zeros(6),
+    )  # fmt: skip
+    ex.stereo_calls = 0
+
+    def localise(*args, **kwargs):
+        ex.stereo_calls += 1
+        return stereo_result
+
+    ex.localiser = types.SimpleNamespace(localise=localise, left_matches=lambda *a: ())
+    ex.tracker = tracker
+    ex._relocs = ex._reloc_fails = ex._tracked = 0
+    ex._last_fix_s = 4.8
+    ex._fixes = []
+    return ex
+
+
+def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
+    """A good track is used (low latency, no stereo pair); a failed track is followed by a
+    stereo localisation; a good track turned away by the gate is not (the stereo fix would be
+    turned away too) and the tracker keeps its points."""
+    current = np.eye(4)
+    p_work = np.zeros(3)
+    near = np.eye(4)
+    near[:3, 3] = (0.002, 0.0, 0.0)
+    far = np.eye(4)
+    far[:3, 3] = (0.05, 0.0, 0.0)  # beyond the gate 0.2 s after the last fix
+
+    ex = _executor_with(_FakeTracker(_fake_fix(near)), _fake_fix(near))
+    fix, latency, gated = ex._fix_on_the_fly(current, p_work)
+    assert fix is not None and not gated and latency == ex.config.track_latency_s
+    assert ex.stereo_calls == 0 and ex._tracked == 1 and ex._fixes[-1][2] is True
+
+    ex = _executor_with(_FakeTracker(_fake_fix(near, ok=False)), _fake_fix(near))
+    fix, latency, gated = ex._fix_on_the_fly(current, p_work)
+    assert fix is not None and not gated and latency == ex.config.localisation_latency_s
+    assert ex.stereo_calls == 1 and ex._tracked == 0 and ex._fixes[-1][2] is False
+
+    tracker = _FakeTracker(_fake_fix(far))
+    ex = _executor_with(tracker, _fake_fix(far))
+    fix, _, gated = ex._fix_on_the_fly(current, p_work)
+    assert fix is None and gated and ex.stereo_calls == 0
+    assert tracker.active and tracker.resets == 0 and ex._reloc_fails == 1

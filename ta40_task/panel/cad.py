@@ -112,8 +112,13 @@ class PanelCAD:
             raise FileNotFoundError(f"{path}: cannot read the panel texture")
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
-    def map_exclusions(self, margin_m: float = 0.06) -> tuple[tuple[float, float, float], ...]:
-        """Discs ``(x, y, r)`` around the interfaces, which stand out of the face and hide it."""
+    def map_exclusions(self, margin_m: float = 0.01) -> tuple[tuple[float, float, float], ...]:
+        """Discs ``(x, y, r)`` around the interfaces, which stand out of the face and hide it.
+
+        The margin is small: from a given view an interface hides only part of the face around
+        it, and those map points then find no match (their descriptors differ from what the
+        camera sees) or fail the robust fit. A 60 mm margin left the wrist camera no map points
+        in the last centimetres of an insertion, so that every fix there failed."""
         return tuple(
             (*i.center_m, i.spec.outer_radius_m + margin_m) for i in self.interfaces.values()
         )
