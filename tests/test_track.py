@@ -6,33 +6,15 @@ import numpy as np
 import pytest
 
 from ta40_task.vision.localise import TrackPoints
-from ta40_task.vision.rig import StereoCalibration
 from ta40_task.vision.track import PanelTracker, TrackerConfig, TrackerConfigError, _spread
 
 
 @pytest.fixture(scope="module")
 def moved():
     """A survey localisation, then the arm turned a little and the left image taken again."""
-    from ta40_task.config import load_env
-    from ta40_task.panel.texture import make_panel_texture
-    from ta40_task.sim.world import SubseaWorld
-    from ta40_task.vision.localise import Localiser
-    from ta40_task.vision.panel_map import PanelMapSpec, build_panel_map
+    from conftest import docked_localiser
 
-    cfg = load_env("subsea_panel_docked")
-    with SubseaWorld(cfg, seed=11) as w:
-        tex = make_panel_texture(w.texture_spec)
-        excl = tuple(
-            (*e["center_m"], e["spec"].outer_radius_m + 0.06) for e in w.interfaces.values()
-        )
-        panel_map = build_panel_map(
-            tex, PanelMapSpec(size_m=cfg.site.panel.size_m, exclusions=excl)
-        )
-        calib = StereoCalibration(
-            w.rig.left, w.rig.right, np.zeros(5), np.zeros(5), w.rig.T_left_right,
-            w.rig.T_flange_left,
-        )  # fmt: skip
-        loc = Localiser(calib, panel_map, w.robot)
+    with docked_localiser() as (w, loc):
         frame = w.capture_stereo()
         q0 = w.read_joints()
         fix = loc.localise(frame.left.rgb, frame.right.rgb, q0)
