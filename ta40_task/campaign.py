@@ -384,7 +384,22 @@ def _block(records: list[dict]) -> dict:
             "final_estimate": _stats([r["base_err_mm"] for r in records]),
         },
         "iface_err_mm_all_fixes": _stats(iface),
+        "fix_processing_ms": {
+            "stereo": _stats(_fix_ms(records, tracked=False)),
+            "tracked": _stats(_fix_ms(records, tracked=True)),
+        },
     }
+
+
+def _fix_ms(records: list[dict], tracked: bool) -> list[float]:
+    """The processing times of the accepted fixes of one kind (records without them give
+    none)."""
+    return [
+        ms
+        for r in records
+        for f, ms in zip(r.get("fixes", []), r.get("fix_processing_ms", []), strict=False)
+        if f.get("tracked") is tracked
+    ]
 
 
 def summarise(records: list[dict], spec: CampaignSpec, elapsed_s: float, ran: int) -> dict:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -135,7 +136,9 @@ class ExecutionResult:
             localisations that failed (a failed track is followed by one, and counts only
             through it).
         segments_done: Segments carried out.
-        fixes: Every accepted localisation: ``(time_s, T_panel_base, tracked)``.
+        fixes: Every accepted localisation: ``(time_s, T_panel_base, tracked, processing_ms)``
+            (the last is the localiser's or tracker's own time, with a tracker refresh, and
+            without the image capture).
         tracked: Accepted on-the-fly fixes that came from the tracker.
     """
 
@@ -146,7 +149,7 @@ class ExecutionResult:
     relocalisations: int
     localisation_failures: int
     segments_done: int
-    fixes: tuple[tuple[float, np.ndarray, bool], ...] = ()
+    fixes: tuple[tuple[float, np.ndarray, bool, float], ...] = ()
     tracked: int = 0
 
 
@@ -194,7 +197,7 @@ class Executor:
         self._relocs = 0
         self._reloc_fails = 0
         self._last_fix_s = 0.0
-        self._fixes: list[tuple[float, np.ndarray, bool]] = []
+        self._fixes: list[tuple[float, np.ndarray, bool, float]] = []
         self._last_update: tuple[float, np.ndarray] | None = None  # (capture time, estimate)
 
     # --- the base estimate ----------------------------------------------------------------
@@ -240,9 +243,12 @@ class Executor:
                     return None, 0.0, True
                 self._tracked += 1
                 if tr.n_points < cfg.track_min_points:
+                    t0 = time.perf_counter()
                     fresh = self.localiser.left_matches(frame.image, res.panel.T_left_panel)
                     if len(fresh) > tr.n_points:
                         tr.start(frame.image, fresh)
+                    t_fix, T_fix, _, ms = self._fixes[-1]  # the refresh is this fix's work too
+                    self._fixes[-1] = (t_fix, T_fix, True, ms + 1e3 * (time.perf_counter() - t0))
                 return res, cfg.track_latency_s, False
         return self._localise(current, p_work), cfg.localisation_latency_s, False
 
@@ -275,7 +281,9 @@ class Executor:
             return False
         self._relocs += 1
         self._last_fix_s = self.robot.time_s
-        self._fixes.append((self.robot.time_s, res.T_panel_base, tracked))
+        self._fixes.append(
+            (self.robot.time_s, res.T_panel_base, tracked, float(res.timings_ms["total"]))
+        )
         return True
 
     def _measure(self, mode: Mode, current: np.ndarray) -> np.ndarray | None:

@@ -174,7 +174,7 @@ class EpisodeRunner:
         t_log, T_log = w.true_base_trajectory()
         p_iface = self.cad.interfaces[crit.interface].T_panel_iface[:3, 3]
         fixes = []
-        for t_fix, T_est, tracked in result.fixes:
+        for t_fix, T_est, tracked, _ in result.fixes:
             k = min(int(np.searchsorted(t_log, t_fix - 1e-9)), len(t_log) - 1)
             T_at = T_panel_world @ T_log[k]
             E = T_at @ np.linalg.inv(T_est)
@@ -196,6 +196,8 @@ class EpisodeRunner:
             "relocalisations": result.relocalisations,
             "localisation_failures": result.localisation_failures,
             "tracked_fixes": result.tracked,
+            # Wall time, so kept apart from the fixes (which a seed reproduces exactly).
+            "fix_processing_ms": [ms for *_, ms in result.fixes],
         }  # fmt: skip
 
 

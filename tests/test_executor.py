@@ -188,7 +188,7 @@ def _fake_fix(T_panel_base, ok=True):
     return types.SimpleNamespace(
         ok=ok, status=PoseStatus.OK if ok else PoseStatus.TOO_FEW_INLIERS,
         T_panel_base=T_panel_base if ok else np.full((4, 4), np.nan),
-        panel=types.SimpleNamespace(T_left_panel=np.eye(4)), track=(),
+        panel=types.SimpleNamespace(T_left_panel=np.eye(4)), track=(), timings_ms={"total": 5.0},
     )  # fmt: skip
 
 
@@ -254,7 +254,7 @@ def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
     ex = _executor_with(_FakeTracker(_fake_fix(near)), _fake_fix(near))
     fix, latency, gated = ex._fix_on_the_fly(current, p_work)
     assert fix is not None and not gated and latency == ex.config.track_latency_s
-    assert ex.stereo_calls == 0 and ex._tracked == 1 and ex._fixes[-1][2] is True
+    assert ex.stereo_calls == 0 and ex._tracked == 1 and ex._fixes[-1][2:] == (True, 5.0)
 
     ex = _executor_with(_FakeTracker(_fake_fix(near, ok=False)), _fake_fix(near))
     fix, latency, gated = ex._fix_on_the_fly(current, p_work)

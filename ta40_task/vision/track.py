@@ -28,8 +28,8 @@ from ta40_task.vision.localise import (
     Localisation,
     LocaliserConfig,
     TrackPoints,
-    inlier_track,
     base_from_panel,
+    inlier_track,
 )
 from ta40_task.vision.panel_map import PanelMap
 from ta40_task.vision.pose import PanelPose, PoseStatus, estimate_panel_pose
