@@ -39,10 +39,10 @@ from ta40_task.vision.track import PanelTracker
 MAX_BLEND_STRETCHES = 12
 """Times a correction's blend is stretched (by ``BLEND_STRETCH``) to keep within the limits."""
 BLEND_STRETCH = 1.25
-MAX_BACKOFF = 4
-"""After failed on-the-fly fixes, the wait before the next grows up to this many periods."""
 BLEND_LIMIT_SHARE = 0.6
 """Share of each joint limit a correction may first plan to use (the path uses the rest)."""
+MAX_BACKOFF = 4
+"""After failed on-the-fly fixes, the wait before the next grows up to this many periods."""
 
 
 class Mode(enum.Enum):
@@ -215,6 +215,7 @@ class Executor:
         )
         if not self._accept(res, current, p_work):
             return None
+        self._record(res, tracked=False, processing_ms=res.timings_ms["total"])
         if self.tracker is not None:
             self.tracker.start(pair.left, res.track)
         return res
@@ -239,16 +240,16 @@ class Executor:
             frame = self.robot.capture_left()
             res = tr.track(frame.image, self.robot.read_joints(), current, p_work)
             if res.ok:
-                if not self._accept(res, current, p_work, tracked=True):
+                if not self._accept(res, current, p_work):
                     return None, 0.0, True
-                self._tracked += 1
+                ms = res.timings_ms["total"]
                 if tr.n_points < cfg.track_min_points:
                     t0 = time.perf_counter()
                     fresh = self.localiser.left_matches(frame.image, res.panel.T_left_panel)
                     if len(fresh) > tr.n_points:
                         tr.start(frame.image, fresh)
-                    t_fix, T_fix, _, ms = self._fixes[-1]  # the refresh is this fix's work too
-                    self._fixes[-1] = (t_fix, T_fix, True, ms + 1e3 * (time.perf_counter() - t0))
+                    ms += 1e3 * (time.perf_counter() - t0)  # the refresh is this fix's work too
+                self._record(res, tracked=True, processing_ms=ms)
                 return res, cfg.track_latency_s, False
         return self._localise(current, p_work), cfg.localisation_latency_s, False
 
@@ -257,9 +258,8 @@ class Executor:
         res: Localisation,
         current: np.ndarray | None,
         p_work: np.ndarray | None,
-        tracked: bool = False,
     ) -> bool:
-        """Whether a localisation is usable (and record it). With ``current``, only one
+        """Whether a localisation is usable (a failure is counted). With ``current``, only one
         consistent with it is: an innovation gate that widens with the time since the last
         accepted fix, on the base pose, or with ``p_work`` (3,), panel frame, on where the two
         put that working point in the base frame."""
@@ -278,13 +278,14 @@ class Executor:
                 ok = np.linalg.norm(b_cur[:3] - b_new[:3]) <= gate
         if not ok:
             self._reloc_fails += 1
-            return False
+        return ok
+
+    def _record(self, res: Localisation, tracked: bool, processing_ms: float) -> None:
+        """Count an accepted fix and keep it with its processing time."""
         self._relocs += 1
+        self._tracked += tracked
         self._last_fix_s = self.robot.time_s
-        self._fixes.append(
-            (self.robot.time_s, res.T_panel_base, tracked, float(res.timings_ms["total"]))
-        )
-        return True
+        self._fixes.append((self.robot.time_s, res.T_panel_base, tracked, float(processing_ms)))
 
     def _measure(self, mode: Mode, current: np.ndarray) -> np.ndarray | None:
         if mode is Mode.OPEN:

@@ -329,7 +329,8 @@ class Localiser:
         # The left image's inlier matches, for a tracker to follow from here.
         track = (
             TrackPoints.empty() if gl is None
-            else inlier_track(panel, fl.uv_px[gl[0]], gl[1], self.map, self.calib, cfg.pose)
+            else inlier_track(panel.T_left_panel, fl.uv_px[gl[0]], gl[1], self.map, self.calib,
+                              cfg.pose)
         )  # fmt: skip
         t4 = time.perf_counter()
         return Localisation(
@@ -355,8 +356,8 @@ class Localiser:
         size = (self.calib.left.width_px, self.calib.left.height_px)
         fl = detect(check_image(left, "left", size), self.config.features)
         gl = self._guided(fl, T_left_panel, "left")
-        panel = PanelPose(PoseStatus.OK, T_left_panel, np.zeros((6, 6)))
-        return inlier_track(panel, fl.uv_px[gl[0]], gl[1], self.map, self.calib, self.config.pose)
+        return inlier_track(T_left_panel, fl.uv_px[gl[0]], gl[1], self.map, self.calib,
+                            self.config.pose)  # fmt: skip
 
     def _shift_px(self, T_a: np.ndarray, T_b: np.ndarray, P_panel: np.ndarray) -> float:
         """Largest left-image shift of the panel points ``P_panel`` (N, 3) between two poses of
@@ -486,12 +487,27 @@ def base_from_panel(
     return PoseStatus.OK, T_panel_base, cov_base, sigma
 
 
-def inlier_track(panel, uv_px, map_index, panel_map, calib, params) -> TrackPoints:
-    """The matches (distorted pixels (N, 2), map indices (N,)) that the pose reprojects
-    within the inlier threshold."""
-    if not np.all(np.isfinite(panel.T_left_panel)) or len(map_index) == 0:
+def inlier_track(
+    T_left_panel: np.ndarray,
+    uv_px: np.ndarray,
+    map_index: np.ndarray,
+    panel_map: PanelMap,
+    calib: StereoCalibration,
+    params: PoseParams,
+) -> TrackPoints:
+    """The left-image matches that a panel pose reprojects within the inlier threshold.
+
+    Args:
+        T_left_panel: The panel in the left camera, (4, 4), metres (NaN gives none).
+        uv_px: Matched pixels as imaged (distorted), (N, 2).
+        map_index: Their map points, (N,).
+        panel_map: The map.
+        calib: The rig.
+        params: Its ``inlier_px`` is the threshold.
+    """
+    if not np.all(np.isfinite(T_left_panel)) or len(map_index) == 0:
         return TrackPoints.empty()
-    T = panel.T_left_panel
+    T = T_left_panel
     uv_pred = calib.left.project(panel_map.points_panel[map_index] @ T[:3, :3].T + T[:3, 3])
     err = np.linalg.norm(undistort_px(uv_px, calib, "left") - uv_pred, axis=1)
     keep = err < params.inlier_px

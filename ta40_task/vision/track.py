@@ -189,13 +189,13 @@ class PanelTracker:
             & (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
         )  # fmt: skip
         t1 = time.perf_counter()
-        uv_ok, idx_ok = uv[ok], pts.map_index[ok]
+        uv_ok, idx_ok = uv[ok].astype(float), pts.map_index[ok]
         panel = estimate_panel_pose(
-            undistort_px(uv_ok.astype(float), self.calib, "left"), self.map.points_panel[idx_ok],
+            undistort_px(uv_ok, self.calib, "left"), self.map.points_panel[idx_ok],
             np.zeros((0, 2)), np.zeros((0, 3)), self.calib, lcfg.pose, T_pred,
         )  # fmt: skip
         inliers = (
-            inlier_track(panel, uv_ok.astype(float), idx_ok, self.map, self.calib, lcfg.pose)
+            inlier_track(panel.T_left_panel, uv_ok, idx_ok, self.map, self.calib, lcfg.pose)
             if panel.status in (PoseStatus.OK, PoseStatus.COVARIANCE_TOO_LARGE)
             else TrackPoints.empty()
         )
