@@ -119,6 +119,16 @@ def test_base_motion_follows_the_drift_profile(env, moves):
         assert np.all(np.abs(dock[:3]) < 0.15 + 0.08)
 
 
+def test_base_moves_smoothly_from_the_first_step():
+    # The drift starts from its stationary state at t = 0, not from zero: no jump at step 1.
+    with SubseaWorld(ENV, seed=4) as w:
+        w.step(240)
+        _, T = w.true_base_trajectory()
+        steps = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
+        assert steps.max() < 1e-4  # m per 1/240 s: under 24 mm/s
+        assert np.linalg.norm(transform_to_offset(np.linalg.inv(w.T_world_dock) @ T[0])[:3]) > 0
+
+
 def test_no_drift_profile_puts_the_base_at_the_nominal_dock():
     cfg = ENV.with_overrides({"drift": {"profile": "none"}})
     with SubseaWorld(cfg, seed=3) as w:

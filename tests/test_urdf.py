@@ -225,6 +225,20 @@ def test_quaternion_round_trip():
         assert np.abs(back - np.copysign(1.0, q[3]) * q).max() < 1e-14
 
 
+@pytest.mark.parametrize(
+    "axis_angle",
+    [(0, 0.0), (0, math.pi), (1, math.pi), (2, math.pi), (0, math.pi - 1e-9), (2, 3.0)],
+)
+def test_matrix_to_quaternion_in_each_branch(axis_angle):
+    # Each of Shepperd's four branches: identity (trace largest), then pi about x, y and z.
+    axis, angle = axis_angle
+    q = np.zeros(4)
+    q[axis], q[3] = math.sin(angle / 2), math.cos(angle / 2)
+    back = matrix_to_quat_xyzw(quat_xyzw_to_matrix(q))
+    assert back[3] >= 0
+    assert np.abs(back - np.copysign(1.0, q[3]) * q).max() < 1e-12
+
+
 @pytest.mark.parametrize("kind", [ToolKind.HOT_STAB, ToolKind.TORQUE_TOOL])
 def test_tool_urdfs_match_the_generator_and_fk(kind):
     from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool

@@ -76,6 +76,15 @@ def quat_xyzw_to_matrix(quat: Sequence[float] | np.ndarray) -> np.ndarray:
         Rotation matrices, shape (..., 3, 3).
     """
     q = np.asarray(quat, dtype=float)
+    if q.shape == (4,):  # one quaternion (every link pose read): Python floats are faster
+        x, y, z, w = q.tolist()
+        n = math.sqrt(x * x + y * y + z * z + w * w)
+        x, y, z, w = x / n, y / n, z / n, w / n
+        return np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ])  # fmt: skip
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     x, y, z, w = (q[..., k] for k in range(4))
     rows = [
@@ -95,25 +104,25 @@ def matrix_to_quat_xyzw(T: np.ndarray) -> np.ndarray:
     Returns:
         Quaternion, shape (4,), (x, y, z, w), with ``w >= 0``.
     """
-    R = np.asarray(T, dtype=float)[:3, :3]
-    trace = R[0, 0] + R[1, 1] + R[2, 2]
+    # Python floats: this runs twice a physics step, where NumPy's per-call cost dominates.
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(T, dtype=float)[:3, :3].tolist()
+    trace = r00 + r11 + r22
     # Divide by the largest of the four candidate magnitudes: never by a small number.
-    k = int(np.argmax([trace, R[0, 0], R[1, 1], R[2, 2]]))
-    if k == 0:
+    if trace >= max(r00, r11, r22):
         s = 2.0 * math.sqrt(1.0 + trace)
-        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, s / 4]
-    elif k == 1:
-        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = [s / 4, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s]
-    elif k == 2:
-        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = [(R[0, 1] + R[1, 0]) / s, s / 4, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s]
+        q = ((r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, s / 4)
+    elif r00 >= max(r11, r22):
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        q = (s / 4, (r01 + r10) / s, (r02 + r20) / s, (r21 - r12) / s)
+    elif r11 >= r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        q = ((r01 + r10) / s, s / 4, (r12 + r21) / s, (r02 - r20) / s)
     else:
-        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, s / 4, (R[1, 0] - R[0, 1]) / s]
-    quat = np.array(q)
-    quat /= np.linalg.norm(quat)
-    return -quat if quat[3] < 0 else quat
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        q = ((r02 + r20) / s, (r12 + r21) / s, s / 4, (r10 - r01) / s)
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sign = -1.0 if q[3] < 0 else 1.0
+    return np.array([sign * x / norm for x in q])
 
 
 def pose_to_matrix(position: Sequence[float], quat_xyzw: Sequence[float]) -> np.ndarray:
@@ -142,7 +151,7 @@ def matrix_to_pose(T: np.ndarray) -> tuple[list[float], list[float]]:
         ``(position (3,), quaternion (4,) in (x, y, z, w))`` as lists of floats.
     """
     T = np.asarray(T, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+    if T.shape != (4, 4) or not math.isfinite(T.sum()):
         raise ValueError(f"expected a finite (4, 4) pose, got shape {T.shape}")
     return T[:3, 3].tolist(), matrix_to_quat_xyzw(T).tolist()
 

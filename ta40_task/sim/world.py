@@ -321,11 +321,11 @@ class SubseaWorld:
             gust_amplitude_mm=d.gust_amplitude_mm,
             gust_duration_s=d.gust_duration_s,
         )
-        offset = self.envelope.sample(self._rng_base)
-        self.docking_offset = np.zeros(6) if profile is drift_mod.DriftProfile.NONE else offset
-        self._drift = drift_mod.DriftProcess(self.drift_params, self.dt_s, self._rng_base)
         self.T_world_dock = cfg.rov.T_world_dock.T
-        self._drift_now = np.zeros(6)
+        self._motion = drift_mod.BaseMotion(
+            self.T_world_dock, self.envelope, self.drift_params, self.dt_s, self._rng_base
+        )
+        self.docking_offset = self._motion.docking_offset
         self._base_log_t: list[float] = []
         self._base_log_T: list[np.ndarray] = []
 
@@ -366,7 +366,10 @@ class SubseaWorld:
         for name, entry in self.interfaces.items():
             iface = self.cad.interfaces[name]
             T_world_iface = self.T_world_panel @ iface.T_panel_iface
-            entry.update(kind=iface.kind, T_world_iface=T_world_iface)
+            entry.update(
+                kind=iface.kind, T_world_iface=T_world_iface,
+                T_iface_world=np.linalg.inv(T_world_iface),
+            )  # fmt: skip
             if iface.kind is InterfaceKind.HOT_STAB:
                 self.site_bodies += c.create_static_body(
                     iface.spec.receptacle_solids(), T_world_iface
@@ -378,7 +381,7 @@ class SubseaWorld:
                 )
                 self.site_bodies.append(entry["paddle"])
 
-        T_world_base = self._T_world_base(0.0)
+        T_world_base = self._motion.T_world_base
         self.arm = TA40Arm(
             c, self.robot, urdf=self._urdf_file(cache_dir), base_T_world=T_world_base,
             check_frames=self.true_frame_errors is None,
@@ -393,7 +396,18 @@ class SubseaWorld:
         for link in (BASE_LINK_INDEX, self.arm.link_indices[1]):
             c.disable_collision(self.arm.body, link, self.rov_body, BASE_LINK_INDEX)
         spec = tool_spec(self.tool)
-        self._compliance = spec.compliance if self.arm.compliance_indices else None
+        compliance = spec.compliance if self.arm.compliance_indices else None
+        a = cfg.arm
+        self._servo_gains = (a.position_gain, a.velocity_gain, self.robot.torque_max_nm)
+        self._compliance_servo = None
+        if compliance is not None:
+            # Force-limited centring motors: rigid below the breakaway force, yielding above.
+            n = len(self.arm.compliance_indices)
+            self._compliance_servo = (
+                np.zeros(n), np.zeros(n), self.dt_s / compliance.recentre_time_s, 1.0,
+                [axis[3] for axis in compliance.axes],
+            )  # fmt: skip
+        self._valves = [e for e in self.interfaces.values() if "paddle" in e]
         self.q_survey = self.survey_configuration()
         start = self.q_survey if q0 is None else np.asarray(q0, dtype=float)
         self.arm.set_q(start)
@@ -413,14 +427,6 @@ class SubseaWorld:
 
     # --- the base -----------------------------------------------------------------------------
 
-    def _T_world_base(self, t_s: float) -> np.ndarray:
-        del t_s  # the drift state advances with step(); the time is for the record
-        return (
-            self.T_world_dock
-            @ drift_mod.offset_to_transform(self.docking_offset)
-            @ drift_mod.offset_to_transform(self._drift_now)
-        )
-
     def _record_base(self, T_world_base: np.ndarray) -> None:
         self._base_log_t.append(self._time_s)
         self._base_log_T.append(T_world_base)
@@ -436,35 +442,26 @@ class SubseaWorld:
         """Advance ``n`` physics steps: drift the base, servo, integrate and watch contacts."""
         c = self._check_open()
         arm = self.arm
-        for _ in range(n):
-            self._drift_now = self._drift.step()
+        gains = self._servo_gains
+        T_world_bases = self._motion.sample(n)  # (n, 4, 4): one draw for all the steps
+        for T_world_base in T_world_bases:
             self._time_s += self.dt_s
             self._steps += 1
-            T_world_base = self._T_world_base(self._time_s)
             c.set_base_pose(arm.body, T_world_base)
             c.set_base_pose(self.rov_body, T_world_base @ self._T_base_body)
             self._record_base(T_world_base)
             self._servo.advance()
             c.servo_joints(
-                arm.body, arm.joint_indices, self._servo.q_ref, self._servo.qd_ref,
-                self.config.arm.position_gain, self.config.arm.velocity_gain,
-                self.robot.torque_max_nm,
-            )  # fmt: skip
-            if self._compliance is not None:
-                # Force-limited centring motors: rigid below the breakaway force, yielding above.
-                n = len(arm.compliance_indices)
-                c.servo_joints(
-                    arm.body, arm.compliance_indices, np.zeros(n), np.zeros(n),
-                    self.dt_s / self._compliance.recentre_time_s, 1.0,
-                    [axis[3] for axis in self._compliance.axes],
-                )  # fmt: skip
-            for entry in self.interfaces.values():
-                if "paddle" in entry:
-                    spec = entry["spec"]
-                    _, w = c.joint_state(entry["paddle"], 0)
-                    static = abs(w) < MOVING_SPEED_RAD_S
-                    torque = spec.breakout_torque_nm if static else spec.running_torque_nm
-                    c.set_joint_friction(entry["paddle"], 0, torque)
+                arm.body, arm.joint_indices, self._servo.q_ref, self._servo.qd_ref, *gains
+            )
+            if self._compliance_servo is not None:
+                c.servo_joints(arm.body, arm.compliance_indices, *self._compliance_servo)
+            for entry in self._valves:
+                spec = entry["spec"]
+                _, w = c.joint_state(entry["paddle"], 0)
+                static = abs(w) < MOVING_SPEED_RAD_S
+                torque = spec.breakout_torque_nm if static else spec.running_torque_nm
+                c.set_joint_friction(entry["paddle"], 0, torque)
             c.step()
             for body, f in c.contact_forces(arm.body).items():
                 if f > self._max_force.get(body, 0.0):
@@ -692,7 +689,7 @@ class SubseaWorld:
         """Score a hot-stab insertion from simulator state."""
         entry = self.interfaces[self._iface(name)]
         spec: HotStabSpec = entry["spec"]
-        T_iface_tool = np.linalg.inv(entry["T_world_iface"]) @ self.true_T_world_tool()
+        T_iface_tool = entry["T_iface_world"] @ self.true_T_world_tool()
         depth = float(-T_iface_tool[2, 3])
         lateral = float(math.hypot(T_iface_tool[0, 3], T_iface_tool[1, 3]))
         cos_mis = float(np.clip(-T_iface_tool[2, 2], -1.0, 1.0))
