@@ -59,6 +59,7 @@ from scipy.spatial.transform import Rotation
 from ta40_task.assets import envs_dir
 from ta40_task.config import EnvConfig, load_env
 from ta40_task.kinematics import fk, ik
+from ta40_task.kinematics.se3 import pose_error
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
 from ta40_task.robot_interface import LeftImage, StereoPair
@@ -166,7 +167,8 @@ class SubseaPanelEnv(gym.Env):
         self.control_period_s = self._substeps * dt_phys
         """Simulated time of one step, seconds (a whole number of physics steps)."""
         self.T_world_panel = self.cfg.site.panel.T_world_panel.T
-        self.T_panel_dock = np.linalg.inv(self.T_world_panel) @ self.cfg.rov.T_world_dock.T
+        self._T_panel_world = np.linalg.inv(self.T_world_panel)
+        self.T_panel_dock = self._T_panel_world @ self.cfg.rov.T_world_dock.T
         lines = [s for s in self.program.segments if isinstance(s, Line)]
         final = lines[-1].to if lines else self.program.segments[-1].to
         self.T_panel_goal = pose_in_panel(self.program.poses[final], self.cad)
@@ -218,8 +220,6 @@ class SubseaPanelEnv(gym.Env):
         self._q_enc = self._world.read_joints()
         self._qd = np.zeros(6)
         self._q_goal = self._q_enc.copy()
-        self._damaged = False
-        self._success = False
         self.T_panel_base_est = self.T_panel_dock.copy()
         self._localised = False
         if self.localise_on_reset:
@@ -227,6 +227,7 @@ class SubseaPanelEnv(gym.Env):
             if fix.ok:
                 self.T_panel_base_est = fix.T_panel_base
                 self._localised = True
+        self._evaluate()
         return self._observation(), self._info()
 
     def step(
@@ -254,6 +255,7 @@ class SubseaPanelEnv(gym.Env):
         q = self._world.read_joints()
         self._qd = (q - self._q_enc) / self.control_period_s
         self._q_enc = q
+        self._evaluate()
         reward, terminated = self._score()
         return self._observation(), reward, terminated, False, self._info()
 
@@ -318,12 +320,14 @@ class SubseaPanelEnv(gym.Env):
             obs["left"], obs["right"] = self._capture()
         return obs
 
-    def _true_T_panel(self, T_world: np.ndarray) -> np.ndarray:
-        return np.linalg.inv(self.T_world_panel) @ T_world
-
-    def _goal_errors(self) -> tuple[float, float]:
-        T = np.linalg.inv(self.T_panel_goal) @ self._true_T_panel(self._world.true_T_world_tool())
-        return float(np.linalg.norm(T[:3, 3])), float(Rotation.from_matrix(T[:3, :3]).magnitude())
+    def _evaluate(self) -> None:
+        """Score the state once a step, from ground truth; reward and info both read it."""
+        self._outcome_now = self._outcome()
+        T_panel_tool = self._T_panel_world @ self._world.true_T_world_tool()
+        d_pos, d_rot = pose_error(T_panel_tool, self.T_panel_goal)
+        self._goal_err = (float(d_pos), float(d_rot))
+        self._success = bool(self._outcome_now.success)
+        self._damaged = bool(self._outcome_now.damaged)
 
     def _outcome(self):
         crit = self.program.success
@@ -332,10 +336,8 @@ class SubseaPanelEnv(gym.Env):
         return self._world.valve_outcome(crit.interface, self.program.turn_rad)
 
     def _score(self) -> tuple[float, bool]:
-        out = self._outcome()
-        self._success, self._damaged = bool(out.success), bool(out.damaged)
         if self.reward_type is RewardType.DENSE:
-            d_pos, d_rot = self._goal_errors()
+            d_pos, d_rot = self._goal_err
             reward = -d_pos - 0.1 * d_rot
         else:
             reward = 1.0 if self._success else 0.0
@@ -345,8 +347,8 @@ class SubseaPanelEnv(gym.Env):
 
     def _info(self) -> dict[str, Any]:
         w = self._world
-        T_true = self._true_T_panel(w.true_T_world_base())
-        d_pos, d_rot = self._goal_errors()
+        T_true = self._T_panel_world @ w.true_T_world_base()
+        d_pos, d_rot = self._goal_err
         return {
             "is_success": self._success,
             "damaged": self._damaged,

@@ -108,21 +108,24 @@ def snap(x: float) -> float:
 
 def lin(ca, x, cb, y):
     """``ca * x + cb * y`` for arrays or Python scalars, skipping terms that are exactly zero."""
-    terms = []
-    for coef, val in ((ca, x), (cb, y)):
-        if isinstance(coef, float | int) and coef == 0:
-            continue
-        if isinstance(val, float | int) and val == 0:
-            continue
-        if isinstance(coef, float | int) and coef == 1:
-            terms.append(val)
-        elif isinstance(coef, float | int) and coef == -1:
-            terms.append(-val)
-        else:
-            terms.append(coef * val)
-    if not terms:
-        return 0.0
-    return terms[0] if len(terms) == 1 else terms[0] + terms[1]
+    tx, ty = _term(ca, x), _term(cb, y)
+    if tx is None:
+        return 0.0 if ty is None else ty
+    return tx if ty is None else tx + ty
+
+
+def _term(coef, val):
+    """``coef * val``, or None when a scalar factor is exactly zero; a unit ``coef`` is free."""
+    if isinstance(val, float | int) and val == 0:
+        return None
+    if isinstance(coef, float | int):
+        if coef == 0:
+            return None
+        if coef == 1:
+            return val
+        if coef == -1:
+            return -val
+    return coef * val
 
 
 class SoAFrame:

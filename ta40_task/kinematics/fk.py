@@ -36,6 +36,9 @@ def dh_chain(c, s, robot: RobotDescription, n: int = 6, keep: bool = False):
 
 def _theta_cs(q: np.ndarray, robot: RobotDescription):
     theta = q + robot.theta_offset
+    if theta.ndim == 1:  # one configuration: Python floats cost a fraction of 0-d arrays
+        t = theta.tolist()
+        return [math.cos(x) for x in t], [math.sin(x) for x in t]
     return [np.cos(theta[..., i]) for i in range(6)], [np.sin(theta[..., i]) for i in range(6)]
 
 
