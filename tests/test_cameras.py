@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from ta40_task.config import load_env
-from ta40_task.panel.interfaces import Box, Cyl, translate
+from ta40_task.panel.interfaces import Box, Cyl, HotStabSpec, ValveClass4Spec, translate
 from ta40_task.panel.texture import make_panel_texture
+from ta40_task.sim.bullet import BulletClient
+from ta40_task.sim.cameras import gl_projection_from_K, gl_view_from_pose
 from ta40_task.sim.world import SubseaWorld
 from ta40_task.vision.camera import APPENDIX_B_LEFT, APPENDIX_B_RIGHT
 
@@ -138,3 +140,29 @@ def test_segmentation_and_depth_of_a_stereo_frame(world):
     d = frame.left.depth_m[panel]
     survey = ENV.cameras.survey_distance_m
     assert 0.7 * survey < np.median(d) < 1.3 * survey
+
+
+@pytest.mark.parametrize(
+    "spec, solids, mesh",
+    [
+        (HotStabSpec(), HotStabSpec.receptacle_solids, HotStabSpec.receptacle_mesh),
+        (ValveClass4Spec(), ValveClass4Spec.bucket_solids, ValveClass4Spec.bucket_mesh),
+    ],
+)
+@pytest.mark.parametrize("xyz", [(0.0, 0.02, 0.35), (0.01, 0.02, 0.12), (0.005, 0.0, 0.06),
+                                 (0.08, 0.03, 0.30)])  # fmt: skip
+def test_interface_meshes_draw_exactly_what_their_solids_draw(spec, solids, mesh, xyz):
+    # The mesh is a faster drawing of the same surfaces: not one pixel may change.
+    cam = APPENDIX_B_LEFT
+    T_cam = translate(*xyz) @ FLIP
+    proj = gl_projection_from_K(cam, 0.05, 20.0)
+    images = []
+    for with_mesh in (False, True):
+        with BulletClient() as c:
+            c.create_static_body(solids(spec), np.eye(4), mesh(spec) if with_mesh else None)
+            rgb, depth, _ = c.render(gl_view_from_pose(T_cam), proj, cam.width_px, cam.height_px)
+            images.append((rgb, depth))
+    (rgb_solids, depth_solids), (rgb_mesh, depth_mesh) = images
+    assert (rgb_solids != rgb_solids[0, 0]).any(2).mean() > 0.05  # the interface is in view
+    np.testing.assert_array_equal(rgb_mesh, rgb_solids)
+    np.testing.assert_allclose(depth_mesh, depth_solids, atol=1e-5)  # GL depth buffer units

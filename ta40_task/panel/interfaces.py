@@ -71,6 +71,79 @@ Solid = Cyl | Box
 
 
 @dataclasses.dataclass(frozen=True)
+class Mesh:
+    """A flat-shaded triangle mesh that is drawn only: the solids it covers do the colliding.
+
+    Attributes:
+        vertices_m: Vertex positions in the parent frame, shape (n, 3), metres.
+        normals: Unit normal of each vertex (that of its face), shape (n, 3).
+        triangles: Vertex indices, shape (m, 3); counter-clockwise seen from the side the face
+            is seen from, so a renderer may cull back faces.
+        rgba: Colour.
+    """
+
+    vertices_m: np.ndarray
+    normals: np.ndarray
+    triangles: np.ndarray
+    rgba: tuple[float, float, float, float]
+
+
+def _polygon(apothem_m: float, n: int, z_m: float) -> np.ndarray:
+    """Corners of the regular n-gon whose side k faces the angle 2 pi k / n, shape (n, 3)."""
+    ang = (2 * np.arange(n) - 1) * math.pi / n
+    r = apothem_m / math.cos(math.pi / n)
+    return np.column_stack([r * np.cos(ang), r * np.sin(ang), np.full(n, z_m)])
+
+
+def _bands(
+    ring_a: np.ndarray, ring_b: np.ndarray, splits: int, facing: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The n planar quads between two n-gons (corner k to k + 1 on each), each cut into
+    ``splits`` strips from ``ring_a`` to ``ring_b``: short triangles cost a scan-line renderer
+    less than long thin ones over the same area.
+
+    Args:
+        ring_a: Polygon corners, shape (n, 3), metres.
+        ring_b: The matching corners, shape (n, 3), metres.
+        splits: Strips per quad, >= 1.
+        facing: The side the faces are seen from: ``"in"`` (towards the z axis), ``"out"`` or
+            ``"+z"``.
+
+    Returns:
+        ``(vertices (4 n splits, 3), normals (4 n splits, 3), triangles (2 n splits, 3))``.
+    """
+    verts, normals, tris = [], [], []
+    n = len(ring_a)
+    for k in range(n):
+        a0, a1, b0, b1 = ring_a[k], ring_a[(k + 1) % n], ring_b[k], ring_b[(k + 1) % n]
+        for j in range(splits):
+            f0, f1 = j / splits, (j + 1) / splits
+            quad = [a0 + f0 * (b0 - a0), a1 + f0 * (b1 - a1), a1 + f1 * (b1 - a1),
+                    a0 + f1 * (b0 - a0)]  # fmt: skip
+            normal = np.cross(quad[1] - quad[0], quad[3] - quad[0])
+            normal /= np.linalg.norm(normal)
+            centre = np.mean(quad, axis=0)
+            want = {"in": -centre * (1, 1, 0), "out": centre * (1, 1, 0), "+z": (0, 0, 1)}[facing]
+            base = len(verts)
+            if normal @ want < 0:
+                quad, normal = quad[::-1], -normal
+            verts += quad
+            normals += [normal] * 4
+            tris += [(base, base + 1, base + 2), (base, base + 2, base + 3)]
+    return np.array(verts), np.array(normals), np.array(tris, dtype=np.int64)
+
+
+def _mesh(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], rgba) -> Mesh:
+    verts, normals, tris, base = [], [], [], 0
+    for v, nrm, t in parts:
+        verts.append(v)
+        normals.append(nrm)
+        tris.append(t + base)
+        base += len(v)
+    return Mesh(np.concatenate(verts), np.concatenate(normals), np.concatenate(tris), rgba)
+
+
+@dataclasses.dataclass(frozen=True)
 class ToolCompliance:
     """A passive float unit between the flange and a tool, as on ROV tooling.
 
@@ -274,6 +347,24 @@ class HotStabSpec:
             solids.append(Box(T, half, RECEPTACLE_GREY))
         return solids
 
+    def receptacle_mesh(self) -> Mesh:
+        """The visible surfaces of the grey ``receptacle_solids`` (all but the bore bottom): the
+        face flange's front and rim, the funnel and the bore, in the interface frame.
+
+        Drawing this instead of the staves' boxes draws each visible surface once, and none of
+        the faces the staves hide in one another."""
+        n = self.segments
+        depth, funnel = self.insertion_depth_m, self.funnel_depth_m
+        ring_r = self.outer_radius_m
+        mouth = _polygon(self.mouth_radius_m, n, 0.0)
+        bore_top = _polygon(self.bore_radius_m, n, -funnel)
+        return _mesh([
+            _bands(mouth, _polygon(ring_r, n, 0.0), 4, "+z"),
+            _bands(_polygon(ring_r, n, 0.0), _polygon(ring_r, n, -0.03), 1, "out"),
+            _bands(mouth, bore_top, 2, "in"),
+            _bands(bore_top, _polygon(self.bore_radius_m, n, -depth), 8, "in"),
+        ], RECEPTACLE_GREY)  # fmt: skip
+
     @property
     def outer_radius_m(self) -> float:
         """Radius of the face flange around the mouth."""
@@ -397,6 +488,22 @@ class ValveClass4Spec:
             solids.append(Box(T, ((r_out - r_in) / 2, width_b / 2, bore_len / 2), RECEPTACLE_GREY))
         solids.append(Cyl(translate(z=-depth - 0.01), self.bucket_radius_m + w, 0.02, DARK))
         return solids
+
+    def bucket_mesh(self) -> Mesh:
+        """The visible surfaces of the grey ``bucket_solids`` (all but the floor): the rim, the
+        outer wall, the conical entry and the guide bore, in the interface frame."""
+        n, w = self.segments, self.wall_m
+        depth = self.bucket_depth_m + self.paddle_height_m + 0.01
+        r_in, r_out = self.guide_radius_m, self.bucket_radius_m
+        mouth = _polygon(r_out, n, 0.0)
+        rim = _polygon(r_out + w, n, 0.0)
+        guide_top = _polygon(r_in, n, -self.chamfer_depth_m)
+        return _mesh([
+            _bands(mouth, rim, 2, "+z"),
+            _bands(rim, _polygon(r_out + w, n, -depth), 4, "out"),
+            _bands(mouth, guide_top, 2, "in"),
+            _bands(guide_top, _polygon(r_in, n, -depth), 8, "in"),
+        ], RECEPTACLE_GREY)  # fmt: skip
 
     def paddle_solids(self) -> list[Solid]:
         """The paddle in its own joint frame (on the bucket axis at the paddle's base), whose

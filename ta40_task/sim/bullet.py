@@ -21,7 +21,7 @@ from ta40_task.assets import urdf_path
 from ta40_task.errors import RobotDescriptionError, TA40Error
 from ta40_task.kinematics.fk import fk_frames
 from ta40_task.kinematics.robot import N_JOINTS, TA40, RobotDescription
-from ta40_task.panel.interfaces import Box, Solid
+from ta40_task.panel.interfaces import Box, Mesh, Solid
 
 # Fields of PyBullet's result tuples, by name.
 _JOINT_INDEX, _JOINT_NAME, _JOINT_TYPE = 0, 1, 2
@@ -453,7 +453,9 @@ class BulletClient:
             physicsClientId=self.id,
         )
 
-    def create_static_body(self, solids: Sequence[Solid], T_world_body: np.ndarray) -> list[int]:
+    def create_static_body(
+        self, solids: Sequence[Solid], T_world_body: np.ndarray, mesh: Mesh | None = None
+    ) -> list[int]:
         """Fixed compound bodies of boxes and cylinders, visible and colliding.
 
         Base-only bodies are made, one per colour (a visual shape array has one colour) and per
@@ -463,9 +465,10 @@ class BulletClient:
         Args:
             solids: Boxes and cylinders in the body frame.
             T_world_body: Pose of the body frame in the world, shape (4, 4), metres.
+            mesh: Drawn in place of the solids of its colour, which then only collide.
 
         Returns:
-            The body ids, one per colour.
+            The body ids, one per colour and chunk.
         """
         groups: dict[tuple[float, ...], list[Solid]] = {}
         for sol in solids:
@@ -477,11 +480,25 @@ class BulletClient:
             for rgba, group in groups.items()
             for k in range(0, len(group), MAX_COMPOUND)
         ]
+        mesh_rgba = None if mesh is None else tuple(mesh.rgba)
+        mesh_drawn = False
         for rgba, group in chunks:
+            if rgba != mesh_rgba:
+                visual = self._visual_array(group)
+            elif not mesh_drawn:
+                visual, mesh_drawn = self._visual_mesh(mesh), True
+            else:
+                # Without a visual PyBullet draws the collision shapes: give it a speck hidden
+                # inside a solid instead.
+                visual = pybullet.createVisualShape(
+                    pybullet.GEOM_BOX, halfExtents=[1e-4] * 3,
+                    visualFramePosition=np.asarray(group[0].T)[:3, 3].tolist(),
+                    physicsClientId=self.id,
+                )  # fmt: skip
             body = pybullet.createMultiBody(
                 baseMass=0.0,
                 baseCollisionShapeIndex=self._collision_array(group),
-                baseVisualShapeIndex=self._visual_array(group),
+                baseVisualShapeIndex=visual,
                 basePosition=pos,
                 baseOrientation=orn,
                 physicsClientId=self.id,
@@ -490,7 +507,20 @@ class BulletClient:
                 body, BASE_LINK_INDEX, rgbaColor=list(rgba), physicsClientId=self.id
             )
             bodies.append(body)
+        if mesh is not None and not mesh_drawn:
+            raise BulletError(f"no solid has the mesh's colour {mesh_rgba}")
         return bodies
+
+    def _visual_mesh(self, mesh: Mesh) -> int:
+        return pybullet.createVisualShape(
+            pybullet.GEOM_MESH,
+            vertices=np.asarray(mesh.vertices_m, dtype=float).tolist(),
+            indices=np.asarray(mesh.triangles, dtype=int).reshape(-1).tolist(),
+            normals=np.asarray(mesh.normals, dtype=float).tolist(),
+            uvs=[[0.0, 0.0]] * len(mesh.vertices_m),
+            rgbaColor=list(mesh.rgba),
+            physicsClientId=self.id,
+        )
 
     def create_plate(
         self,

@@ -372,10 +372,12 @@ class SubseaWorld:
             )  # fmt: skip
             if iface.kind is InterfaceKind.HOT_STAB:
                 self.site_bodies += c.create_static_body(
-                    iface.spec.receptacle_solids(), T_world_iface
+                    iface.spec.receptacle_solids(), T_world_iface, iface.spec.receptacle_mesh()
                 )
             else:
-                self.site_bodies += c.create_static_body(iface.spec.bucket_solids(), T_world_iface)
+                self.site_bodies += c.create_static_body(
+                    iface.spec.bucket_solids(), T_world_iface, iface.spec.bucket_mesh()
+                )
                 entry["paddle"] = c.create_revolute_body(
                     T_world_iface @ iface.spec.T_iface_paddle_joint, iface.spec.paddle_solids(), 2.0
                 )
