@@ -169,24 +169,38 @@ class TexturedPlane:
                       [0.0, 0.0, 1.0]])  # fmt: skip
         H = cam.K @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
         warped = cv2.warpPerspective(tex, H, (cam.width_px, cam.height_px), flags=cv2.INTER_LINEAR)
-        # Per-pixel ray hits on the face plane: depth and whether inside the rectangle.
-        u, v = _pixel_grid(cam.width_px, cam.height_px)
-        ray_x = (u - cam.cx - cam.skew * (v - cam.cy) / cam.fy) / cam.fx
-        ray_y = (v - cam.cy) / cam.fy
-        denom = n[0] * ray_x + n[1] * ray_y + n[2]
+        # Per-pixel ray hits on the face plane: depth and whether inside the rectangle. Python
+        # float coefficients keep the per-pixel arithmetic in float32.
+        ray_x, ray_y = _rays(cam.width_px, cam.height_px, cam.fx, cam.fy, cam.cx, cam.cy, cam.skew)
+        (r00, r01, _), (r10, r11, _), (r20, r21, _) = R.tolist()
+        n0, n1, n2 = n.tolist()
+        t0, t1, t2 = t.tolist()
+        denom = n0 * ray_x + n1 * ray_y + n2
         with np.errstate(divide="ignore", invalid="ignore"):
-            z = (n @ t) / denom
-        px, py, pz = z * ray_x - t[0], z * ray_y - t[1], z - t[2]
-        fx_ = R[0, 0] * px + R[1, 0] * py + R[2, 0] * pz
-        fy_ = R[0, 1] * px + R[1, 1] * py + R[2, 1] * pz
+            z = np.divide(float(n @ t), denom)
+        px, py, pz = z * ray_x - t0, z * ray_y - t1, z - t2
+        fx_ = r00 * px + r10 * py + r20 * pz
+        fy_ = r01 * px + r11 * py + r21 * pz
         visible = (z > 0) & (np.abs(fx_) <= w / 2) & (np.abs(fy_) <= h / 2) & (z < depth_m)
-        rgb[visible] = warped[visible]
-        depth_m[visible] = z[visible]
+        np.copyto(rgb, warped, where=visible[..., None])
+        np.copyto(depth_m, z, where=visible)
         if segmentation is not None:
             segmentation[visible] = self.body_id
 
 
 @functools.lru_cache(maxsize=8)
+def _rays(
+    width: int, height: int, fx: float, fy: float, cx: float, cy: float, skew: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised ray coordinates (x/z, y/z) of every pixel, each (H, W) float32, read-only."""
+    u, v = _pixel_grid(width, height)
+    ray_y = (v - cy) / fy
+    ray_x = (u - cx - skew * ray_y) / fx
+    ray_x.setflags(write=False)
+    ray_y.setflags(write=False)
+    return ray_x, ray_y
+
+
 def _pixel_grid(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     """Pixel coordinate arrays (u, v), each (H, W) float32 and read-only, one per image size."""
     u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
