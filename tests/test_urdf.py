@@ -253,3 +253,33 @@ def test_tool_urdfs_match_the_generator_and_fk(kind):
         for q in rng.uniform(robot.q_min, robot.q_max, size=(50, 6)):
             arm.set_q(q)
             np.testing.assert_allclose(arm.tool_pose(), fk(q) @ robot.tool, atol=FRAME_TOL)
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.13, math.pi / 24, 1.0, 2.5])
+def test_tool_cylinders_collide_at_their_radius(angle):
+    # PyBullet turns URDF cylinders into faceted hulls 1 mm fatter unless told not to; that
+    # would eat two thirds of the hot stab's 1.5 mm radial clearance.
+    from ta40_task.panel.interfaces import Box, HotStabSpec, rot_z, translate
+    from ta40_task.sim.urdf import TOOL_URDF_NAMES, robot_with_tool
+
+    spec = HotStabSpec()
+    with BulletClient() as c:
+        arm = TA40Arm(
+            c,
+            robot_with_tool(ToolKind.HOT_STAB),
+            urdf=urdf_path(TOOL_URDF_NAMES[ToolKind.HOT_STAB]),
+        )
+        T_world_tool = arm.tool_pose()
+        depths = []
+        for inset in (0.0005, -0.0005):  # probe face 0.5 mm inside, then 0.5 mm outside
+            half = 0.005
+            T = (
+                T_world_tool
+                @ rot_z(angle)
+                @ translate(x=spec.stab_radius_m - inset + half, z=-0.05)
+            )
+            (probe,) = c.create_static_body([Box(np.eye(4), (half, half, half), (1, 1, 1, 1))], T)
+            depths.append(c.penetration_m(arm.body, probe, link_a=arm.tool_index))
+            c.remove_body(probe)
+    assert depths[0] == pytest.approx(0.0005, abs=5e-5)
+    assert depths[1] == 0.0

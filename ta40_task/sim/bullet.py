@@ -254,13 +254,16 @@ class BulletClient:
             raise FileNotFoundError(f"URDF file not found: {path}")
         position, orientation = matrix_to_pose(np.eye(4) if base_T_world is None else base_T_world)
         try:
-            # Without this flag PyBullet recomputes inertias from the collision shapes.
+            # Without the first flag PyBullet recomputes inertias from the collision shapes.
+            # Without the second it turns each cylinder into a faceted hull 1 mm fatter than
+            # the URDF's radius (its collision margin), which took 1 mm off the hot stab's
+            # 1.5 mm radial clearance; the implicit cylinder is exact, and cheaper to collide.
             return pybullet.loadURDF(
                 str(path),
                 basePosition=position,
                 baseOrientation=orientation,
                 useFixedBase=fixed_base,
-                flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_IMPLICIT_CYLINDER,
                 physicsClientId=self.id,
             )
         except pybullet.error as exc:
