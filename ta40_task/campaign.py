@@ -200,6 +200,15 @@ def run_job(job: Job) -> dict:
     return record
 
 
+def run_job_on_one_core(job: Job) -> dict:
+    """``run_job`` in a worker that has one core to itself: OpenCV's thread pool (and the
+    stereo feature detection's second thread) would only contend with the other workers."""
+    import cv2
+
+    cv2.setNumThreads(1)
+    return run_job(job)
+
+
 def _key(seed: int, sweep_value: float | None) -> tuple[int, float | None]:
     return (int(seed), None if sweep_value is None else float(sweep_value))
 
@@ -248,7 +257,7 @@ def _run_local(jobs: list[Job], workers: int) -> Iterator[dict]:
         return
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = [pool.submit(run_job, job) for job in jobs]
+        futures = [pool.submit(run_job_on_one_core, job) for job in jobs]
         for fut in as_completed(futures):
             yield fut.result()
 
@@ -267,7 +276,7 @@ def _run_ray(jobs: list[Job], workers: int, address: str | None) -> Iterator[dic
         else:
             ray.init(address=address, log_to_driver=False)
     try:
-        remote = ray.remote(num_cpus=1)(run_job)
+        remote = ray.remote(num_cpus=1)(run_job_on_one_core)
         pending = [remote.remote(job) for job in jobs]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)

@@ -226,11 +226,22 @@ def test_guided_matching_recovers_from_a_first_pose_a_degree_off(survey):
     assert final(one_pass) > 0.01
 
 
-def test_detect_pair_equals_two_detections(survey):
+@pytest.mark.parametrize("one_thread", [False, True])
+def test_detect_pair_equals_two_detections(survey, one_thread):
+    import cv2
+
     from ta40_task.vision.features import detect_pair
 
     _, frame, *_ = survey
-    pair = detect_pair(frame.left.rgb, frame.right.rgb, FeatureParams())
+    before = cv2.getNumThreads()
+    try:
+        if one_thread:  # as in a campaign worker: the two detections run in turn
+            cv2.setNumThreads(1)
+        threads = cv2.getNumThreads()
+        pair = detect_pair(frame.left.rgb, frame.right.rgb, FeatureParams())
+        assert cv2.getNumThreads() == threads
+    finally:
+        cv2.setNumThreads(before)
     for img, f in zip((frame.left.rgb, frame.right.rgb), pair, strict=True):
         one = detect(img, FeatureParams())
         np.testing.assert_array_equal(f.uv_px, one.uv_px)

@@ -131,7 +131,8 @@ def detect_pair(
 
     SIFT spreads little of its work over OpenCV's threads: two single-threaded detections side
     by side take about two thirds of the time of two multi-threaded ones in turn on two cores.
-    OpenCV's thread count is set to one for the call and restored after it.
+    OpenCV's thread count is set to one for the call and restored after it. A process already
+    held to one thread (``cv2.setNumThreads(1)``, as in campaign workers) detects in turn.
 
     Args:
         left: Left image, as for ``detect``.
@@ -142,6 +143,8 @@ def detect_pair(
         The features of (left, right), as two ``detect`` calls would give them.
     """
     n_threads = cv2.getNumThreads()
+    if n_threads <= 1:  # a process held to one thread (a campaign worker): one after the other
+        return detect(left, params), detect(right, params)
     cv2.setNumThreads(1)
     try:
         with ThreadPoolExecutor(max_workers=2) as pool:
