@@ -166,3 +166,34 @@ def test_interface_meshes_draw_exactly_what_their_solids_draw(spec, solids, mesh
     assert (rgb_solids != rgb_solids[0, 0]).any(2).mean() > 0.05  # the interface is in view
     np.testing.assert_array_equal(rgb_mesh, rgb_solids)
     np.testing.assert_allclose(depth_mesh, depth_solids, atol=1e-5)  # GL depth buffer units
+
+
+def test_plane_composite_in_its_window_equals_the_whole_frame(monkeypatch):
+    # The composite works only in the box the face projects into: it must miss no pixel,
+    # also when the face reaches behind the camera (the sea floor under the vehicle).
+    from ta40_task.sim import cameras
+
+    cam = APPENDIX_B_LEFT
+    rng = np.random.default_rng(8)
+    texture = rng.integers(0, 255, (64, 96, 3), dtype=np.uint8)
+    plane = cameras.TexturedPlane(texture, (1.2, 0.8), np.eye(4), shade=1.0, body_id=3)
+    whole = (0, cam.width_px, 0, cam.height_px)
+    seen = 0
+    for _ in range(40):
+        rpy = rng.uniform(-1.2, 1.2, 3)
+        T_world_cam = translate(*rng.uniform([-1.0, -1.0, 0.05], [1.0, 1.0, 2.0])) @ FLIP
+        T_world_cam[:3, :3] = T_world_cam[:3, :3] @ cv2.Rodrigues(rpy)[0]
+        out = []
+        for window in (cameras._image_window, lambda *a: whole):
+            monkeypatch.setattr(cameras, "_image_window", window)
+            rgb = np.zeros((cam.height_px, cam.width_px, 3), np.uint8)
+            depth = np.full((cam.height_px, cam.width_px), np.inf, np.float32)
+            seg = np.full((cam.height_px, cam.width_px), -1, np.int32)
+            plane.composite(cam, T_world_cam, rgb, depth, seg)
+            out.append((rgb, depth, seg))
+        (rgb_w, depth_w, seg_w), (rgb_f, depth_f, seg_f) = out
+        np.testing.assert_array_equal(seg_w, seg_f)
+        np.testing.assert_array_equal(rgb_w[seg_f >= 0], rgb_f[seg_f >= 0])
+        np.testing.assert_array_equal(depth_w, depth_f)
+        seen += bool((seg_f >= 0).any())
+    assert seen >= 10  # the poses put the face in view often enough to test something

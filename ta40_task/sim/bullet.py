@@ -457,7 +457,11 @@ class BulletClient:
         )
 
     def create_static_body(
-        self, solids: Sequence[Solid], T_world_body: np.ndarray, mesh: Mesh | None = None
+        self,
+        solids: Sequence[Solid],
+        T_world_body: np.ndarray,
+        mesh: Mesh | None = None,
+        drawn: bool = True,
     ) -> list[int]:
         """Fixed compound bodies of boxes and cylinders, visible and colliding.
 
@@ -469,6 +473,7 @@ class BulletClient:
             solids: Boxes and cylinders in the body frame.
             T_world_body: Pose of the body frame in the world, shape (4, 4), metres.
             mesh: Drawn in place of the solids of its colour, which then only collide.
+            drawn: False draws none of the solids (the caller composites them itself).
 
         Returns:
             The body ids, one per colour and chunk.
@@ -486,11 +491,7 @@ class BulletClient:
         mesh_rgba = None if mesh is None else tuple(mesh.rgba)
         mesh_drawn = False
         for rgba, group in chunks:
-            if rgba != mesh_rgba:
-                visual = self._visual_array(group)
-            elif not mesh_drawn:
-                visual, mesh_drawn = self._visual_mesh(mesh), True
-            else:
+            if not drawn or (rgba == mesh_rgba and mesh_drawn):
                 # Without a visual PyBullet draws the collision shapes: give it a speck hidden
                 # inside a solid instead.
                 visual = pybullet.createVisualShape(
@@ -498,6 +499,10 @@ class BulletClient:
                     visualFramePosition=np.asarray(group[0].T)[:3, 3].tolist(),
                     physicsClientId=self.id,
                 )  # fmt: skip
+            elif rgba == mesh_rgba:
+                visual, mesh_drawn = self._visual_mesh(mesh), True
+            else:
+                visual = self._visual_array(group)
             body = pybullet.createMultiBody(
                 baseMass=0.0,
                 baseCollisionShapeIndex=self._collision_array(group),
@@ -510,7 +515,7 @@ class BulletClient:
                 body, BASE_LINK_INDEX, rgbaColor=list(rgba), physicsClientId=self.id
             )
             bodies.append(body)
-        if mesh is not None and not mesh_drawn:
+        if drawn and mesh is not None and not mesh_drawn:
             raise BulletError(f"no solid has the mesh's colour {mesh_rgba}")
         return bodies
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import numpy as np
 
@@ -168,24 +169,73 @@ class TexturedPlane:
         A = np.array([[w / tw, 0.0, -w / 2 + 0.5 * w / tw], [0.0, -h / th, h / 2 - 0.5 * h / th],
                       [0.0, 0.0, 1.0]])  # fmt: skip
         H = cam.K @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
-        warped = cv2.warpPerspective(tex, H, (cam.width_px, cam.height_px), flags=cv2.INTER_LINEAR)
+        window = _image_window(cam, R, t, w, h)
+        if window is None:
+            return
+        x0, x1, y0, y1 = window
+        H = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]]) @ H
+        # Replicated borders: pixels within half a texel of an edge keep the edge texel colour.
+        warped = cv2.warpPerspective(
+            tex, H, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
         # Per-pixel ray hits on the face plane: depth and whether inside the rectangle. Python
         # float coefficients keep the per-pixel arithmetic in float32.
         ray_x, ray_y = _rays(cam.width_px, cam.height_px, cam.fx, cam.fy, cam.cx, cam.cy, cam.skew)
+        ray_x, ray_y = ray_x[y0:y1, x0:x1], ray_y[y0:y1, x0:x1]
+        rgb, depth_m = rgb[y0:y1, x0:x1], depth_m[y0:y1, x0:x1]
         (r00, r01, _), (r10, r11, _), (r20, r21, _) = R.tolist()
         n0, n1, n2 = n.tolist()
         t0, t1, t2 = t.tolist()
         denom = n0 * ray_x + n1 * ray_y + n2
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):  # rays parallel to the face
             z = np.divide(float(n @ t), denom)
-        px, py, pz = z * ray_x - t0, z * ray_y - t1, z - t2
-        fx_ = r00 * px + r10 * py + r20 * pz
-        fy_ = r01 * px + r11 * py + r21 * pz
-        visible = (z > 0) & (np.abs(fx_) <= w / 2) & (np.abs(fy_) <= h / 2) & (z < depth_m)
+            px, py, pz = z * ray_x - t0, z * ray_y - t1, z - t2
+            fx_ = r00 * px + r10 * py + r20 * pz
+            fy_ = r01 * px + r11 * py + r21 * pz
+            visible = (z > 0) & (np.abs(fx_) <= w / 2) & (np.abs(fy_) <= h / 2) & (z < depth_m)
         np.copyto(rgb, warped, where=visible[..., None])
         np.copyto(depth_m, z, where=visible)
         if segmentation is not None:
-            segmentation[visible] = self.body_id
+            segmentation[y0:y1, x0:x1][visible] = self.body_id
+
+
+def _image_window(
+    cam: PinholeCamera, R: np.ndarray, t: np.ndarray, w: float, h: float
+) -> tuple[int, int, int, int] | None:
+    """The pixel box that holds a face's image: its corners clipped to the half-space in front
+    of the camera, projected, and bounded (a pixel of margin each side).
+
+    Args:
+        cam: Intrinsics.
+        R: Rotation of the face in the camera frame, (3, 3).
+        t: Face centre in the camera frame, (3,), metres.
+        w: Face width (along its x), metres.
+        h: Face height (along its y), metres.
+
+    Returns:
+        ``(x0, x1, y0, y1)``, half-open pixel ranges within the image, or None if the face is
+        out of view.
+    """
+    corners = [
+        R @ (sx * w / 2, sy * h / 2, 0.0) + t for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+    ]
+    z_min = 1e-3  # metres: nothing nearer is drawn (the renderer's near plane is farther)
+    clipped = []
+    for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
+        if a[2] >= z_min:
+            clipped.append(a)
+        if (a[2] >= z_min) != (b[2] >= z_min):
+            clipped.append(a + (z_min - a[2]) / (b[2] - a[2]) * (b - a))
+    if not clipped:
+        return None
+    p = np.array(clipped)
+    u = cam.fx * p[:, 0] / p[:, 2] + cam.skew * p[:, 1] / p[:, 2] + cam.cx
+    v = cam.fy * p[:, 1] / p[:, 2] + cam.cy
+    x0, x1 = max(0, math.floor(u.min()) - 1), min(cam.width_px, math.ceil(u.max()) + 2)
+    y0, y1 = max(0, math.floor(v.min()) - 1), min(cam.height_px, math.ceil(v.max()) + 2)
+    if x0 >= x1 or y0 >= y1:
+        return None
+    return x0, x1, y0, y1
 
 
 @functools.lru_cache(maxsize=8)

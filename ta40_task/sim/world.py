@@ -329,13 +329,17 @@ class SubseaWorld:
         self._base_log_t: list[float] = []
         self._base_log_T: list[np.ndarray] = []
 
-        # Tiles, not one huge box: the CPU renderer is slow on triangles far larger than the view.
+        # Tiles, not one huge box: the GUI's renderer is slow on triangles far larger than the
+        # view. Headless, the floor's top is composited (TexturedPlane) rather than drawn: the
+        # CPU renderer spent 15-20 ms an image on it, mostly where the panel hides it.
+        floor_rgba = (0.32, 0.3, 0.24, 1.0)
         floor = [
-            Box(translate(x, y, -0.05), (1.0, 1.0, 0.05), (0.32, 0.3, 0.24, 1.0))
+            Box(translate(x, y, -0.05), (1.0, 1.0, 0.05), floor_rgba)
             for x in np.arange(-3.0, 5.0, 2.0) + 1.0
             for y in np.arange(-4.0, 4.0, 2.0) + 1.0
         ]
-        (self.floor_body,) = c.create_static_body(floor, translate(z=cfg.site.seafloor_z_m))
+        T_world_floor = translate(z=cfg.site.seafloor_z_m)
+        (self.floor_body,) = c.create_static_body(floor, T_world_floor, drawn=gui)
 
         p = cfg.site.panel
         self.T_world_panel = p.T_world_panel.T
@@ -360,7 +364,12 @@ class SubseaWorld:
             TexturedPlane(
                 texture, p.size_m, self.T_world_panel,
                 shade=AMBIENT_LIGHT + DIFFUSE_LIGHT * max(0.0, normal_z), body_id=self.panel_body,
-            )
+            ),
+            TexturedPlane(
+                np.full((4, 4, 3), np.round(255 * np.array(floor_rgba[:3])), np.uint8),
+                (8.0, 8.0), T_world_floor @ translate(x=1.0), shade=AMBIENT_LIGHT + DIFFUSE_LIGHT,
+                body_id=self.floor_body,
+            ),
         ]  # fmt: skip
         self.site_bodies = [self.panel_body]
         for name, entry in self.interfaces.items():
