@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import cv2
 import numpy as np
 import pytest
@@ -197,3 +199,29 @@ def test_plane_composite_in_its_window_equals_the_whole_frame(monkeypatch):
         np.testing.assert_array_equal(depth_w, depth_f)
         seen += bool((seg_f >= 0).any())
     assert seen >= 10  # the poses put the face in view often enough to test something
+
+
+def test_plane_from_png_is_decoded_once_per_file_version(tmp_path):
+    from ta40_task.sim import cameras
+
+    rng = np.random.default_rng(9)
+    texture = rng.integers(0, 255, (300, 400, 3), dtype=np.uint8)
+    path = tmp_path / "face.png"
+    cv2.imwrite(str(path), cv2.cvtColor(texture, cv2.COLOR_RGB2BGR))
+    args = ((0.4, 0.3), np.eye(4), 1.1, 7)
+    a = cameras.TexturedPlane.from_png(path, *args)
+    direct = cameras.TexturedPlane(texture, *args)
+    assert len(a._levels) == len(direct._levels) == 3  # 300, 150 and 75 px tall
+    for x, y in zip(a._levels, direct._levels, strict=True):
+        np.testing.assert_array_equal(x, y)
+        assert not x.flags.writeable  # shared between worlds: nobody may change it
+    assert cameras.TexturedPlane.from_png(path, *args)._levels is a._levels
+    cv2.imwrite(str(path), cv2.cvtColor(255 - texture, cv2.COLOR_RGB2BGR))
+    os.utime(path, ns=(path.stat().st_atime_ns, path.stat().st_mtime_ns + 10**9))
+    b = cameras.TexturedPlane.from_png(path, *args)
+    np.testing.assert_array_equal(
+        b._levels[0], cameras.TexturedPlane(255 - texture, *args)._levels[0]
+    )
+    with pytest.raises(FileNotFoundError, match="not a readable image"):
+        (tmp_path / "junk.png").write_text("no image")
+        cameras.TexturedPlane.from_png(tmp_path / "junk.png", *args)

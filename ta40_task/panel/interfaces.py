@@ -112,25 +112,25 @@ def _bands(
     Returns:
         ``(vertices (4 n splits, 3), normals (4 n splits, 3), triangles (2 n splits, 3))``.
     """
-    verts, normals, tris = [], [], []
-    n = len(ring_a)
-    for k in range(n):
-        a0, a1, b0, b1 = ring_a[k], ring_a[(k + 1) % n], ring_b[k], ring_b[(k + 1) % n]
-        for j in range(splits):
-            f0, f1 = j / splits, (j + 1) / splits
-            quad = [a0 + f0 * (b0 - a0), a1 + f0 * (b1 - a1), a1 + f1 * (b1 - a1),
-                    a0 + f1 * (b0 - a0)]  # fmt: skip
-            normal = np.cross(quad[1] - quad[0], quad[3] - quad[0])
-            normal /= np.linalg.norm(normal)
-            centre = np.mean(quad, axis=0)
-            want = {"in": -centre * (1, 1, 0), "out": centre * (1, 1, 0), "+z": (0, 0, 1)}[facing]
-            base = len(verts)
-            if normal @ want < 0:
-                quad, normal = quad[::-1], -normal
-            verts += quad
-            normals += [normal] * 4
-            tris += [(base, base + 1, base + 2), (base, base + 2, base + 3)]
-    return np.array(verts), np.array(normals), np.array(tris, dtype=np.int64)
+    a0, b0 = np.asarray(ring_a, dtype=float), np.asarray(ring_b, dtype=float)
+    a1, b1 = np.roll(a0, -1, axis=0), np.roll(b0, -1, axis=0)
+    f0 = (np.arange(splits) / splits)[None, :, None]  # (1, splits, 1)
+    f1 = f0 + 1.0 / splits
+
+    def cut(a: np.ndarray, b: np.ndarray, f: np.ndarray) -> np.ndarray:
+        return a[:, None] + f * (b - a)[:, None]  # (n, splits, 3)
+
+    quad = np.stack([cut(a0, b0, f0), cut(a1, b1, f0), cut(a1, b1, f1), cut(a0, b0, f1)], axis=2)
+    normal = np.cross(quad[:, :, 1] - quad[:, :, 0], quad[:, :, 3] - quad[:, :, 0])
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    radial = quad.mean(axis=2) * (1.0, 1.0, 0.0)
+    want = {"in": -radial, "out": radial, "+z": np.array([0.0, 0.0, 1.0])}[facing]
+    flip = np.sum(normal * want, axis=-1) < 0
+    quad = np.where(flip[..., None, None], quad[:, :, ::-1], quad)
+    normal = np.where(flip[..., None], -normal, normal)
+    base = 4 * np.arange(quad.shape[0] * splits)[:, None]
+    tris = np.stack([base + (0, 1, 2), base + (0, 2, 3)], axis=1).reshape(-1, 3)
+    return quad.reshape(-1, 3), np.repeat(normal.reshape(-1, 3), 4, axis=0), tris
 
 
 def _mesh(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], rgba) -> Mesh:

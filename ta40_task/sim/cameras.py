@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -115,20 +116,33 @@ class TexturedPlane:
         shade: float,
         body_id: int,
     ) -> None:
-        import cv2
-
         self.size_m = (float(size_m[0]), float(size_m[1]))
         self.T_world_face = np.asarray(T_world_face, dtype=float)
         self.body_id = int(body_id)
-        levels = [np.ascontiguousarray(texture)]
-        while min(levels[-1].shape[:2]) > 128:
-            h, w = levels[-1].shape[:2]
-            # Area averaging keeps each level's pixel centres where the homography puts them
-            # (pyrDown would shift them by half a source pixel per level).
-            levels.append(cv2.resize(levels[-1], (w // 2, h // 2), interpolation=cv2.INTER_AREA))
-        self._levels = [
-            np.clip(lv.astype(np.float32) * shade, 0, 255).astype(np.uint8) for lv in levels
-        ]
+        self._levels = _mip_levels(texture, float(shade))
+
+    @classmethod
+    def from_png(
+        cls,
+        path: Path,
+        size_m: tuple[float, float],
+        T_world_face: np.ndarray,
+        shade: float,
+        body_id: int,
+    ) -> TexturedPlane:
+        """The plane of an image file (a PNG, say): decoded and filtered once per process and
+        file version, so that every episode's world shares the same read-only levels.
+
+        Raises:
+            FileNotFoundError: If the file is missing or not an image.
+        """
+        st = Path(path).stat()
+        plane = cls.__new__(cls)
+        plane.size_m = (float(size_m[0]), float(size_m[1]))
+        plane.T_world_face = np.asarray(T_world_face, dtype=float)
+        plane.body_id = int(body_id)
+        plane._levels = _png_levels(str(path), st.st_mtime_ns, st.st_size, float(shade))
+        return plane
 
     def composite(
         self,
@@ -236,6 +250,34 @@ def _image_window(
     if x0 >= x1 or y0 >= y1:
         return None
     return x0, x1, y0, y1
+
+
+def _mip_levels(texture: np.ndarray, shade: float) -> tuple[np.ndarray, ...]:
+    """The shaded texture and its halvings down to 128 px, each (h, w, 3) uint8, read-only."""
+    import cv2
+
+    levels = [np.ascontiguousarray(texture)]
+    while min(levels[-1].shape[:2]) > 128:
+        h, w = levels[-1].shape[:2]
+        # Area averaging keeps each level's pixel centres where the homography puts them
+        # (pyrDown would shift them by half a source pixel per level).
+        levels.append(cv2.resize(levels[-1], (w // 2, h // 2), interpolation=cv2.INTER_AREA))
+    out = tuple(np.clip(lv.astype(np.float32) * shade, 0, 255).astype(np.uint8) for lv in levels)
+    for lv in out:
+        lv.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=4)
+def _png_levels(path: str, mtime_ns: int, size: int, shade: float) -> tuple[np.ndarray, ...]:
+    """``_mip_levels`` of an image file; the modification time and size key the cache."""
+    import cv2
+
+    del mtime_ns, size  # cache keys only
+    bgr = cv2.imread(path, cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise FileNotFoundError(f"{path}: not a readable image")
+    return _mip_levels(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), shade)
 
 
 @functools.lru_cache(maxsize=8)

@@ -22,7 +22,6 @@ import math
 import os
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ta40_task.assets import urdf_path
@@ -358,11 +357,10 @@ class SubseaWorld:
         self.panel_body = c.create_plate(
             self.T_world_panel, p.size_m, p.thickness_m, texture_png if gui else None
         )
-        texture = cv2.cvtColor(cv2.imread(str(texture_png), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
         normal_z = float(self.T_world_panel[2, 2])
         self._planes = [
-            TexturedPlane(
-                texture, p.size_m, self.T_world_panel,
+            TexturedPlane.from_png(
+                texture_png, p.size_m, self.T_world_panel,
                 shade=AMBIENT_LIGHT + DIFFUSE_LIGHT * max(0.0, normal_z), body_id=self.panel_body,
             ),
             TexturedPlane(
