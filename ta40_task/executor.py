@@ -448,9 +448,11 @@ class Executor:
         )
         for _ in range(MAX_BLEND_STRETCHES):
             w = blend_profile(duration, dt)
-            n = min(len(q_from) - k, len(w) + 2)
-            ww = np.append(w, np.ones(max(0, n - len(w))))[:n, None]
-            q = np.vstack([q_sent, q_from[k : k + n] + ww * (q_to[k : k + n] - q_from[k : k + n])])
+            # Past the path's end the loop holds its last sample while the blend runs on.
+            n = len(w) + 2
+            idx = np.minimum(np.arange(k, k + n), len(q_from) - 1)
+            ww = np.append(w, np.ones(2))[:, None]
+            q = np.vstack([q_sent, q_from[idx] + ww * (q_to[idx] - q_from[idx])])
             qd = np.diff(q, axis=0) / dt
             qdd = np.diff(qd, axis=0) / dt
             t = np.arange(len(qdd)) * dt
@@ -570,8 +572,11 @@ class Executor:
                     if bad is not None:
                         why = f"segment {i}: sample {bad[0]} {bad[1]}"
                         return self._result(Cause.UNREACHABLE, why, T_pb, i)
-                    w_now = weights[min(step - blend_start, len(weights) - 1)]
-                    q_blended = q_from + w_now * (q_ref - q_from)
+                    # The path being commanded, with the blend under way running on (on the
+                    # path sample j is commanded at step j), onto which the new blend starts.
+                    j = np.arange(n) + (step - k)
+                    w_on = weights[np.clip(j - blend_start, 0, len(weights) - 1)][:, None]
+                    q_blended = q_from + w_on * (q_ref - q_from)
                     q_target = q_ref.copy()
                     q_target[k:] = q_new
                     w_new = self._blend_weights(q_blended, q_target, k, np.stack(history))

@@ -266,3 +266,26 @@ def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
     fix, _, gated = ex._fix_on_the_fly(current, p_work)
     assert fix is None and gated and ex.stereo_calls == 0
     assert tracker.active and tracker.resets == 0 and ex._reloc_fails == 1
+
+
+@pytest.mark.parametrize("k_from_end", [0, 1, 3])
+def test_a_blend_at_the_end_of_a_path_is_checked_for_as_long_as_it_runs(k_from_end):
+    # At the path's end the loop holds its last sample while a blend runs on. A correction that
+    # arrives while the arm still moves there would stop it dead; the check must see that.
+    from ta40_task.kinematics.robot import TA40
+
+    ex = _executor_with(None, None)
+    ex.model = TA40
+    dt = ex.config.control_dt_s
+    n = 40
+    q_end = np.full(6, 0.3)
+    q_from = np.repeat(q_end[None], n, axis=0)  # the path has arrived: at rest at its end
+    v = 0.5 * np.asarray(TA40.qd_max_rad_s)  # yet the commands still move (a blend under way)
+    q_sent = q_end - v * dt * np.array([[3.0], [2.0], [1.0]])
+    q_to = q_from + 0.002
+    k = n - 1 - k_from_end
+    assert ex._blend_weights(q_from, q_to, k, q_sent) is None
+    # Joining the same commands smoothly is accepted.
+    still = np.repeat(q_end[None], 3, axis=0)
+    w = ex._blend_weights(q_from, q_to, k, still)
+    assert w is not None and w[0] == 0.0 and w[-1] == pytest.approx(1.0)
