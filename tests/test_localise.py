@@ -88,6 +88,33 @@ def test_thirty_percent_outliers_are_rejected(rng):
     assert est.inliers_left <= int((~bad).sum()) + 5 and est.inliers_left > 0.9 * (~bad).sum()
 
 
+def test_a_close_view_with_far_off_matches_keeps_its_inliers(rng):
+    # Seed 184's stand-off view, in miniature: a panel 0.5 m away, matches of the left image
+    # only, and a tenth of them to map points that project 1000-1500 px away. Such matches
+    # once pulled the fit off a good start (7 inliers left of 290).
+    calib = _calib()
+    P = np.column_stack([rng.uniform(-0.6, 0.6, 320), rng.uniform(-0.4, 0.4, 320), np.zeros(320)])
+    T = _T(math.pi + 0.05, 0.6, 0.1, [0.33, -0.09, 0.52])
+    uv = _project(calib.left, T, P) + rng.normal(0, 0.3, (len(P), 2))
+    seen = (uv[:, 0] > 0) & (uv[:, 0] < 640) & (uv[:, 1] > 0) & (uv[:, 1] < 480)
+    P, uv = P[seen], uv[seen]
+    far = np.column_stack([rng.uniform(-2.6, -2.0, 30), rng.uniform(-0.4, 0.4, 30), np.zeros(30)])
+    P_all = np.vstack([P, far])  # well outside the view
+    uv_all = np.vstack([uv, rng.uniform([0, 0], [640, 480], (30, 2))])
+    assert (
+        np.median(
+            np.linalg.norm(_project(calib.left, T, P_all[len(P) :]) - uv_all[len(P) :], axis=1)
+        )
+        > 500
+    )
+    est = estimate_panel_pose(
+        uv_all, P_all, np.zeros((0, 2)), np.zeros((0, 3)), calib, PoseParams()
+    )
+    assert est.ok, est.status
+    assert est.inliers_left >= 0.95 * len(P)
+    assert np.linalg.norm(est.T_left_panel[:3, 3] - T[:3, 3]) < 3e-3
+
+
 def test_weak_evidence_fails_with_a_reason(rng):
     calib = _calib()
     P, T = _scene(rng, 10)

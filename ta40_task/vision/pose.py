@@ -223,6 +223,20 @@ def refine_panel_pose(
     return pose_from_vector(sol.x), cov, inl[:nl], inl[nl:], rms
 
 
+GROSS_OUTLIER_FACTOR = 10.0
+"""Matches farther than this many inlier thresholds from the starting pose are not fitted."""
+GROSS_OUTLIER_MIN_PX = 25.0
+"""... and never nearer than this."""
+
+
+def _reprojection_px(T_cam_panel: np.ndarray, P: np.ndarray, uv: np.ndarray, K: np.ndarray):
+    """Reprojection error of panel points ``P`` (N, 3) at pixels ``uv`` (N, 2), (N,), px."""
+    if len(P) == 0:
+        return np.zeros(0)
+    r = _project(K, P @ T_cam_panel[:3, :3].T + T_cam_panel[:3, 3]) - uv
+    return np.hypot(r[:, 0], r[:, 1])
+
+
 def estimate_panel_pose(
     uv_left: np.ndarray,
     P_left: np.ndarray,
@@ -256,19 +270,39 @@ def estimate_panel_pose(
         uv, P, cam = (uv_left, P_left, calib.left) if use_left else (uv_right, P_right, calib.right)
         if len(uv) < 6:
             return PanelPose.failure(PoseStatus.TOO_FEW_MATCHES, n)
+        # EPnP is poor on a planar map (the panel face): as RANSAC's minimal solver its best
+        # sample explained ~55 of ~300 correct matches within the threshold, and as its final
+        # fit on the inliers it left a pose ~20 px off, from which the refinement sometimes
+        # failed. AP3P samples find the inliers; Levenberg-Marquardt from the homography (or
+        # DLT, off the plane) fits them.
+        P64, uv64 = P.astype(np.float64), uv.astype(np.float64)
         ok, rvec, tvec, inliers = cv2.solvePnPRansac(
-            P.astype(np.float64), uv.astype(np.float64), cam.K, None,
+            P64, uv64, cam.K, None,
             iterationsCount=params.ransac_iterations, reprojectionError=params.ransac_px,
-            confidence=0.999, flags=cv2.SOLVEPNP_EPNP,
+            confidence=0.999, flags=cv2.SOLVEPNP_AP3P,
         )  # fmt: skip
         if not ok or inliers is None or len(inliers) < 6:
+            return PanelPose.failure(PoseStatus.TOO_FEW_INLIERS, n)
+        inl = inliers[:, 0]
+        ok, rvec, tvec = cv2.solvePnP(
+            P64[inl], uv64[inl], cam.K, None, flags=cv2.SOLVEPNP_ITERATIVE
+        )
+        if not ok:
             return PanelPose.failure(PoseStatus.TOO_FEW_INLIERS, n)
         T0 = pose_from_vector(np.concatenate([rvec.ravel(), tvec.ravel()]))
         if not use_left:
             T0 = calib.T_left_right @ T0
-    T, cov, inl_l, inl_r, rms = refine_panel_pose(
-        T0, uv_left, P_left, uv_right, P_right, calib, params
+    # Matches the start puts far off are left out of the fit: with a loss that grows without
+    # bound, 31 of them 1000-1500 px off outweighed 291 matches within 0.3 px (seed 184) and
+    # pulled the pose away. None of them could be an inlier of a pose near the start.
+    gross = max(GROSS_OUTLIER_FACTOR * params.inlier_px, GROSS_OUTLIER_MIN_PX)
+    keep_l = _reprojection_px(T0, P_left, uv_left, calib.left.K) < gross
+    keep_r = _reprojection_px(calib.T_right_left @ T0, P_right, uv_right, calib.right.K) < gross
+    T, cov, kin_l, kin_r, rms = refine_panel_pose(
+        T0, uv_left[keep_l], P_left[keep_l], uv_right[keep_r], P_right[keep_r], calib, params
     )
+    inl_l, inl_r = np.zeros(len(uv_left), bool), np.zeros(len(uv_right), bool)
+    inl_l[keep_l], inl_r[keep_r] = kin_l, kin_r
     il, ir = int(inl_l.sum()), int(inl_r.sum())
     if il + ir < params.min_inliers:
         return PanelPose.failure(PoseStatus.TOO_FEW_INLIERS, n, il, ir)
