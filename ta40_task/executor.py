@@ -43,6 +43,9 @@ BLEND_LIMIT_SHARE = 0.6
 """Share of each joint limit a correction may first plan to use (the path uses the rest)."""
 MAX_BACKOFF = 4
 """After failed on-the-fly fixes, the wait before the next grows up to this many periods."""
+BLEND_HORIZON_STEPS = 600
+"""Steps ahead (10 s at 60 Hz) over which a correction's plan is laid out: past a path's end
+its last sample is held, so that a blend can run on there without stopping the arm dead."""
 
 
 class Mode(enum.Enum):
@@ -568,27 +571,37 @@ class Executor:
                     )  # fmt: skip
                     q_new, bad = ik_path(
                         np.linalg.inv(T_pb) @ T_panel_path[k:] @ tool_inv, q_prev, self.model
-                    )
+                    )  # fmt: skip
                     if bad is not None:
                         why = f"segment {i}: sample {bad[0]} {bad[1]}"
                         return self._result(Cause.UNREACHABLE, why, T_pb, i)
-                    # The path being commanded, with the blend under way running on (on the
-                    # path sample j is commanded at step j), onto which the new blend starts.
-                    j = np.arange(n) + (step - k)
+                    # What is being commanded, step by step (the path's end held after it),
+                    # with the blend under way running on: the new blend starts from it.
+                    length = max(len(q_ref), step + BLEND_HORIZON_STEPS)
+                    q_from_s, q_ref_s = _held(q_from, length), _held(q_ref, length)
+                    j = np.arange(length)
                     w_on = weights[np.clip(j - blend_start, 0, len(weights) - 1)][:, None]
-                    q_blended = q_from + w_on * (q_ref - q_from)
-                    q_target = q_ref.copy()
-                    q_target[k:] = q_new
-                    w_new = self._blend_weights(q_blended, q_target, k, np.stack(history))
+                    q_blended = q_from_s + w_on * (q_ref_s - q_from_s)
+                    q_target = q_ref_s.copy()
+                    q_target[step:] = _held(q_new, length - step)
+                    w_new = self._blend_weights(q_blended, q_target, step, np.stack(history))
                     if w_new is not None:
                         q_from, q_ref, weights, blend_start = q_blended, q_target, w_new, step
                 w = weights[min(step - blend_start, len(weights) - 1)]
-                q_cmd = q_from[k] + w * (q_ref[k] - q_from[k])
+                s_ = min(step, len(q_ref) - 1)  # corrected plans run on past the path's end
+                q_cmd = q_from[s_] + w * (q_ref[s_] - q_from[s_])
             self.robot.command_joints(q_cmd, (q_cmd - q_prev) / dt)
             self.robot.advance(dt)
             q_prev = q_cmd
             history = [*history[1:], q_cmd]
         return q_prev, T_pb
+
+
+def _held(q: np.ndarray, length: int) -> np.ndarray:
+    """Joint samples ``q`` (n, 6) extended to ``length`` by holding the last one."""
+    if len(q) >= length:
+        return q
+    return np.vstack([q, np.repeat(q[-1:], length - len(q), axis=0)])
 
 
 def _at_working_point(T_prior: np.ndarray, T_fix: np.ndarray, p_panel: np.ndarray) -> np.ndarray:

@@ -28,7 +28,14 @@ def test_episode_outcomes(env, task, mode, expect):
     assert r["success"] is expect, r
     if expect:
         assert r["reason"] == "none" and r["outcome"]["seated"]
-        assert r["base_err_mm"] < 5.0
+        if mode is Mode.CLOSED:
+            # The survey sees the whole panel: the base to a few mm. Up close only the working
+            # point is well placed (the base's rotation is not): every fix puts the interface
+            # within 3 mm, while the final base estimate may be 10 mm or more off.
+            assert r["fixes"][0]["base_err_mm"] < 5.0
+            assert max(f["iface_err_mm"] for f in r["fixes"]) < 3.0
+        else:
+            assert r["base_err_mm"] < 5.0
     else:
         assert r["reason"] in ("collision", "tolerance", "unreachable")
     assert r["sim_time_s"] > 5.0 and r["wall_time_s"] > 0
