@@ -322,12 +322,11 @@ class SubseaPanelEnv(gym.Env):
 
     def _evaluate(self) -> None:
         """Score the state once a step, from ground truth; reward and info both read it."""
-        self._outcome_now = self._outcome()
+        out = self._outcome()
         T_panel_tool = self._T_panel_world @ self._world.true_T_world_tool()
         d_pos, d_rot = pose_error(T_panel_tool, self.T_panel_goal)
         self._goal_err = (float(d_pos), float(d_rot))
-        self._success = bool(self._outcome_now.success)
-        self._damaged = bool(self._outcome_now.damaged)
+        self._success, self._damaged = bool(out.success), bool(out.damaged)
 
     def _outcome(self):
         crit = self.program.success

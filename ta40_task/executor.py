@@ -453,9 +453,9 @@ class Executor:
             w = blend_profile(duration, dt)
             # Past the path's end the loop holds its last sample while the blend runs on.
             n = len(w) + 2
-            idx = np.minimum(np.arange(k, k + n), len(q_from) - 1)
+            qf, qt = _held(q_from, k + n)[k : k + n], _held(q_to, k + n)[k : k + n]
             ww = np.append(w, np.ones(2))[:, None]
-            q = np.vstack([q_sent, q_from[idx] + ww * (q_to[idx] - q_from[idx])])
+            q = np.vstack([q_sent, qf + ww * (qt - qf)])
             qd = np.diff(q, axis=0) / dt
             qdd = np.diff(qd, axis=0) / dt
             t = np.arange(len(qdd)) * dt
@@ -571,7 +571,7 @@ class Executor:
                     )  # fmt: skip
                     q_new, bad = ik_path(
                         np.linalg.inv(T_pb) @ T_panel_path[k:] @ tool_inv, q_prev, self.model
-                    )  # fmt: skip
+                    )
                     if bad is not None:
                         why = f"segment {i}: sample {bad[0]} {bad[1]}"
                         return self._result(Cause.UNREACHABLE, why, T_pb, i)
@@ -588,8 +588,8 @@ class Executor:
                     if w_new is not None:
                         q_from, q_ref, weights, blend_start = q_blended, q_target, w_new, step
                 w = weights[min(step - blend_start, len(weights) - 1)]
-                s_ = min(step, len(q_ref) - 1)  # corrected plans run on past the path's end
-                q_cmd = q_from[s_] + w * (q_ref[s_] - q_from[s_])
+                at = min(step, len(q_ref) - 1)  # corrected plans run on past the path's end
+                q_cmd = q_from[at] + w * (q_ref[at] - q_from[at])
             self.robot.command_joints(q_cmd, (q_cmd - q_prev) / dt)
             self.robot.advance(dt)
             q_prev = q_cmd

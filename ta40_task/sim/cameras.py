@@ -116,10 +116,7 @@ class TexturedPlane:
         shade: float,
         body_id: int,
     ) -> None:
-        self.size_m = (float(size_m[0]), float(size_m[1]))
-        self.T_world_face = np.asarray(T_world_face, dtype=float)
-        self.body_id = int(body_id)
-        self._levels = _mip_levels(texture, float(shade))
+        self._set(size_m, T_world_face, body_id, _mip_levels(texture, float(shade)))
 
     @classmethod
     def from_png(
@@ -138,11 +135,17 @@ class TexturedPlane:
         """
         st = Path(path).stat()
         plane = cls.__new__(cls)
-        plane.size_m = (float(size_m[0]), float(size_m[1]))
-        plane.T_world_face = np.asarray(T_world_face, dtype=float)
-        plane.body_id = int(body_id)
-        plane._levels = _png_levels(str(path), st.st_mtime_ns, st.st_size, float(shade))
+        plane._set(
+            size_m, T_world_face, body_id,
+            _png_levels(str(path), st.st_mtime_ns, st.st_size, float(shade)),
+        )  # fmt: skip
         return plane
+
+    def _set(self, size_m, T_world_face, body_id, levels: tuple[np.ndarray, ...]) -> None:
+        self.size_m = (float(size_m[0]), float(size_m[1]))
+        self.T_world_face = np.asarray(T_world_face, dtype=float)
+        self.body_id = int(body_id)
+        self._levels = levels
 
     def composite(
         self,
@@ -285,17 +288,9 @@ def _rays(
     width: int, height: int, fx: float, fy: float, cx: float, cy: float, skew: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Normalised ray coordinates (x/z, y/z) of every pixel, each (H, W) float32, read-only."""
-    u, v = _pixel_grid(width, height)
+    u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
     ray_y = (v - cy) / fy
     ray_x = (u - cx - skew * ray_y) / fx
     ray_x.setflags(write=False)
     ray_y.setflags(write=False)
     return ray_x, ray_y
-
-
-def _pixel_grid(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel coordinate arrays (u, v), each (H, W) float32 and read-only, one per image size."""
-    u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
-    u.setflags(write=False)
-    v.setflags(write=False)
-    return u, v

@@ -335,7 +335,7 @@ class Localiser:
         t4 = time.perf_counter()
         return Localisation(
             status, T_panel_base, cov_base, panel, (len(fl), len(fr)), counts, n_stereo,
-            _timings((t0, t1, t2, t4)), track, sigma,
+            stage_timings((t0, t1, t2, t4)), track, sigma,
         )  # fmt: skip
 
     def left_matches(self, left: np.ndarray, T_left_panel: np.ndarray) -> TrackPoints:
@@ -431,7 +431,7 @@ class Localiser:
         nan = np.full((4, 4), np.nan)
         return Localisation(
             status, nan, np.full((6, 6), np.nan), panel or PanelPose.failure(status),
-            (len(fl), len(fr)), counts, n_stereo, _timings(times),
+            (len(fl), len(fr)), counts, n_stereo, stage_timings(times),
         )  # fmt: skip
 
 
@@ -514,7 +514,8 @@ def inlier_track(
     return TrackPoints(uv_px[keep].astype(np.float32), np.asarray(map_index)[keep])
 
 
-def _timings(t: tuple[float, float, float, float]) -> dict[str, float]:
+def stage_timings(t: tuple[float, float, float, float]) -> dict[str, float]:
+    """Milliseconds in each stage from the times (start, features, matching, end), seconds."""
     return {
         "features": 1e3 * (t[1] - t[0]),
         "matching": 1e3 * (t[2] - t[1]),

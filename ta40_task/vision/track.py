@@ -30,6 +30,7 @@ from ta40_task.vision.localise import (
     TrackPoints,
     base_from_panel,
     inlier_track,
+    stage_timings,
 )
 from ta40_task.vision.panel_map import PanelMap
 from ta40_task.vision.pose import PanelPose, PoseStatus, estimate_panel_pose
@@ -213,7 +214,7 @@ class PanelTracker:
         self._gray, self._points = gray, inliers
         return Localisation(
             status, T_panel_base, cov_base, panel, (len(pts), 0), (int(ok.sum()), 0), 0,
-            _timings(t0, t1, t2), inliers, sigma,
+            stage_timings((t0, t0, t1, t2)), inliers, sigma,
         )  # fmt: skip
 
     def _fail(self, status, n_followed, times, panel: PanelPose | None = None) -> Localisation:
@@ -221,7 +222,7 @@ class PanelTracker:
         return Localisation(
             status, np.full((4, 4), np.nan), np.full((6, 6), np.nan),
             panel or PanelPose.failure(status), (n_followed, 0), (n_followed, 0), 0,
-            _timings(*times),
+            stage_timings((times[0], *times)),
         )  # fmt: skip
 
 
@@ -244,12 +245,3 @@ def _spread(points: TrackPoints, n: int, size: tuple[int, int]) -> TrackPoints:
     rank[order] = np.arange(len(cell)) - np.repeat(starts, counts)
     keep = np.sort(np.lexsort((np.arange(len(cell)), rank))[:n])
     return TrackPoints(points.uv_px[keep], points.map_index[keep])
-
-
-def _timings(t0: float, t1: float, t2: float) -> dict[str, float]:
-    return {
-        "features": 0.0,
-        "matching": 1e3 * (t1 - t0),
-        "estimation": 1e3 * (t2 - t1),
-        "total": 1e3 * (t2 - t0),
-    }
