@@ -265,7 +265,9 @@ class HotStabSpec:
         capture_m: Lateral error the guide funnel catches, at the nose tip.
         funnel_depth_m: Axial length of the conical guide funnel at the mouth.
         wall_m: Wall thickness of the receptacle housing.
-        segments: Number of flat staves that approximate the round bore and funnel.
+        segments: Number of flat staves that approximate the round bore and funnel (each
+            stave within PyBullet's contact margin of the stab costs physics time, touching
+            or not: 24 took 40 % longer than 12 in contact).
         compliance: The stab's compliance unit.
     """
 
@@ -278,7 +280,7 @@ class HotStabSpec:
     capture_m: float = 0.010
     funnel_depth_m: float = 0.018
     wall_m: float = 0.030
-    segments: int = 24
+    segments: int = 12
     compliance: ToolCompliance = ToolCompliance()
 
     def __post_init__(self) -> None:
@@ -393,7 +395,7 @@ class ValveClass4Spec:
         breakout_torque_nm: Torque needed to start the paddle turning.
         running_torque_nm: Friction torque once it turns.
         wall_m: Wall thickness of the guide.
-        segments: Staves approximating the round guide.
+        segments: Staves approximating the round guide (see ``HotStabSpec.segments``).
         compliance: The torque tool's compliance unit.
     """
 
@@ -410,7 +412,7 @@ class ValveClass4Spec:
     breakout_torque_nm: float = 150.0
     running_torque_nm: float = 80.0
     wall_m: float = 0.030
-    segments: int = 24
+    segments: int = 12
     compliance: ToolCompliance = ToolCompliance()
 
     def __post_init__(self) -> None:
