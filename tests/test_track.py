@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ta40_task.executor import ExecutorConfig
 from ta40_task.vision.localise import TrackPoints
 from ta40_task.vision.track import PanelTracker, TrackerConfig, TrackerConfigError, _spread
 
@@ -21,6 +22,23 @@ def moved():
         # About 20 px of image motion: joint 1 by 0.6 deg, joint 5 by 0.5 deg.
         w.command_joints(q0 + np.radians([0.6, 0.0, 0.0, 0.0, 0.5, 0.0]))
         w.step(round(1.5 / w.dt_s))
+        later = w.capture_left()
+        T_panel_base = np.linalg.inv(w.T_world_panel) @ w.true_T_world_base()
+        yield loc, frame.left.rgb, fix, later.rgb, w.read_joints(), T_panel_base
+
+
+@pytest.fixture(scope="module")
+def rolled():
+    """A survey localisation, then the wrist rolled 30 deg (as a valve turn rolls it between
+    tracked images) and the left image taken again."""
+    from conftest import docked_localiser
+
+    with docked_localiser() as (w, loc):
+        frame = w.capture_stereo()
+        q0 = w.read_joints()
+        fix = loc.localise(frame.left.rgb, frame.right.rgb, q0)
+        w.command_joints(q0 + np.radians([0.0, 0.0, 0.0, 0.0, 0.0, 30.0]))
+        w.step(round(3.0 / w.dt_s))
         later = w.capture_left()
         T_panel_base = np.linalg.inv(w.T_world_panel) @ w.true_T_world_base()
         yield loc, frame.left.rgb, fix, later.rgb, w.read_joints(), T_panel_base
@@ -44,6 +62,20 @@ def test_a_track_follows_the_points_and_finds_the_base(moved):
     assert len(res.track) >= tr.config.min_points and tr.n_points == len(res.track)
     assert set(res.track.map_index.tolist()) <= set(fix.track.map_index.tolist())
     assert res.sigma_check_m < loc.config.max_sigma_base_m
+
+
+def test_a_track_follows_the_panel_through_a_wrist_roll(rolled):
+    """Square windows cannot follow a 30 deg roll of the image; the last image warped onto the
+    predicted view can."""
+    loc, left0, fix, left1, q1, T_true = rolled
+    assert fix.ok, fix.reason
+    tr = _tracker(loc)
+    tr.start(left0, fix.track)
+    res = tr.track(left1, q1, fix.T_panel_base)
+    assert res.ok, res.reason
+    assert np.linalg.norm(res.T_panel_base[:3, 3] - T_true[:3, 3]) < 0.003
+    # Enough points follow on that the executor needs no refresh from a feature search.
+    assert len(res.track) >= ExecutorConfig().track_min_points
 
 
 def test_a_track_from_a_bad_prediction_is_never_silently_wrong(moved):

@@ -56,7 +56,7 @@ class TrackerConfig:
     window_px: int = 21
     pyramid_levels: int = 3
     max_fb_error_px: float = 0.5
-    min_points: int = 60
+    min_points: int = 30
     max_points: int = 400
 
     def __post_init__(self) -> None:
@@ -178,10 +178,17 @@ class PanelTracker:
             criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01),
             flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
         )  # fmt: skip
-        prev = pts.uv_px.reshape(-1, 1, 2).astype(np.float32)
-        nxt, st, _ = cv2.calcOpticalFlowPyrLK(self._gray, gray, prev, guess.astype(np.float32),
-                                              **lk)  # fmt: skip
-        back, st_b, _ = cv2.calcOpticalFlowPyrLK(gray, self._gray, nxt, prev.copy(), **lk)
+        guess = guess.astype(np.float32)
+        # The points lie on the face: the last image, warped by the plane's homography onto the
+        # predicted view, looks like the new one even where the camera turned (a valve turn
+        # rolls it tens of degrees between images, which square windows cannot follow).
+        H, _ = cv2.findHomography(pts.uv_px.astype(np.float32), guess.reshape(-1, 2))
+        if H is None:
+            return self._fail(PoseStatus.TOO_FEW_MATCHES, len(pts), (t0, t0, t0))
+        prev_gray = cv2.warpPerspective(self._gray, H, size, flags=cv2.INTER_LINEAR)
+        prev = cv2.perspectiveTransform(pts.uv_px.reshape(-1, 1, 2).astype(np.float32), H)
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(prev_gray, gray, prev, guess.copy(), **lk)
+        back, st_b, _ = cv2.calcOpticalFlowPyrLK(gray, prev_gray, nxt, prev.copy(), **lk)
         fb = np.linalg.norm((back - prev).reshape(-1, 2), axis=1)
         w, h = size
         uv = nxt.reshape(-1, 2)
