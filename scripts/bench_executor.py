@@ -8,7 +8,9 @@ physics client); each worker builds the site, calibration and localiser once per
 
 prints one JSON object: for each task and mode the episodes, successes, success rate with its
 Wilson 95 % interval, failures by cause, and the speed (simulated over wall time per episode,
-building the episode's world included; the once-per-worker setup is reported apart).
+building the episode's world included; the once-per-worker setup is reported apart) with
+the median wall time of each part of an episode (physics, rendering, the water model, the rest
+of the simulation, the controller, and building and scoring).
 """
 
 from __future__ import annotations
@@ -58,6 +60,12 @@ def _summary(records: list[dict]) -> dict:
         "real_time_factor_min": float(rtf.min()),
         "real_time_factor_total": float(sim.sum() / wall.sum()),
         "relocalisations_median": float(np.median([r["relocalisations"] for r in records])),
+        # Where an episode's wall time goes: each part's median, seconds (medians of parts need
+        # not add up to the median wall time).
+        "wall_breakdown_s_median": {
+            k: float(np.median([r["wall_breakdown_s"][k] for r in records]))
+            for k in records[0]["wall_breakdown_s"]
+        },
     }
 
 

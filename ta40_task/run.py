@@ -15,7 +15,7 @@ from ta40_task.executor import Executor, ExecutorConfig, Mode
 from ta40_task.fileio import write_atomic
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
-from ta40_task.robot_interface import RobotInterface, RobotPassThrough
+from ta40_task.robot_interface import LeftImage, RobotInterface, RobotPassThrough, StereoPair
 from ta40_task.survey import build_localiser
 from ta40_task.tasks.schema import load_task
 from ta40_task.vision.track import PanelTracker, TrackerConfig
@@ -98,7 +98,9 @@ class EpisodeRunner:
             The JSON-ready outcome: ``success``, ``reason``, ``base_err_mm`` (the executor's last
             base estimate against the truth), ``final_err_mm`` (lateral error of the tool at
             the interface; NaN for a valve), ``sim_time_s``, ``wall_time_s`` (this episode:
-            building the world and running it), ``relocalisations`` and more.
+            building the world and running it), ``relocalisations``, ``wall_breakdown_s``
+            (that wall time by where it went: physics, render, composite, water, sim_other,
+            controller, setup_and_scoring) and more.
         """
         if video is not None:
             out: list[dict] = []
@@ -124,7 +126,8 @@ class EpisodeRunner:
             def oracle() -> np.ndarray:
                 return T_panel_world @ w.true_T_world_base()
 
-            robot: RobotInterface = EnvRobot(env, obs)
+            timed = _Timed(EnvRobot(env, obs))
+            robot: RobotInterface = timed
             film = None
             if video_tmp is not None:
                 film = robot = _Film(robot, w, video_tmp, self.program.success.interface)
@@ -138,16 +141,29 @@ class EpisodeRunner:
                     self.localiser.config,
                 ),
             )  # fmt: skip
+            t_run = time.perf_counter()
             try:
                 result = ex.run(self.program, mode)
             finally:
                 if film is not None:
                     film.close()
+            run_s = time.perf_counter() - t_run
             record = self._record(w, result, mode, seed, T_panel_world)
+            times = w.wall_times
         finally:
             env.close()
         record["wall_time_s"] = wall = time.perf_counter() - t0
         record["real_time_factor"] = record["sim_time_s"] / wall
+        images_s = times.render_s + times.composite_s + times.water_s
+        record["wall_breakdown_s"] = {
+            "physics": times.physics_s,
+            "render": times.render_s,
+            "composite": times.composite_s,
+            "water": times.water_s,
+            "sim_other": timed.robot_s - times.physics_s - images_s,
+            "controller": run_s - timed.robot_s,
+            "setup_and_scoring": wall - run_s,
+        }
         return record
 
     def _record(self, w, result, mode: Mode, seed: int, T_panel_world: np.ndarray) -> dict:
@@ -207,6 +223,37 @@ def run_episode(
 ) -> dict:  # fmt: skip
     """Run one seeded episode and score it (see ``EpisodeRunner``)."""
     return EpisodeRunner(env, task, robot_model=robot_model).run(seed, mode, gui=gui, video=video)
+
+
+class _Timed(RobotPassThrough):
+    """Adds up the wall time spent inside the robot interface (``robot_s``): the simulator's
+    side of an episode, the rest being the controller's."""
+
+    def __init__(self, robot: RobotInterface) -> None:
+        super().__init__(robot)
+        self.robot_s = 0.0
+
+    def _timed(self, fn, *args):
+        t0 = time.perf_counter()
+        try:
+            return fn(*args)
+        finally:
+            self.robot_s += time.perf_counter() - t0
+
+    def read_joints(self) -> np.ndarray:
+        return self._timed(self._robot.read_joints)
+
+    def command_joints(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        self._timed(self._robot.command_joints, q, qd)
+
+    def capture_stereo(self) -> StereoPair:
+        return self._timed(self._robot.capture_stereo)
+
+    def capture_left(self) -> LeftImage:
+        return self._timed(self._robot.capture_left)
+
+    def advance(self, dt_s: float) -> None:
+        self._timed(self._robot.advance, dt_s)
 
 
 VIDEO_FPS = 10.0

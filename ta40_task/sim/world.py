@@ -20,6 +20,7 @@ import enum
 import hashlib
 import math
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -240,6 +241,24 @@ class _Servo:
         self.q_ref = np.clip(self.q_ref + self.qd_ref * self.dt, self.q_min, self.q_max)
 
 
+@dataclasses.dataclass
+class WallTimes:
+    """Wall time a world has spent on the simulator's own work, by kind, seconds: for
+    benchmarks' breakdowns, never for an episode's behaviour.
+
+    Attributes:
+        physics_s: PyBullet's physics steps.
+        render_s: TinyRenderer images.
+        composite_s: Textured faces composited into the images.
+        water_s: The underwater image model.
+    """
+
+    physics_s: float = 0.0
+    render_s: float = 0.0
+    composite_s: float = 0.0
+    water_s: float = 0.0
+
+
 class SubseaWorld:
     """The work site of one episode.
 
@@ -302,6 +321,8 @@ class SubseaWorld:
         c.configure(self.dt_s, cfg.physics.gravity_m_s2)
         self._time_s = 0.0
         self._steps = 0
+        self.wall_times = WallTimes()
+        """Wall time spent so far on physics, rendering and the water model."""
 
         d = cfg.drift
         self.envelope = drift_mod.DockingEnvelope(
@@ -471,7 +492,9 @@ class SubseaWorld:
                 static = abs(w) < MOVING_SPEED_RAD_S
                 torque = spec.breakout_torque_nm if static else spec.running_torque_nm
                 c.set_joint_friction(entry["paddle"], 0, torque)
+            t0 = time.perf_counter()
             c.step()
+            self.wall_times.physics_s += time.perf_counter() - t0
             for body, f in c.contact_forces(arm.body).items():
                 if f > self._max_force.get(body, 0.0):
                     self._max_force[body] = f
@@ -547,15 +570,23 @@ class SubseaWorld:
             seg: Also return per-pixel body ids.
         """
         c = self._check_open()
+        times = self.wall_times
+        t0 = time.perf_counter()
         proj = gl_projection_from_K(cam, self.rig.near_m, self.rig.far_m)
         rgb, buf, seg_ids = c.render(
             gl_view_from_pose(T_world_cam), proj, cam.width_px, cam.height_px, segmentation=seg
         )
         depth = linearise_depth(buf, self.rig.near_m, self.rig.far_m)
+        t1 = time.perf_counter()
         for plane in self._planes:
             plane.composite(cam, T_world_cam, rgb, depth, seg_ids)
+        t2 = time.perf_counter()
         if water:
             rgb = degrade(rgb, depth, cam.K, self.water_model, self._rng_image)
+        t3 = time.perf_counter()
+        times.render_s += t1 - t0
+        times.composite_s += t2 - t1
+        times.water_s += t3 - t2
         return CameraImage(rgb, depth, seg_ids)
 
     def external_view(self, target: str, size_px: tuple[int, int] = (640, 480)) -> np.ndarray:
