@@ -10,38 +10,34 @@ from ta40_task.vision.localise import TrackPoints
 from ta40_task.vision.track import PanelTracker, TrackerConfig, TrackerConfigError, _spread
 
 
-@pytest.fixture(scope="module")
-def moved():
-    """A survey localisation, then the arm turned a little and the left image taken again."""
+def _survey_then_move(dq_deg: list[float], settle_s: float):
+    """A survey localisation, then the joints moved by ``dq_deg`` and the left image taken
+    again ``settle_s`` later. Yields ``(localiser, first left image, fix, later left image,
+    encoders then, true T_panel_base)``."""
     from conftest import docked_localiser
 
     with docked_localiser() as (w, loc):
         frame = w.capture_stereo()
         q0 = w.read_joints()
         fix = loc.localise(frame.left.rgb, frame.right.rgb, q0)
-        # About 20 px of image motion: joint 1 by 0.6 deg, joint 5 by 0.5 deg.
-        w.command_joints(q0 + np.radians([0.6, 0.0, 0.0, 0.0, 0.5, 0.0]))
-        w.step(round(1.5 / w.dt_s))
+        w.command_joints(q0 + np.radians(dq_deg))
+        w.step(round(settle_s / w.dt_s))
         later = w.capture_left()
         T_panel_base = np.linalg.inv(w.T_world_panel) @ w.true_T_world_base()
         yield loc, frame.left.rgb, fix, later.rgb, w.read_joints(), T_panel_base
+
+
+@pytest.fixture(scope="module")
+def moved():
+    """The arm turned a little: about 20 px of image motion (joint 1 by 0.6 deg, joint 5 by
+    0.5 deg)."""
+    yield from _survey_then_move([0.6, 0.0, 0.0, 0.0, 0.5, 0.0], 1.5)
 
 
 @pytest.fixture(scope="module")
 def rolled():
-    """A survey localisation, then the wrist rolled 30 deg (as a valve turn rolls it between
-    tracked images) and the left image taken again."""
-    from conftest import docked_localiser
-
-    with docked_localiser() as (w, loc):
-        frame = w.capture_stereo()
-        q0 = w.read_joints()
-        fix = loc.localise(frame.left.rgb, frame.right.rgb, q0)
-        w.command_joints(q0 + np.radians([0.0, 0.0, 0.0, 0.0, 0.0, 30.0]))
-        w.step(round(3.0 / w.dt_s))
-        later = w.capture_left()
-        T_panel_base = np.linalg.inv(w.T_world_panel) @ w.true_T_world_base()
-        yield loc, frame.left.rgb, fix, later.rgb, w.read_joints(), T_panel_base
+    """The wrist rolled 30 deg, as a valve turn rolls it between tracked images."""
+    yield from _survey_then_move([0.0, 0.0, 0.0, 0.0, 0.0, 30.0], 3.0)
 
 
 def _tracker(loc):

@@ -182,11 +182,12 @@ class PanelTracker:
         # The points lie on the face: the last image, warped by the plane's homography onto the
         # predicted view, looks like the new one even where the camera turned (a valve turn
         # rolls it tens of degrees between images, which square windows cannot follow).
-        H, _ = cv2.findHomography(pts.uv_px.astype(np.float32), guess.reshape(-1, 2))
+        last = pts.uv_px.reshape(-1, 1, 2).astype(np.float32)
+        H, _ = cv2.findHomography(last, guess)
         if H is None:
             return self._fail(PoseStatus.TOO_FEW_MATCHES, len(pts), (t0, t0, t0))
         prev_gray = cv2.warpPerspective(self._gray, H, size, flags=cv2.INTER_LINEAR)
-        prev = cv2.perspectiveTransform(pts.uv_px.reshape(-1, 1, 2).astype(np.float32), H)
+        prev = cv2.perspectiveTransform(last, H)
         nxt, st, _ = cv2.calcOpticalFlowPyrLK(prev_gray, gray, prev, guess.copy(), **lk)
         back, st_b, _ = cv2.calcOpticalFlowPyrLK(gray, prev_gray, nxt, prev.copy(), **lk)
         fb = np.linalg.norm((back - prev).reshape(-1, 2), axis=1)
