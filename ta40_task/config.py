@@ -144,6 +144,22 @@ class RovConfig(_Model):
     T_base_body: Pose = Pose(xyz_m=(-1.25, 0.0, -0.55))
 
 
+class ToolSensorsConfig(_Model):
+    """The tool's sensors as a controller reads them: the float's displacement transducers and
+    a six-axis force/torque sensor between the flange and the float.
+
+    Defaults are those of work-class parts: an LVDT read to 0.1 mm with 0.05 mm of noise, and
+    a subsea strain-gauge F/T cell of a few kN range (2 N and 0.2 N m of noise, 0.5 N steps,
+    a 20 ms anti-alias filter)."""
+
+    stroke_noise_m: float = Field(default=5e-5, ge=0.0, le=0.01)
+    stroke_resolution_m: float = Field(default=1e-4, ge=0.0, le=0.01)
+    force_noise_n: float = Field(default=2.0, ge=0.0, le=500.0)
+    torque_noise_nm: float = Field(default=0.2, ge=0.0, le=50.0)
+    force_resolution_n: float = Field(default=0.5, ge=0.0, le=100.0)
+    filter_time_s: float = Field(default=0.02, ge=0.0, le=1.0)
+
+
 class ArmConfig(_Model):
     """Joint servo and encoder behaviour of the simulated hydraulic arm."""
 
@@ -151,6 +167,7 @@ class ArmConfig(_Model):
     encoder_resolution_rad: float = Field(default=2 * math.pi / 2**16, ge=0.0, le=0.01)
     position_gain: float = Field(default=0.3, gt=0.0, le=1.0)
     velocity_gain: float = Field(default=1.0, gt=0.0, le=2.0)
+    tool_sensors: ToolSensorsConfig = ToolSensorsConfig()
     true_errors_seed: int | None = Field(default=None, ge=0)
     """Build the simulated arm from a seeded "true" set of generalized errors (1-3 mm and
     1-3 mrad per frame); None is the nominal arm. Controllers know only the nominal model or

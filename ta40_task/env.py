@@ -62,7 +62,7 @@ from ta40_task.kinematics import fk, ik
 from ta40_task.kinematics.se3 import pose_error
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
-from ta40_task.robot_interface import LeftImage, StereoPair
+from ta40_task.robot_interface import LeftImage, StereoPair, ToolReading
 from ta40_task.tasks.plan import pose_in_panel
 from ta40_task.tasks.schema import Line, load_task
 
@@ -285,6 +285,12 @@ class SubseaPanelEnv(gym.Env):
         left, right = self._capture()
         return StereoPair(left, right, self._world.time_s)
 
+    def read_tool(self) -> ToolReading:
+        """The tool's float stroke and wrist force/torque, as the robot would give them."""
+        if self._world is None:
+            raise gym.error.ResetNeeded("call reset() before read_tool()")
+        return self._world.read_tool()
+
     def capture_left(self) -> LeftImage:
         """An image from the left wrist camera alone, as the robot would give it (no truth)."""
         if self._world is None:
@@ -460,6 +466,9 @@ class EnvRobot:
     def command_joints(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         del qd  # a joint_delta action carries its own velocity: delta / period
         self._target = np.asarray(q, dtype=float).copy()
+
+    def read_tool(self) -> ToolReading:
+        return self._u.read_tool()
 
     def capture_stereo(self) -> StereoPair:
         return self._u.capture_stereo()

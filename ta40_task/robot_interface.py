@@ -41,6 +41,27 @@ class LeftImage:
     time_s: float
 
 
+@dataclasses.dataclass(frozen=True)
+class ToolReading:
+    """The tool's sensors: the float's stroke and the wrist force/torque sensor.
+
+    Both are in the tool frame (z along the tool, out of the flange), at the TCP, which is the
+    float's compliance centre. The stroke is the tool's deflection from the float's centre: a
+    nose pushed back into the float reads negative z. The wrench is the load the site puts on
+    the tool (a push on the nose back towards the arm is negative z), filtered, with the
+    sensor's noise and bias.
+
+    Attributes:
+        stroke_m: Float deflection x, y, z, shape (3,), metres.
+        wrench: Force x, y, z (N) then moment x, y, z (N m), shape (6,).
+        time_s: Reading time, seconds since the episode started.
+    """
+
+    stroke_m: np.ndarray
+    wrench: np.ndarray
+    time_s: float
+
+
 @runtime_checkable
 class RobotInterface(Protocol):
     """An arm with joint encoders and a wrist stereo pair."""
@@ -61,6 +82,10 @@ class RobotInterface(Protocol):
 
     def command_joints(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         """Servo goal: positions (6,) rad and optional velocities at the goal (6,) rad/s."""
+        ...
+
+    def read_tool(self) -> ToolReading:
+        """The tool's float stroke and wrist force/torque, now."""
         ...
 
     def capture_stereo(self) -> StereoPair:
@@ -100,6 +125,9 @@ class RobotPassThrough:
 
     def command_joints(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         self._robot.command_joints(q, qd)
+
+    def read_tool(self) -> ToolReading:
+        return self._robot.read_tool()
 
     def capture_stereo(self) -> StereoPair:
         return self._robot.capture_stereo()

@@ -737,6 +737,35 @@ class BulletClient:
             out[pt[2]] = out.get(pt[2], 0.0) + pt[9]
         return out
 
+    def contact_wrench(
+        self, body: int, links: Sequence[int], T_world_point: np.ndarray
+    ) -> np.ndarray:
+        """The contact wrench on some links of a body at the last step, about a point.
+
+        Args:
+            body: The body.
+            links: Its links whose contacts count.
+            T_world_point: The frame the wrench is expressed in, at its origin, (4, 4).
+
+        Returns:
+            ``(fx, fy, fz, mx, my, mz)``, shape (6,), newtons and newton-metres, in that frame:
+            normal and friction forces of every contact on those links.
+        """
+        R = np.asarray(T_world_point, dtype=float)[:3, :3]
+        o = np.asarray(T_world_point, dtype=float)[:3, 3]
+        wanted = set(links)
+        f_sum = np.zeros(3)
+        m_sum = np.zeros(3)
+        for pt in pybullet.getContactPoints(bodyA=body, physicsClientId=self.id):
+            if pt[3] not in wanted:
+                continue
+            # Normal on B points from B to A: it pushes A. Friction directions as reported.
+            f = pt[9] * np.asarray(pt[7]) + pt[10] * np.asarray(pt[11]) + pt[12] * np.asarray(
+                pt[13])  # fmt: skip
+            f_sum += f
+            m_sum += np.cross(np.asarray(pt[5]) - o, f)
+        return np.concatenate([R.T @ f_sum, R.T @ m_sum])
+
     def render(
         self,
         view: np.ndarray,

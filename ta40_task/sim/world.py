@@ -4,8 +4,9 @@
 the ROV, the arm with its tool, the panel with its interfaces, and the wrist cameras. It exposes
 two faces:
 
-- the robot's: ``read_joints`` (encoders), ``command_joints``, ``capture_stereo`` and ``step``, the
-  only things a controller may use (see ``SimRobot``);
+- the robot's: ``read_joints`` (encoders), ``read_tool`` (float stroke, wrist force/torque),
+  ``command_joints``, ``capture_stereo`` and ``step``, the only things a controller may use
+  (through ``ta40_task.env.EnvRobot``);
 - the simulator's ground truth, for scoring and diagnostics only: methods and properties named
   ``true_...``, and the task outcomes.
 
@@ -39,6 +40,7 @@ from ta40_task.panel.interfaces import (
     translate,
 )
 from ta40_task.panel.texture import ensure_texture_png
+from ta40_task.robot_interface import ToolReading
 from ta40_task.sim import drift as drift_mod
 from ta40_task.sim.bullet import (
     AMBIENT_LIGHT,
@@ -61,6 +63,10 @@ from ta40_task.vision.underwater import WaterModel, WaterType, degrade
 
 MOVING_SPEED_RAD_S = 1e-3
 """A valve paddle turning slower than this is at rest (static friction applies)."""
+
+
+TOOL_STREAM = 7001
+"""Entropy word of the tool sensors' noise stream (beside the episode seed)."""
 
 
 class SimulationError(TA40Error, RuntimeError):
@@ -306,6 +312,8 @@ class SubseaWorld:
         self.dt_s = config.physics.time_step_s
         root = np.random.default_rng(self.seed)
         self._rng_base, self._rng_encoder, self._rng_image = root.spawn(3)
+        # Its own stream, so that adding the tool's sensors changed no other draw.
+        self._rng_tool = np.random.default_rng(np.random.SeedSequence([self.seed, TOOL_STREAM]))
         self._client = BulletClient(gui=gui)
         try:
             self._build(q0, cache_dir or default_cache_dir(), gui)
@@ -444,6 +452,11 @@ class SubseaWorld:
         self._servo = _Servo(self.robot, self.dt_s, start)
         self._max_force = {b: 0.0 for b in self.site_bodies + [self.rov_body, self.floor_body]}
         self._record_base(T_world_base)
+        # The wrist F/T sensor carries everything past the flange: the float's links and the tool.
+        flange = self.arm.link_indices[-1]
+        self._tool_links = [i for i in c.link_indices_by_name(self.arm.body).values()
+                            if i > flange]  # fmt: skip
+        self._wrench_filtered = np.zeros(6)
 
     def _urdf_file(self, cache_dir: Path) -> Path:
         if self.true_frame_errors is None:
@@ -498,6 +511,33 @@ class SubseaWorld:
             for body, f in c.contact_forces(arm.body).items():
                 if f > self._max_force.get(body, 0.0):
                     self._max_force[body] = f
+        self._filter_wrench(n * self.dt_s)
+
+    def _filter_wrench(self, dt_s: float) -> None:
+        """The F/T sensor's anti-alias filter, sampled once a control step."""
+        tau = self.config.arm.tool_sensors.filter_time_s
+        wrench = self._client.contact_wrench(self.arm.body, self._tool_links,
+                                             self.true_T_world_tool())  # fmt: skip
+        alpha = 1.0 if tau <= 0 else 1.0 - math.exp(-dt_s / tau)
+        self._wrench_filtered = self._wrench_filtered + alpha * (wrench - self._wrench_filtered)
+
+    def read_tool(self) -> ToolReading:
+        """The tool's sensors now, as a controller reads them: the float's stroke (its
+        displacement transducers) and the wrist force/torque sensor (filtered), with noise and
+        quantisation. A rigid tool reads zero stroke."""
+        s = self.config.arm.tool_sensors
+        rng = self._rng_tool
+        stroke = np.zeros(3)
+        if self.arm.compliance_indices:
+            stroke = self.true_compliance_deflection()[:3] + rng.normal(0.0, s.stroke_noise_m, 3)
+        if s.stroke_resolution_m > 0:
+            stroke = np.round(stroke / s.stroke_resolution_m) * s.stroke_resolution_m
+        noise = np.concatenate([rng.normal(0.0, s.force_noise_n, 3),
+                                rng.normal(0.0, s.torque_noise_nm, 3)])  # fmt: skip
+        wrench = self._wrench_filtered + noise
+        if s.force_resolution_n > 0:
+            wrench[:3] = np.round(wrench[:3] / s.force_resolution_n) * s.force_resolution_n
+        return ToolReading(stroke, wrench, self._time_s)
 
     def read_joints(self) -> np.ndarray:
         """Joint encoder readings: true positions plus noise, quantised, shape (6,), radians."""
@@ -719,6 +759,12 @@ class SubseaWorld:
         if name not in self.interfaces:
             raise SimulationError(f"no interface named {name!r}; have {sorted(self.interfaces)}")
         return name
+
+    def touching_site(self) -> bool:
+        """Ground truth: the arm or its tool touches the panel, an interface or the sea floor."""
+        c = self._check_open()
+        return any(c.penetration_m(self.arm.body, b) > 0.0 or bool(
+            c.contact_forces(self.arm.body).get(b)) for b in [*self.site_bodies, self.floor_body])
 
     @property
     def max_contact_force_n(self) -> float:
