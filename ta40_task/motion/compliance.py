@@ -1,0 +1,90 @@
+"""Following the tool's float while it is engaged.
+
+Once the nose is in a bore or a bucket, the interface holds the tool and the float's stroke
+measures, at every control step and with no camera latency, how far the arm is from where the
+interface wants it. ``FloatFollower`` moves the arm's goal towards the tool by a share of that
+stroke each step (an integrator on the stroke), rate-limited: a gust that carries the vehicle
+across at 60 mm/s is followed within a few steps, where a camera fix lands 0.1 to 0.3 s late.
+Along the tool axis it acts only once the plan presses the tool against its stop, and then
+holds the float at the planned compression, within a band: the float's breakaway force, not the
+arm, keeps the tool seated while the vehicle moves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class FloatFollowConfig:
+    """Settings of the float follower.
+
+    Attributes:
+        gain: Share of the stroke error taken up each control step.
+        deadband_m: Lateral stroke below this is left alone (the float is rigid below its
+            breakaway force, so a reading this small is noise or friction).
+        max_speed_m_s: Fastest the goal may move for the float.
+        axial_band_m: Along the axis, stroke further than this from the planned press is
+            corrected.
+    """
+
+    gain: float = 0.08
+    deadband_m: float = 0.0005
+    max_speed_m_s: float = 0.12
+    axial_band_m: float = 0.006
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.gain <= 1.0:
+            raise ValueError(f"gain: expected 0 < gain <= 1, got {self.gain}")
+        for name in ("deadband_m", "max_speed_m_s", "axial_band_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
+
+
+class FloatFollower:
+    """Accumulates the goal offset that keeps the float centred.
+
+    Args:
+        config: Settings.
+        dt_s: Control period, seconds.
+    """
+
+    def __init__(self, config: FloatFollowConfig, dt_s: float) -> None:
+        self.config = config
+        self.dt_s = dt_s
+        self.offset_base_m = np.zeros(3)
+        """The goal's offset so far, shape (3,), metres, base frame."""
+
+    def update(
+        self, stroke_m: np.ndarray, R_base_tool: np.ndarray, press_m: float | None
+    ) -> np.ndarray:
+        """Take one stroke reading.
+
+        Args:
+            stroke_m: The float's deflection x, y, z, shape (3,), metres, tool frame.
+            R_base_tool: The tool's orientation in the base frame, shape (3, 3).
+            press_m: How far the plan now presses the tool past its stop, metres; None while
+                the tool should not touch a stop yet (nothing is corrected along the axis).
+
+        Returns:
+            The offset, shape (3,), metres, base frame.
+        """
+        c = self.config
+        s = np.asarray(stroke_m, dtype=float)
+        err = np.zeros(3)
+        if np.hypot(s[0], s[1]) > c.deadband_m:
+            err[:2] = s[:2]
+        if press_m is not None:
+            # Hold the planned compression: the float, not the arm, presses the tool on.
+            off = s[2] + max(press_m, 0.0)
+            if abs(off) > c.axial_band_m:
+                err[2] = off - np.sign(off) * c.axial_band_m
+        step = c.gain * (np.asarray(R_base_tool, dtype=float) @ err)
+        limit = c.max_speed_m_s * self.dt_s
+        n = float(np.linalg.norm(step))
+        if n > limit:
+            step *= limit / n
+        self.offset_base_m = self.offset_base_m + step
+        return self.offset_base_m.copy()

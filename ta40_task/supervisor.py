@@ -1,0 +1,279 @@
+"""The supervisor: go, hold, back off, retry or abort, from what the arm senses.
+
+Pure logic over readings and fixes, so that tests drive it without a simulator. The executor
+asks it two questions:
+
+- **Before entering** a funnel or bucket (``Supervisor.entry``): is the base estimate fresh and
+  certain, and is the base drifting slowly enough that the on-the-fly corrections keep the nose
+  inside the capture? Otherwise the arm holds in free water, re-localising, within a budget.
+- **While engaged** (``EngagementMonitor.update``, every control step): do the float's stroke
+  and the wrist load stay in the band the plan expects? It backs off at once when the load or
+  the lateral stroke grows past its limit, when the nose stops advancing (the float takes up
+  the arm's advance short of the seat), or when a fix jumps.
+
+Limits are set well inside what damages the site (1.5 kN) and what the float can take (its
+travel): a back-off needs room to act.
+
+Every decision is logged (``Supervisor.log``) with its time, phase and reason.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+import numpy as np
+
+from ta40_task.robot_interface import ToolReading
+
+
+class Decision(str, enum.Enum):
+    """What the supervisor tells the executor to do."""
+
+    GO = "go"
+    """Carry on."""
+    HOLD = "hold"
+    """Wait in free water, re-localising."""
+    BACK_OFF = "back_off"
+    """Leave the interface along its axis, now."""
+    RETRY = "retry"
+    """From the stand-off, try the engagement again."""
+    ABORT = "abort"
+    """Stop the task with the arm clear of the panel."""
+
+
+class Phase(str, enum.Enum):
+    """Where in the program the arm is."""
+
+    SURVEY = "survey"
+    TRANSIT = "transit"
+    APPROACH = "approach"
+    HOLD = "hold"
+    ENGAGE = "engage"
+    TURN = "turn"
+    RETREAT = "retreat"
+
+
+@dataclasses.dataclass(frozen=True)
+class SupervisorConfig:
+    """The supervisor's rules.
+
+    Attributes:
+        entry_max_fix_age_s: Enter only on an estimate at most this old.
+        entry_max_sigma_m: Enter only if the estimate places the working point to this (1 sigma).
+        entry_max_drift_m_s: Enter only if the working point, seen from the base, moves slower
+            than this (from the fixes). The on-the-fly corrections follow a steady drift (they
+            extrapolate it) but lag a change of it by about 0.6 s; station keeping stays under
+            about 15 mm/s, a current gust reaches 40 to 65 mm/s.
+        drift_window_s: The drift speed is fitted over the fixes of this last window.
+        drift_min_fixes: ... and needs at least this many of them.
+        hold_budget_s: Longest wait before an entry; then the attempt is given up.
+        force_limit_n: Back off when the wrist load exceeds this (the float yields at 400 N
+            axially, so a press reads about that; the site is damaged at 1.5 kN).
+        lateral_force_limit_n: Back off when the load across the tool axis exceeds this (the
+            float yields at 60 N across: more means its stroke has run out, or a tilt jams).
+        lateral_stroke_limit_m: Back off when the float is pushed this far across (of 40 mm).
+        stall_stroke_m: Back off when the float has taken up this much more of the arm's
+            advance than the plan expects (the nose stopped short of the seat).
+        fix_jump_m: Back off when an engaged fix moves the working point this far from where
+            the estimate had it (the base surged, or the fix is wrong).
+    """
+
+    entry_max_fix_age_s: float = 1.2
+    entry_max_sigma_m: float = 0.002
+    entry_max_drift_m_s: float = 0.025
+    drift_window_s: float = 3.0
+    drift_min_fixes: int = 3
+    hold_budget_s: float = 30.0
+    force_limit_n: float = 900.0
+    lateral_force_limit_n: float = 350.0
+    lateral_stroke_limit_m: float = 0.025
+    stall_stroke_m: float = 0.012
+    fix_jump_m: float = 0.020
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{f.name}: expected a positive number, got {v!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    """A decision with its reason (empty for ``GO``)."""
+
+    decision: Decision
+    reason: str = ""
+
+
+GO = Verdict(Decision.GO)
+
+
+@dataclasses.dataclass(frozen=True)
+class LoggedDecision:
+    """One entry of the supervisor's log.
+
+    Attributes:
+        time_s: When, seconds since the episode started.
+        phase: Where in the program.
+        decision: What was decided.
+        reason: Why.
+    """
+
+    time_s: float
+    phase: Phase
+    decision: Decision
+    reason: str
+
+    def to_json(self) -> dict:
+        return {"t_s": self.time_s, "phase": self.phase.value,
+                "decision": self.decision.value, "reason": self.reason}  # fmt: skip
+
+
+def drift_velocity(
+    t_s: np.ndarray, p_base: np.ndarray, now_s: float, window_s: float, min_fixes: int
+) -> np.ndarray | None:
+    """The working point's velocity seen from the base, fitted to recent fixes.
+
+    Args:
+        t_s: Capture times of the fixes, shape (n,), seconds.
+        p_base: Where each fix put the working point in the base frame, shape (n, 3), metres.
+        now_s: The time now, seconds.
+        window_s: Only fixes captured in the last ``window_s`` count.
+        min_fixes: Fewer fixes than this (or spanning under a quarter of the window) give None.
+
+    Returns:
+        The least-squares velocity, shape (3,), m/s, or None.
+    """
+    t = np.asarray(t_s, dtype=float)
+    p = np.asarray(p_base, dtype=float).reshape(-1, 3)
+    keep = t >= now_s - window_s
+    t, p = t[keep], p[keep]
+    if len(t) < min_fixes or t.max() - t.min() < 0.25 * window_s:
+        return None
+    tc = t - t.mean()
+    return (tc[:, None] * (p - p.mean(axis=0))).sum(axis=0) / float((tc**2).sum())
+
+
+class Supervisor:
+    """Decides go / hold / back off / retry / abort for one execution, and logs it.
+
+    Args:
+        config: The rules.
+        retries: How many times an engagement may be retried after a back-off (the task file's).
+    """
+
+    def __init__(self, config: SupervisorConfig, retries: int) -> None:
+        if retries < 0:
+            raise ValueError(f"retries: expected >= 0, got {retries}")
+        self.config = config
+        self.retries = retries
+        self.retries_used = 0
+        self.log: list[LoggedDecision] = []
+
+    def note(self, time_s: float, phase: Phase, verdict: Verdict) -> Verdict:
+        """Log a decision (every one but a plain ``GO``) and pass it on."""
+        if verdict.decision is not Decision.GO or verdict.reason:
+            self.log.append(LoggedDecision(time_s, phase, verdict.decision, verdict.reason))
+        return verdict
+
+    def entry(
+        self,
+        now_s: float,
+        last_fix_s: float | None,
+        sigma_m: float | None,
+        drift_m_s: np.ndarray | None,
+        held_s: float,
+    ) -> Verdict:
+        """Whether to enter the interface now.
+
+        Args:
+            now_s: The time now, seconds.
+            last_fix_s: Capture time of the last accepted fix, or None.
+            sigma_m: The estimate's 1-sigma placing of the working point, metres, or None.
+            drift_m_s: The working point's drift velocity from the fixes, shape (3,), or None
+                (too few fixes to tell).
+            held_s: Time already spent holding for this entry.
+
+        Returns:
+            ``GO``, ``HOLD`` with what is missing, or ``ABORT`` once the hold budget is spent.
+        """
+        c = self.config
+        why = []
+        if last_fix_s is None or now_s - last_fix_s > c.entry_max_fix_age_s:
+            why.append("estimate too old")
+        if sigma_m is None or sigma_m > c.entry_max_sigma_m:
+            why.append("estimate too uncertain")
+        if drift_m_s is None:
+            why.append("drift speed unknown")
+        else:
+            speed = float(np.linalg.norm(drift_m_s))
+            if speed > c.entry_max_drift_m_s:
+                why.append(f"base drifting at {1e3 * speed:.0f} mm/s")
+        if not why:
+            return GO
+        if held_s >= c.hold_budget_s:
+            return Verdict(Decision.ABORT, f"held {held_s:.0f} s: " + ", ".join(why))
+        return Verdict(Decision.HOLD, ", ".join(why))
+
+    def after_back_off(self, reason: str) -> Verdict:
+        """After a back-off to the stand-off: retry while retries are left, else abort."""
+        if self.retries_used < self.retries:
+            self.retries_used += 1
+            return Verdict(Decision.RETRY, f"attempt {self.retries_used + 1}: after {reason}")
+        return Verdict(Decision.ABORT, f"{reason}; no retries left")
+
+
+class EngagementMonitor:
+    """Watches the tool's sensors while it is engaged, against what the plan expects.
+
+    Args:
+        config: The rules.
+        tare: A reading taken at rest in free water, just before: its wrench is the sensor's
+            bias (and the tool's weight), taken off every later reading.
+    """
+
+    def __init__(self, config: SupervisorConfig, tare: ToolReading) -> None:
+        self.config = config
+        self._bias = np.asarray(tare.wrench, dtype=float).copy()
+
+    def load(self, reading: ToolReading) -> np.ndarray:
+        """The wrench the site puts on the tool, bias removed, shape (6,)."""
+        return np.asarray(reading.wrench, dtype=float) - self._bias
+
+    def update(self, reading: ToolReading, expected_compression_m: float) -> Verdict:
+        """Check one reading.
+
+        Args:
+            reading: The tool's sensors now.
+            expected_compression_m: How far the plan has pushed the tool past where it should
+                first meet a stop (its press), metres, >= 0: the float takes that up.
+
+        Returns:
+            ``GO``, or ``BACK_OFF`` with the reason.
+        """
+        c = self.config
+        w = self.load(reading)
+        force = float(np.linalg.norm(w[:3]))
+        if force > c.force_limit_n:
+            return Verdict(Decision.BACK_OFF, f"load {force:.0f} N")
+        lateral = float(np.hypot(w[0], w[1]))
+        if lateral > c.lateral_force_limit_n:
+            return Verdict(Decision.BACK_OFF, f"lateral load {lateral:.0f} N")
+        s = np.asarray(reading.stroke_m, dtype=float)
+        across = float(np.hypot(s[0], s[1]))
+        if across > c.lateral_stroke_limit_m:
+            return Verdict(Decision.BACK_OFF, f"float pushed {1e3 * across:.0f} mm across")
+        taken_up = -float(s[2]) - max(expected_compression_m, 0.0)
+        if taken_up > c.stall_stroke_m:
+            return Verdict(Decision.BACK_OFF,
+                           f"nose stopped: float took up {1e3 * taken_up:.0f} mm more than "
+                           "planned")  # fmt: skip
+        return GO
+
+    def fix(self, innovation_m: float) -> Verdict:
+        """Check an engaged fix: ``innovation_m`` is how far it moved the working point."""
+        if innovation_m > self.config.fix_jump_m:
+            return Verdict(Decision.BACK_OFF, f"fix jumped {1e3 * innovation_m:.0f} mm")
+        return GO

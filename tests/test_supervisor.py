@@ -1,0 +1,190 @@
+"""The supervisor's rules and the float follower, driven without a simulator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
+from ta40_task.robot_interface import ToolReading
+from ta40_task.supervisor import (
+    Decision,
+    EngagementMonitor,
+    Phase,
+    Supervisor,
+    SupervisorConfig,
+    drift_velocity,
+)
+
+CFG = SupervisorConfig()
+
+
+def reading(stroke_mm=(0.0, 0.0, 0.0), force_n=(0.0, 0.0, 0.0)) -> ToolReading:
+    wrench = np.concatenate([np.asarray(force_n, float), np.zeros(3)])
+    return ToolReading(1e-3 * np.asarray(stroke_mm, float), wrench, 0.0)
+
+
+# --- entry ------------------------------------------------------------------------------------
+
+
+def test_entry_goes_on_a_fresh_certain_estimate_of_a_slow_base():
+    sup = Supervisor(CFG, retries=2)
+    v = sup.entry(10.0, 9.8, 0.0005, np.array([0.005, 0.0, 0.0]), 0.0)
+    assert v.decision is Decision.GO
+
+
+@pytest.mark.parametrize(
+    ("last_fix_s", "sigma_m", "drift", "why"),
+    [
+        (5.0, 0.0005, (0.0, 0.0, 0.0), "too old"),
+        (None, 0.0005, (0.0, 0.0, 0.0), "too old"),
+        (9.9, 0.01, (0.0, 0.0, 0.0), "uncertain"),
+        (9.9, 0.0005, None, "unknown"),
+        (9.9, 0.0005, (0.04, 0.02, 0.0), "drifting at 45 mm/s"),
+    ],
+)
+def test_entry_holds_and_says_why(last_fix_s, sigma_m, drift, why):
+    sup = Supervisor(CFG, retries=2)
+    v = sup.entry(10.0, last_fix_s, sigma_m, None if drift is None else np.array(drift), 1.0)
+    assert v.decision is Decision.HOLD
+    assert why in v.reason
+
+
+def test_entry_aborts_once_the_hold_budget_is_spent():
+    sup = Supervisor(CFG, retries=2)
+    v = sup.entry(50.0, 49.9, 0.0005, np.array([0.06, 0.0, 0.0]), CFG.hold_budget_s)
+    assert v.decision is Decision.ABORT
+    assert "drifting" in v.reason
+
+
+def test_retries_run_out_into_an_abort():
+    sup = Supervisor(CFG, retries=2)
+    assert sup.after_back_off("load").decision is Decision.RETRY
+    assert sup.after_back_off("load").decision is Decision.RETRY
+    v = sup.after_back_off("load")
+    assert v.decision is Decision.ABORT and "no retries" in v.reason
+    assert sup.retries_used == 2
+
+
+def test_the_log_keeps_every_decision_but_plain_go():
+    sup = Supervisor(CFG, retries=0)
+    sup.note(1.0, Phase.HOLD, sup.entry(1.0, None, None, None, 0.0))
+    sup.note(2.0, Phase.HOLD, sup.entry(2.0, 1.9, 0.0005, np.zeros(3), 1.0))
+    assert [d.decision for d in sup.log] == [Decision.HOLD]
+    assert sup.log[0].to_json()["phase"] == "hold"
+
+
+# --- drift from fixes ---------------------------------------------------------------------------
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    v=st.lists(st.floats(-0.08, 0.08), min_size=3, max_size=3),
+    seed=st.integers(0, 2**16),
+)
+def test_drift_velocity_recovers_a_steady_drift(v, seed):
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(7.0, 10.0, 8))
+    p = np.array([0.3, 0.1, 1.2]) + np.outer(t, v) + rng.normal(0.0, 2e-4, (8, 3))
+    est = drift_velocity(t, p, 10.0, 3.0, 3)
+    assert est is not None
+    # 0.2 mm of noise over ~3 s of fixes: the slope is good to a few mm/s.
+    np.testing.assert_allclose(est, v, atol=0.004)
+
+
+def test_drift_velocity_needs_enough_recent_fixes():
+    t = np.array([1.0, 2.0, 9.9])
+    p = np.zeros((3, 3))
+    assert drift_velocity(t, p, 10.0, 3.0, 3) is None  # two are too old
+    assert drift_velocity(np.array([9.8, 9.85, 9.9]), p, 10.0, 3.0, 3) is None  # too close
+
+
+# --- engagement ---------------------------------------------------------------------------------
+
+
+def test_monitor_lets_a_clean_insertion_and_its_press_go():
+    mon = EngagementMonitor(CFG, reading(force_n=(1.0, -2.0, 15.0)))  # bias and weight
+    assert mon.update(reading(force_n=(1.0, -2.0, 15.0)), 0.0).decision is Decision.GO
+    # Pressing 20 mm on a stop: the float takes it up at its 400 N breakaway.
+    press = reading(stroke_mm=(0.3, -0.2, -19.0), force_n=(20.0, 10.0, -385.0))
+    assert mon.update(press, 0.020).decision is Decision.GO
+    np.testing.assert_allclose(mon.load(press)[:3], [19.0, 12.0, -400.0])
+
+
+@pytest.mark.parametrize(
+    ("stroke_mm", "force_n", "press_m", "why"),
+    [
+        ((0.0, 0.0, -20.0), (0.0, 0.0, -950.0), 0.02, "load"),
+        ((0.0, 0.0, 0.0), (300.0, 250.0, 0.0), 0.0, "lateral load"),
+        ((20.0, 18.0, 0.0), (60.0, 0.0, 0.0), 0.0, "across"),
+        ((0.0, 0.0, -13.0), (0.0, 0.0, -400.0), 0.0, "nose stopped"),
+        ((0.0, 0.0, -34.0), (0.0, 0.0, -400.0), 0.02, "nose stopped"),
+    ],
+)
+def test_monitor_backs_off_out_of_band(stroke_mm, force_n, press_m, why):
+    mon = EngagementMonitor(CFG, reading())
+    v = mon.update(reading(stroke_mm, force_n), press_m)
+    assert v.decision is Decision.BACK_OFF
+    assert why in v.reason
+
+
+def test_a_fix_that_jumps_backs_off():
+    mon = EngagementMonitor(CFG, reading())
+    assert mon.fix(0.004).decision is Decision.GO
+    assert mon.fix(0.035).decision is Decision.BACK_OFF
+
+
+def test_bad_rules_are_refused_by_name():
+    with pytest.raises(ValueError, match="force_limit_n"):
+        SupervisorConfig(force_limit_n=0.0)
+    with pytest.raises(ValueError, match="retries"):
+        Supervisor(CFG, retries=-1)
+    with pytest.raises(ValueError, match="gain"):
+        FloatFollowConfig(gain=1.5)
+
+
+# --- the float follower -------------------------------------------------------------------------
+
+
+def _follow(true_offset_m: np.ndarray, press_m, steps: int, R=np.eye(3)):
+    """A stiff interface holding the tool at ``true_offset_m`` (base frame) from where the arm
+    put the float's centre: the stroke is what the follower has not yet taken up."""
+    f = FloatFollower(FloatFollowConfig(), 1 / 60)
+    strokes = []
+    for _ in range(steps):
+        stroke_tool = R.T @ (true_offset_m - f.offset_base_m)
+        strokes.append(stroke_tool)
+        f.update(stroke_tool, R, press_m)
+    return f, np.array(strokes)
+
+
+def test_follower_centres_a_lateral_offset_without_overshoot():
+    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # tool turned 90 deg
+    f, strokes = _follow(np.array([0.0, 0.012, 0.0]), None, 120, R)
+    np.testing.assert_allclose(f.offset_base_m[:2], [0.0, 0.012], atol=6e-4)
+    across = np.hypot(strokes[:, 0], strokes[:, 1])
+    assert np.all(np.diff(across) <= 1e-12)  # monotone: no ringing
+    assert f.offset_base_m[2] == 0.0  # nothing along the axis before a press
+
+
+def test_follower_moves_no_faster_than_its_limit():
+    cfg = FloatFollowConfig()
+    f, _ = _follow(np.array([0.3, 0.0, 0.0]), None, 10)
+    assert np.linalg.norm(f.offset_base_m) <= 10 * cfg.max_speed_m_s / 60 + 1e-12
+
+
+def test_follower_holds_the_planned_press_both_ways():
+    cfg = FloatFollowConfig()
+    # Pushed 40 mm into the float where 20 are planned: it takes back all but the band.
+    f, strokes = _follow(np.array([0.0, 0.0, -0.040]), 0.020, 400)
+    assert -strokes[-1, 2] == pytest.approx(0.020 + cfg.axial_band_m, abs=5e-4)
+    # Pulled off its stop: it goes in until the float holds the press again.
+    f, strokes = _follow(np.array([0.0, 0.0, 0.0]), 0.020, 400)
+    assert -strokes[-1, 2] == pytest.approx(0.020 - cfg.axial_band_m, abs=5e-4)
+
+
+def test_follower_leaves_noise_alone():
+    f, _ = _follow(np.array([0.0003, -0.0002, 0.0]), None, 60)
+    np.testing.assert_array_equal(f.offset_base_m, np.zeros(3))
