@@ -1,0 +1,33 @@
+"""What the executor may ask of a collision checker: is a planned motion clear of the site?
+
+The checker knows what a real system knows: the panel's CAD, the vehicle's own model, the sea
+floor from the site survey, and the arm's model. It poses them at the executor's current base
+estimate, never at the simulator's truth. ``ta40_task.sim.plan_check.CadPlanChecker`` is the
+PyBullet implementation; ``ta40 validate`` uses the same one.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class PlanChecker(Protocol):
+    """Checks planned joint motions against the site's CAD."""
+
+    def first_collision(
+        self, q: np.ndarray, T_panel_base: np.ndarray, *, turning: bool = False
+    ) -> str | None:
+        """The first collision along a planned motion, or None if it is clear.
+
+        Args:
+            q: Joint samples, shape (n, 6), radians, in time order.
+            T_panel_base: Where the base is taken to be, (4, 4), panel frame.
+            turning: The motion turns a valve: the tool may touch the paddle.
+
+        Returns:
+            What is hit and at which sample (e.g. ``"sample 12: the tool hits the panel"``).
+        """
+        ...
