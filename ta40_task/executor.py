@@ -26,12 +26,23 @@ from scipy.spatial.transform import Rotation
 
 from ta40_task.kinematics import RobotDescription, fk, ik
 from ta40_task.motion.cartesian import blend_profile, ik_path, plan_line
+from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
 from ta40_task.motion.joint import plan_joint_move
 from ta40_task.motion.trajectory import JointTrajectory, MotionStatus, check_limits
 from ta40_task.panel.cad import PanelCAD
+from ta40_task.plan_check import PlanChecker
 from ta40_task.robot_interface import RobotInterface
+from ta40_task.supervisor import (
+    Decision,
+    EngagementMonitor,
+    Phase,
+    Supervisor,
+    SupervisorConfig,
+    Verdict,
+    drift_velocity,
+)
 from ta40_task.tasks.plan import pose_in_panel, survey_joints
-from ta40_task.tasks.schema import JointMove, Line, TaskProgram, Turn
+from ta40_task.tasks.schema import JointMove, Line, PoseRef, TaskProgram, Turn
 from ta40_task.vision.localise import Localisation, Localiser
 from ta40_task.vision.rig import StereoCalibration
 from ta40_task.vision.track import PanelTracker
@@ -43,6 +54,11 @@ BLEND_LIMIT_SHARE = 0.6
 """Share of each joint limit a correction may first plan to use (the path uses the rest)."""
 MAX_BACKOFF = 4
 """After failed on-the-fly fixes, the wait before the next grows up to this many periods."""
+HOLD_FOLLOW_M = 0.005
+"""While holding before an entry, the arm is moved back onto its pose once the estimate puts
+it this far off."""
+ALIGN_M = 0.0005
+"""Before an entry, the arm is moved onto the axis if the estimate puts it further off."""
 BLEND_HORIZON_STEPS = 600
 """Steps ahead (10 s at 60 Hz) over which a correction's plan is laid out: past a path's end
 its last sample is held, so that a blend can run on there without stopping the arm dead."""
@@ -69,6 +85,12 @@ class Cause(enum.Enum):
     COLLISION = "collision"
     TOLERANCE = "tolerance"
     TIMEOUT = "timeout"
+    BACK_OFF = "back_off"
+    """The supervisor backed off an engagement and had no retries left (arm at the stand-off)."""
+    HOLD = "hold"
+    """The conditions for entering never came within the hold budget (arm at the stand-off)."""
+    PLAN_COLLISION = "plan_collision"
+    """A planned motion would hit the site, as the CAD puts it at the current estimate."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,6 +129,11 @@ class ExecutorConfig:
         track_min_points: A track that leaves the tracker fewer points than this is followed by
             a feature search of the same image around the tracked pose, which gives it new ones
             (the view closes in as the tool nears the interface, and points leave it).
+        supervisor: The supervisor's rules (go, hold, back off, retry, abort).
+        follow: How the arm follows the tool's float while engaged.
+        hold_period_s: While holding before an entry, the wait between fixes (besides their
+            processing).
+        retreat_speed_m_s: Speed of a back-off along the interface axis.
     """
 
     control_dt_s: float = 1.0 / 60.0
@@ -123,6 +150,10 @@ class ExecutorConfig:
     drift_max_m_s: float = 0.05
     track_latency_s: float = 0.1
     track_min_points: int = 100
+    supervisor: SupervisorConfig = dataclasses.field(default_factory=SupervisorConfig)
+    follow: FloatFollowConfig = dataclasses.field(default_factory=FloatFollowConfig)
+    hold_period_s: float = 0.3
+    retreat_speed_m_s: float = 0.05
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,6 +174,11 @@ class ExecutionResult:
             (the last is the localiser's or tracker's own time, with a tracker refresh, and
             without the image capture).
         tracked: Accepted on-the-fly fixes that came from the tracker.
+        aborted: The supervisor stopped the task on purpose, with the arm backed off to the
+            stand-off (or never sent in).
+        retries: Engagements tried again after a back-off.
+        retry_time_s: Time from each back-off to the retried engagement's start, summed.
+        decisions: The supervisor's log: ``{t_s, phase, decision, reason}`` each.
     """
 
     completed: bool
@@ -154,6 +190,19 @@ class ExecutionResult:
     segments_done: int
     fixes: tuple[tuple[float, np.ndarray, bool, float], ...] = ()
     tracked: int = 0
+    aborted: bool = False
+    retries: int = 0
+    retry_time_s: float = 0.0
+    decisions: tuple[dict, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class _BackOff:
+    """A fine segment stopped by the supervisor: where the arm was, and why."""
+
+    q: np.ndarray
+    T_panel_base: np.ndarray
+    reason: str
 
 
 class Executor:
@@ -171,6 +220,8 @@ class Executor:
         base_oracle: For ``Mode.ORACLE`` only: returns the true ``T_panel_base``.
         tracker: Follows the panel between full localisations on the fly (left camera only);
             None makes every fix a full localisation.
+        plan_checker: Checks every planned motion against the site's CAD at the current
+            estimate before it is carried out; None checks nothing.
     """
 
     def __init__(
@@ -185,6 +236,7 @@ class Executor:
         config: ExecutorConfig | None = None,
         base_oracle: Callable[[], np.ndarray] | None = None,
         tracker: PanelTracker | None = None,
+        plan_checker: PlanChecker | None = None,
     ) -> None:
         self.robot = robot
         self.model = model
@@ -196,7 +248,10 @@ class Executor:
         self.config = config or ExecutorConfig()
         self.base_oracle = base_oracle
         self.tracker = tracker
+        self.plan_checker = plan_checker
         self._tracked = 0
+        self._sup = Supervisor(self.config.supervisor, 0)
+        self._last_sigma_m: float | None = None
         self._relocs = 0
         self._reloc_fails = 0
         self._last_fix_s = 0.0
@@ -289,6 +344,8 @@ class Executor:
         self._tracked += tracked
         self._last_fix_s = self.robot.time_s
         self._fixes.append((self.robot.time_s, res.T_panel_base, tracked, float(processing_ms)))
+        sigma = res.sigma_check_m
+        self._last_sigma_m = float(sigma) if math.isfinite(sigma) else res.sigma_base_pos_m
 
     def _measure(self, mode: Mode, current: np.ndarray) -> np.ndarray | None:
         if mode is Mode.OPEN:
@@ -312,9 +369,15 @@ class Executor:
         self.robot.command_joints(q)
         self.robot.advance(seconds)
 
-    def _joint_move(self, q0: np.ndarray, q1: np.ndarray, scale: float) -> MotionStatus:
+    def _joint_move(
+        self, q0: np.ndarray, q1: np.ndarray, scale: float, T_pb: np.ndarray, i: int
+    ) -> MotionStatus | ExecutionResult:
+        """A Ruckig move, checked against the site at the estimate ``T_pb`` before it starts."""
         plan = plan_joint_move(q0, q1, self.model, self.config.control_dt_s, speed_scale=scale)
         if plan.ok:
+            refused = self._check_plan(plan.trajectory.q, T_pb, i)
+            if refused is not None:
+                return refused
             self._stream(plan.trajectory.q, plan.trajectory.qd)
         return plan.status
 
@@ -357,7 +420,10 @@ class Executor:
                 )
                 if q_s is None:
                     continue
-                if self._joint_move(q, q_s, 0.5) is not MotionStatus.OK:
+                moved = self._joint_move(q, q_s, 0.5, self.T_panel_dock, 0)
+                if isinstance(moved, ExecutionResult):
+                    return moved
+                if moved is not MotionStatus.OK:
                     continue
                 q = q_s
                 self._hold(q, cfg.settle_s)
@@ -372,31 +438,178 @@ class Executor:
         else:
             T_pb = self._measure(mode, T_pb)
 
-        # 2. The segments.
-        for i, seg in enumerate(program.segments):
+        # 2. The segments, under the supervisor.
+        self._sup = sup = Supervisor(cfg.supervisor, program.retries)
+        self._retry_s = 0.0
+        first, retry_from = _engagement(program, self.cad)
+        t_back_off: float | None = None
+        i = 0
+        while i < len(program.segments):
+            seg = program.segments[i]
+            if i == first:
+                self._attempt = _Attempt(
+                    EngagementMonitor(cfg.supervisor, self.robot.read_tool()),
+                    FloatFollower(cfg.follow, cfg.control_dt_s),
+                )
+                if t_back_off is not None:
+                    self._retry_s += self.robot.time_s - t_back_off
+                if mode is Mode.CLOSED:
+                    q, T_pb, verdict = self._hold_for_entry(q, T_pb, program, seg)
+                    if verdict.decision is Decision.ABORT:
+                        got = self._retreat(q, T_pb, program, retry_from, mode, i)
+                        if isinstance(got, ExecutionResult):
+                            return got
+                        return self._result(Cause.HOLD, verdict.reason, got[1], i, aborted=True)
+                    # The tare: at rest in free water, just before going in.
+                    self._attempt = dataclasses.replace(
+                        self._attempt,
+                        monitor=EngagementMonitor(cfg.supervisor, self.robot.read_tool()),
+                    )
             if isinstance(seg, JointMove):
                 T_goal = np.linalg.inv(T_pb) @ pose_in_panel(program.poses[seg.to], self.cad)
                 sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
                 if not sol.ok:
                     return fail(Cause.UNREACHABLE, f"segment {i}: pose {seg.to!r} {sol.reason}", i)
-                status = self._joint_move(q, sol.q, seg.speed_scale)
+                status = self._joint_move(q, sol.q, seg.speed_scale, T_pb, i)
+                if isinstance(status, ExecutionResult):
+                    return status
                 if status is not MotionStatus.OK:
                     return fail(Cause.LIMITS, f"segment {i}: {status.value}", i)
                 q = sol.q
             else:
-                result = self._fine_segment(i, seg, program, q, T_pb, mode)
+                engaged = first is not None and i >= first
+                result = self._fine_segment(i, seg, program, q, T_pb, mode, engaged=engaged)
                 if isinstance(result, ExecutionResult):
                     return result
+                if isinstance(result, _BackOff):
+                    t_back_off = self.robot.time_s
+                    got = self._retreat(result.q, result.T_panel_base, program, retry_from, mode,
+                                        i, keep_rotation=isinstance(seg, Turn))  # fmt: skip
+                    if isinstance(got, ExecutionResult):
+                        return got
+                    q, T_pb = got
+                    if isinstance(seg, Turn) or retry_from is None:
+                        verdict = Verdict(Decision.ABORT, f"{result.reason} (not retried: "
+                                          "the interface may have moved)")  # fmt: skip
+                    else:
+                        verdict = sup.after_back_off(result.reason)
+                    sup.note(self.robot.time_s, Phase.RETREAT, verdict)
+                    if verdict.decision is not Decision.RETRY:
+                        return self._result(Cause.BACK_OFF, verdict.reason, T_pb, i, aborted=True)
+                    ref = program.poses[program.segments[retry_from].to]
+                    q, T_pb = self._checkpoint(q, T_pb, ref, mode)
+                    i = retry_from + 1
+                    continue
                 q, T_pb = result
             if getattr(seg, "checkpoint", False) and mode is not Mode.OPEN:
                 q, T_pb = self._checkpoint(q, T_pb, program.poses[seg.to], mode)
+            i += 1
         return self._result(Cause.NONE, "", T_pb, len(program.segments))
 
-    def _result(self, cause: Cause, detail: str, T_pb: np.ndarray, done: int) -> ExecutionResult:
+    def _result(
+        self, cause: Cause, detail: str, T_pb: np.ndarray, done: int, *, aborted: bool = False
+    ) -> ExecutionResult:
+        sup = self._sup
         return ExecutionResult(
             cause is Cause.NONE, cause, detail, T_pb, self._relocs, self._reloc_fails, done,
-            tuple(self._fixes), self._tracked,
+            tuple(self._fixes), self._tracked, aborted, sup.retries_used, self._retry_s,
+            tuple(d.to_json() for d in sup.log),
         )  # fmt: skip
+
+    # --- supervision ----------------------------------------------------------------------
+
+    def _drift_at(self, p_work: np.ndarray) -> np.ndarray | None:
+        """The working point's drift velocity seen from the base, from the recent fixes."""
+        c = self.config.supervisor
+        if not self._fixes:
+            return None
+        t = np.array([f[0] for f in self._fixes])
+        T_base_panel = np.linalg.inv(np.stack([f[1] for f in self._fixes]))
+        p = T_base_panel[:, :3, :3] @ p_work + T_base_panel[:, :3, 3]
+        return drift_velocity(t, p, self.robot.time_s, c.drift_window_s, c.drift_min_fixes)
+
+    def _hold_for_entry(self, q, T_pb, program: TaskProgram, seg):
+        """Hold in free water until the supervisor lets the tool in: ``(q, T_pb, verdict)``.
+
+        While holding, the base is re-localised every ``hold_period_s`` (tracked when the
+        tracker holds the panel) and the arm kept on its pose as each fix puts it."""
+        cfg = self.config
+        sup = self._sup
+        ref = _pose_before(program, seg)
+        p_work = pose_in_panel(program.poses[seg.to], self.cad)[:3, 3]
+        t0 = self.robot.time_s
+        last_reason = None
+        while True:
+            now = self.robot.time_s
+            last = self._fixes[-1][0] if self._fixes else None
+            verdict = sup.entry(now, last, self._last_sigma_m, self._drift_at(p_work), now - t0)
+            if verdict.decision is Decision.GO:
+                if now > t0:
+                    why = f"entering after {now - t0:.1f} s"
+                    sup.note(now, Phase.HOLD, Verdict(Decision.GO, why))
+                # The line in starts on the interface axis as the latest estimate puts it.
+                T_goal = np.linalg.inv(T_pb) @ pose_in_panel(ref, self.cad)
+                T_now = fk(q, self.model) @ self.model.tool
+                if np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]) > ALIGN_M:
+                    sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
+                    if sol.ok and self._joint_move(q, sol.q, 0.2, T_pb, -1) is MotionStatus.OK:
+                        q = sol.q
+                return q, T_pb, verdict
+            if verdict.reason != last_reason or verdict.decision is Decision.ABORT:
+                sup.note(now, Phase.HOLD, verdict)
+                last_reason = verdict.reason
+            if verdict.decision is Decision.ABORT:
+                return q, T_pb, verdict
+            self._hold(q, cfg.hold_period_s)
+            fix, latency_s, _ = self._fix_on_the_fly(T_pb, p_work)
+            self._hold(q, latency_s)  # processing
+            if fix is None:
+                continue
+            T_pb = self._updated(T_pb, fix, p_work)
+            # In free water a few mm off the hold pose cost nothing: the line in is planned
+            # from the estimate; a larger drift is followed, so as not to leave the axis.
+            T_goal = np.linalg.inv(T_pb) @ pose_in_panel(ref, self.cad)
+            T_now = fk(q, self.model) @ self.model.tool
+            if np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]) < HOLD_FOLLOW_M:
+                continue
+            sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
+            if sol.ok and self._joint_move(q, sol.q, 0.2, T_pb, -1) is MotionStatus.OK:
+                q = sol.q
+
+    def _retreat(self, q, T_pb, program: TaskProgram, retry_from: int | None, mode: Mode,
+                 i: int, keep_rotation: bool = False):  # fmt: skip
+        """Back off along the interface axis to the stand-off (the pose the attempt started
+        from), jerk-limited, following the float: ``(q, T_pb)`` or a failed result."""
+        cfg = self.config
+        self._hold(q, 2 * cfg.control_dt_s)  # stop (within the servos' acceleration)
+        to = program.segments[retry_from].to if retry_from is not None else None
+        if to is None:
+            return q, T_pb
+        T_goal = pose_in_panel(program.poses[to], self.cad)
+        if keep_rotation:  # a turned tool leaves as it is: turning back would turn the valve
+            T_goal[:3, :3] = (T_pb @ fk(q, self.model) @ self.model.tool)[:3, :3]
+        seg = Line(type="line", to=to, speed_m_s=cfg.retreat_speed_m_s, accel_m_s2=0.5,
+                   jerk_m_s3=5.0, track_period_s=0.6 if mode is Mode.CLOSED else 0.0)  # fmt: skip
+        got = self._fine_segment(i, seg, program, q, T_pb, mode, retreat=True, T_goal=T_goal)
+        if isinstance(got, _BackOff):  # nothing better to do than go on out
+            return got.q, got.T_panel_base
+        return got
+
+    def _check_plan(
+        self, q_samples: np.ndarray, T_pb: np.ndarray, i: int, turning: bool = False,
+        note: bool = True,
+    ) -> ExecutionResult | None:  # fmt: skip
+        """A failed result if the planned motion hits the site as the CAD puts it at the
+        estimate ``T_pb``; None if it is clear (or there is no checker)."""
+        if self.plan_checker is None:
+            return None
+        hit = self.plan_checker.first_collision(q_samples, T_pb, turning=turning)
+        if hit is None:
+            return None
+        why = f"segment {i}: the plan for the current estimate is not clear ({hit}); arm stopped"
+        if note:
+            self._sup.note(self.robot.time_s, Phase.TRANSIT, Verdict(Decision.ABORT, why))
+        return self._result(Cause.PLAN_COLLISION, why, T_pb, max(i, 0), aborted=True)
 
     def _updated(self, T_prior: np.ndarray, fix: Localisation, p_work: np.ndarray) -> np.ndarray:
         """The estimate after an on-the-fly fix: the fix itself when its rotation is well
@@ -475,22 +688,30 @@ class Executor:
             return q, T_pb
         T_goal = np.linalg.inv(new) @ pose_in_panel(ref, self.cad)
         sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
-        if sol.ok and self._joint_move(q, sol.q, 0.2) is MotionStatus.OK:
+        if sol.ok and self._joint_move(q, sol.q, 0.2, new, -1) is MotionStatus.OK:
             q = sol.q
         return q, new
 
-    def _fine_segment(self, i, seg, program, q, T_pb, mode):
+    def _fine_segment(self, i, seg, program, q, T_pb, mode, *, engaged=False, retreat=False,
+                      T_goal=None):  # fmt: skip
         """A line or turn: planned for the current estimate, then followed in joint space. An
         on-the-fly re-localisation (``Line.relocalise_at_m``) re-solves the rest of the path and
         moves onto it with a jerk-limited blend; in ORACLE mode the path is re-solved every
-        step from the true base."""
+        step from the true base.
+
+        Engaged (in or entering an interface) or retreating from one, the arm follows the
+        tool's float; engaged, the supervisor watches the float and the wrist load every step
+        and every fix, and a ``_BackOff`` is returned the moment it says so. ``T_goal``
+        replaces the line's pose (panel frame)."""
         cfg = self.config
         dt = cfg.control_dt_s
         tool_inv = np.linalg.inv(self.model.tool)
         T_base_tool0 = fk(q, self.model) @ self.model.tool
         T_panel_start = T_pb @ T_base_tool0
         if isinstance(seg, Line):
-            T_panel_goal = pose_in_panel(program.poses[seg.to], self.cad)
+            T_panel_goal = T_goal if T_goal is not None else pose_in_panel(
+                program.poses[seg.to], self.cad)  # fmt: skip
+            pose_dist = float(np.linalg.norm(T_panel_goal[:3, 3] - T_panel_start[:3, 3]))
             if seg.press_m > 0:
                 along = T_panel_goal[:3, 3] - T_panel_start[:3, 3]
                 T_panel_goal[:3, 3] += seg.press_m * along / max(np.linalg.norm(along), 1e-9)
@@ -505,6 +726,7 @@ class Executor:
                 [0.0, 0.0, -math.radians(seg.angle_deg)]).as_matrix()  # fmt: skip
             speed = dict(speed_m_s=0.01, angular_speed_rad_s=math.radians(seg.speed_deg_s))
             fixes = []
+            pose_dist = 0.0
         track = seg.track_period_s if mode is Mode.CLOSED else 0.0
         plan = plan_line(T_base_tool0, np.linalg.inv(T_pb) @ T_panel_goal, q, self.model, dt,
                          **speed)  # fmt: skip
@@ -516,6 +738,25 @@ class Executor:
         T_panel_path = T_pb @ fk(q_ref, self.model) @ self.model.tool
         travelled = np.linalg.norm(T_panel_path[:, :3, 3] - T_panel_path[0, :3, 3], axis=-1)
         n = len(q_ref)
+        # Checked up to the pose: a press past it is meant to meet the stop.
+        clear = travelled <= pose_dist + 1e-3 if isinstance(seg, Line) else np.ones(n, bool)
+        refused = self._check_plan(q_ref[clear], T_pb, i, turning=isinstance(seg, Turn),
+                                   note=not retreat)  # fmt: skip
+        if refused is not None:
+            if not retreat:
+                return refused
+            self._sup.note(self.robot.time_s, Phase.RETREAT,
+                           Verdict(Decision.GO, "retreating though " + refused.detail))  # fmt: skip
+        att = self._attempt if (engaged or retreat) else None
+        monitor = att.monitor if (att is not None and engaged) else None
+        follower = att.follower if att is not None else None
+        offset0 = follower.offset_base_m.copy() if follower is not None else np.zeros(3)
+        # Where the float should first meet a stop: the pose of a line (its press goes on
+        # past it); a turn keeps what its line left.
+        meets_stop = pose_dist - 0.005
+        press_before = att.press_m if att is not None else 0.0
+        phase = Phase.RETREAT if retreat else (
+            Phase.TURN if isinstance(seg, Turn) else Phase.ENGAGE if engaged else Phase.APPROACH)
         q_from = q_ref
         weights = np.ones(1)
         blend_start = 0
@@ -565,6 +806,14 @@ class Executor:
                         wait_steps = min(MAX_BACKOFF * track_steps, 2 * wait_steps)
                 if pending and step >= pending[0][0] and not ending:
                     _, fix, t_capture = pending.pop(0)
+                    if monitor is not None:
+                        p_w = np.append(T_panel_goal[:3, 3], 1.0)
+                        d = np.linalg.inv(T_pb) @ p_w - np.linalg.inv(fix.T_panel_base) @ p_w
+                        jump = np.linalg.norm(d[:3])
+                        verdict = monitor.fix(float(jump))
+                        if verdict.decision is Decision.BACK_OFF:
+                            self._sup.note(self.robot.time_s, phase, verdict)
+                            return _BackOff(q_prev, T_pb, verdict.reason)
                     T_pb = self._extrapolated(
                         self._updated(T_pb, fix, T_panel_goal[:3, 3]), t_capture,
                         T_panel_goal[:3, 3],
@@ -590,10 +839,33 @@ class Executor:
                 w = weights[min(step - blend_start, len(weights) - 1)]
                 at = min(step, len(q_ref) - 1)  # corrected plans run on past the path's end
                 q_cmd = q_from[at] + w * (q_ref[at] - q_from[at])
+            history = [*history[1:], q_cmd]  # the plan's commands: blends join them
+            if follower is not None:
+                reading = self.robot.read_tool()
+                if retreat:
+                    press = 0.0  # take back any push along the axis: the arm is leaving
+                elif isinstance(seg, Turn):
+                    press = press_before
+                elif travelled[k] >= meets_stop:
+                    press = max(0.0, float(travelled[k]) - pose_dist)
+                else:
+                    press = None
+                T_bt = fk(q_cmd, self.model) @ self.model.tool
+                shift = follower.update(reading.stroke_m, T_bt[:3, :3], press) - offset0
+                if np.linalg.norm(shift) > 1e-6:
+                    T_bt[:3, 3] += shift
+                    sol = ik(T_bt @ tool_inv, q_prev, self.model)
+                    if sol.ok:
+                        q_cmd = sol.q
+                if monitor is not None:
+                    att.press_m = press or 0.0
+                    verdict = monitor.update(reading, att.press_m)
+                    if verdict.decision is Decision.BACK_OFF:
+                        self._sup.note(self.robot.time_s, phase, verdict)
+                        return _BackOff(q_prev, T_pb, verdict.reason)
             self.robot.command_joints(q_cmd, (q_cmd - q_prev) / dt)
             self.robot.advance(dt)
             q_prev = q_cmd
-            history = [*history[1:], q_cmd]
         return q_prev, T_pb
 
 
@@ -611,3 +883,42 @@ def _at_working_point(T_prior: np.ndarray, T_fix: np.ndarray, p_panel: np.ndarra
     T = T_prior.copy()
     T[:3, 3] = p_panel - T_prior[:3, :3] @ p_base
     return T
+
+
+@dataclasses.dataclass
+class _Attempt:
+    """What one engagement carries from segment to segment: its monitor (with the tare taken
+    before it), the float follower's offset, and the press its line left."""
+
+    monitor: EngagementMonitor
+    follower: FloatFollower
+    press_m: float = 0.0
+
+
+def _engages(seg, program: TaskProgram, cad: PanelCAD) -> bool:
+    """A segment that goes into an interface: a line to a pose behind its mouth, or a turn."""
+    if isinstance(seg, Turn):
+        return True
+    if not isinstance(seg, Line):
+        return False
+    ref = program.poses[seg.to]
+    return ref.frame in cad.interfaces and ref.xyz_m[2] < 0.0
+
+
+def _engagement(program: TaskProgram, cad: PanelCAD) -> tuple[int | None, int | None]:
+    """``(first, retry_from)``: the first segment that engages (None if none does), and the
+    last checkpoint before it, where a retry starts from (None if there is none)."""
+    first = next((i for i, s in enumerate(program.segments) if _engages(s, program, cad)), None)
+    if first is None:
+        return None, None
+    checkpoints = [i for i in range(first) if getattr(program.segments[i], "checkpoint", False)]
+    return first, (checkpoints[-1] if checkpoints else None)
+
+
+def _pose_before(program: TaskProgram, seg) -> PoseRef:
+    """The pose the arm is at when a segment starts (the last ``to`` before it)."""
+    i = program.segments.index(seg)
+    for prev in reversed(program.segments[:i]):
+        if getattr(prev, "to", None) is not None:
+            return program.poses[prev.to]
+    raise ValueError(f"segments.{i}: no pose before it")

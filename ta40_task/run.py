@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -15,7 +16,13 @@ from ta40_task.executor import Executor, ExecutorConfig, Mode
 from ta40_task.fileio import write_atomic
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
-from ta40_task.robot_interface import LeftImage, RobotInterface, RobotPassThrough, StereoPair
+from ta40_task.robot_interface import (
+    LeftImage,
+    RobotInterface,
+    RobotPassThrough,
+    StereoPair,
+    ToolReading,
+)
 from ta40_task.survey import build_localiser
 from ta40_task.tasks.schema import load_task
 from ta40_task.vision.track import PanelTracker, TrackerConfig
@@ -72,6 +79,10 @@ class EpisodeRunner:
         self.tracker_config = tracker_config or TrackerConfig()
         self.T_world_panel = self.cfg.site.panel.T_world_panel.T
         self.T_panel_dock = np.linalg.inv(self.T_world_panel) @ self.cfg.rov.T_world_dock.T
+        from ta40_task.sim.plan_check import CadPlanChecker
+
+        self.plan_checker = CadPlanChecker(self.cfg, self.tool, self.cache_dir)
+        """Checks the executor's plans against the site's CAD (its own PyBullet client)."""
         self.setup_s = time.perf_counter() - t0
         """Wall time spent building what the episodes share, seconds."""
 
@@ -140,6 +151,7 @@ class EpisodeRunner:
                     self.calib, self.localiser.map, self.model, self.tracker_config,
                     self.localiser.config,
                 ),
+                plan_checker=self.plan_checker,
             )  # fmt: skip
             t_run = time.perf_counter()
             try:
@@ -166,6 +178,16 @@ class EpisodeRunner:
         }
         return record
 
+    @staticmethod
+    def _clear_of_panel(w) -> bool:
+        """Ground truth: the tool is out of every interface and the arm touches nothing of the
+        site."""
+        for entry in w.interfaces.values():
+            T_iface_tool = entry["T_iface_world"] @ w.true_T_world_tool()
+            if T_iface_tool[2, 3] < 0.02 and np.hypot(*T_iface_tool[:2, 3]) < 0.1:
+                return False
+        return not w.touching_site()
+
     def _record(self, w, result, mode: Mode, seed: int, T_panel_world: np.ndarray) -> dict:
         """The episode's JSON-ready record, scored from the world's ground truth."""
         T_true = T_panel_world @ w.true_T_world_base()
@@ -186,6 +208,15 @@ class EpisodeRunner:
             reason = "collision"
         else:
             reason = "tolerance"
+        clear = self._clear_of_panel(w)
+        if outcome.damaged:
+            outcome_class = OutcomeClass.DAMAGED
+        elif success:
+            outcome_class = OutcomeClass.SUCCESS
+        elif result.aborted and clear:
+            outcome_class = OutcomeClass.ABORTED
+        else:
+            outcome_class = OutcomeClass.FAILED
         # Each accepted fix against the true base at its time: at the base and at the interface.
         t_log, T_log = w.true_base_trajectory()
         p_iface = self.cad.interfaces[crit.interface].T_panel_iface[:3, 3]
@@ -206,6 +237,9 @@ class EpisodeRunner:
         return {
             "env": self.cfg.id, "task": self.program.name, "seed": int(seed), "mode": mode.value,
             "success": bool(success), "reason": reason, "detail": result.detail,
+            "outcome_class": outcome_class.value, "true_clear_of_panel": clear,
+            "retries": result.retries, "retry_time_s": result.retry_time_s,
+            "decisions": list(result.decisions),
             "base_err_mm": base_err, "final_err_mm": final_err, "outcome": outcome.__dict__,
             "docking_offset": w.docking_offset.tolist(), "drift_rms_mm": drift_rms_mm,
             "fixes": fixes, "sim_time_s": w.time_s, "setup_s": self.setup_s,
@@ -215,6 +249,21 @@ class EpisodeRunner:
             # Wall time, so kept apart from the fixes (which a seed reproduces exactly).
             "fix_processing_ms": [ms for *_, ms in result.fixes],
         }  # fmt: skip
+
+
+class OutcomeClass(str, enum.Enum):
+    """How an episode ended, for an engineer: the safety rule's three classes, and a fourth
+    for anything else."""
+
+    SUCCESS = "success"
+    """The task was done, judged from ground truth."""
+    ABORTED = "aborted"
+    """The executor stopped on purpose, with its cause, the arm clear of the panel, no damage."""
+    DAMAGED = "damaged"
+    """A contact force exceeded the damage threshold: a defect of the product."""
+    FAILED = "failed"
+    """Neither: the task was not done, without damage, and not by a clean abort (the executor
+    believed it done, or stopped for want of a plan, or left the tool in the interface)."""
 
 
 def run_episode(
@@ -245,6 +294,9 @@ class _Timed(RobotPassThrough):
 
     def command_joints(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         self._timed(self._robot.command_joints, q, qd)
+
+    def read_tool(self) -> ToolReading:
+        return self._timed(self._robot.read_tool)
 
     def capture_stereo(self) -> StereoPair:
         return self._timed(self._robot.capture_stereo)

@@ -105,6 +105,9 @@ class TaskProgram(_Model):
     poses: dict[str, PoseRef] = Field(min_length=1)
     segments: tuple[Segment, ...] = Field(min_length=1)
     success: SuccessCriterion
+    retries: int = Field(default=2, ge=0, le=10)
+    """Times the supervisor may try an engagement again after backing off, from the last
+    checkpoint before it (the stand-off)."""
     source: str = Field(default="", exclude=True)
 
     @model_validator(mode="after")
