@@ -1,8 +1,9 @@
 """The small interface through which the executor drives an arm: what a real system offers.
 
 A controller may read the joint encoders, command the joints, capture a stereo pair and let time
-pass. Nothing else: no simulator state. The simulator implements it (``ta40_task.sim.robot``), and
-a real arm and cameras could implement it later without touching the loop.
+pass. Nothing else: no simulator state. The simulator implements it through its Gymnasium
+environment (``ta40_task.env.EnvRobot``, which drives ``SubseaPanelEnv`` with ``joint_delta``
+actions), and a real arm and cameras could implement it later without touching the loop.
 """
 
 from __future__ import annotations

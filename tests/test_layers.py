@@ -82,6 +82,91 @@ def test_executor_does_not_import_the_simulator():
             assert not bad, f"{name} imports {bad}: the loop must not read simulator state"
 
 
+def module_file(name: str) -> Path | None:
+    """The source file of a ta40_task module (None if ``name`` is not one, e.g. a class)."""
+    parts = name.split(".")[1:]
+    if not parts:  # the package itself
+        return PKG / "__init__.py"
+    for path in (PKG.joinpath(*parts[:-1], parts[-1] + ".py"), PKG.joinpath(*parts, "__init__.py")):
+        if path.is_file():
+            return path
+    return None
+
+
+def internal_imports(path: Path) -> set[str]:
+    """The ta40_task modules a file imports, anywhere in it (inside functions too): for
+    ``from ta40_task.x import y`` that is ``ta40_task.x`` and, if ``y`` is a module, it too; and
+    every parent package, whose ``__init__`` runs first."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names if a.name.split(".")[0] == "ta40_task")
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            if node.module.split(".")[0] != "ta40_task":
+                continue
+            names.add(node.module)
+            for alias in node.names:
+                if module_file(f"{node.module}.{alias.name}") is not None:
+                    names.add(f"{node.module}.{alias.name}")
+    parents = {".".join(n.split(".")[:k]) for n in names for k in range(1, n.count(".") + 1)}
+    return {n for n in names | parents if module_file(n) is not None}
+
+
+def import_closure(root: str) -> dict[str, list[str]]:
+    """Every ta40_task module ``root`` loads, directly or in turn, with the import chain that
+    leads to it (``root`` first)."""
+    chains = {root: [root]}
+    todo = [root]
+    while todo:
+        name = todo.pop()
+        for dep in sorted(internal_imports(module_file(name))):
+            if dep not in chains:
+                chains[dep] = [*chains[name], dep]
+                todo.append(dep)
+    return chains
+
+
+def simulator_leaks(root: str) -> list[str]:
+    """Import chains from ``root`` to ``ta40_task.sim`` or to a module that imports pybullet."""
+    leaks = []
+    for name, chain in sorted(import_closure(root).items()):
+        uses_pybullet = any(n.split(".")[0] == "pybullet" for n in imports_of(module_file(name)))
+        if name == "ta40_task.sim" or name.startswith("ta40_task.sim.") or uses_pybullet:
+            leaks.append(" -> ".join(chain))
+    return leaks
+
+
+def tasks_modules() -> list[str]:
+    return sorted(
+        "ta40_task." + ".".join(p.relative_to(PKG).with_suffix("").parts).removesuffix(".__init__")
+        for p in (PKG / "tasks").rglob("*.py")
+    )
+
+
+@pytest.mark.parametrize("root", ["ta40_task.executor", *tasks_modules()])
+def test_controller_side_never_loads_the_simulator(root):
+    # Transitively: a helper that the executor or a task module imports must not bring in
+    # simulator state either (supervisor.py, once the executor imports it, is covered too).
+    assert module_file(root) is not None, root
+    leaks = simulator_leaks(root)
+    assert not leaks, "the loop must not read simulator state:\n" + "\n".join(leaks)
+
+
+def test_closure_follows_imports_inside_functions_and_from_imports(tmp_path, monkeypatch):
+    pkg = tmp_path / "ta40_task"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sub" / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("def f():\n    from ta40_task.sub import b\n")
+    (pkg / "sub" / "b.py").write_text("import ta40_task.c\n")
+    (pkg / "c.py").write_text("import pybullet\n")
+    monkeypatch.setattr(sys.modules[__name__], "PKG", pkg)
+    assert simulator_leaks("ta40_task.a") == ["ta40_task.a -> ta40_task.sub.b -> ta40_task.c"]
+    (pkg / "c.py").write_text("import math\n")
+    assert simulator_leaks("ta40_task.a") == []
+
+
 def test_importing_kinematics_loads_no_simulator_vision_or_gym():
     code = (
         "import sys, ta40_task.kinematics, ta40_task.sim.urdf, ta40_task.assets;"

@@ -5,7 +5,7 @@ the ROV, the arm with its tool, the panel with its interfaces, and the wrist cam
 two faces:
 
 - the robot's: ``read_joints`` (encoders), ``command_joints``, ``capture_stereo`` and ``step``, the
-  only things a controller may use (see ``SimRobot``);
+  only things a controller may use (the executor reaches them through ``ta40_task.env.EnvRobot``);
 - the simulator's ground truth, for scoring and diagnostics only: methods and properties named
   ``true_...``, and the task outcomes.
 
