@@ -12,6 +12,9 @@ from ta40_task.fileio import write_atomic
 from ta40_task.kinematics.calibration import Identification
 
 MODEL_FORMAT = "ta40_task arm model v1"
+MAX_FRAME_ERROR = 0.1
+"""Largest generalized error a model may hold, metres or radians: a calibrated arm's errors are a
+few mm and mrad, so anything near this is a broken file, not an arm."""
 
 
 class ArmModelError(TA40Error, ValueError):
@@ -42,7 +45,9 @@ def load_arm_model(path: str | Path) -> np.ndarray:
     if not path.is_file():
         raise ArmModelError(f"{path}: arm model file not found")
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ArmModelError(f"{path}: cannot read ({exc.strerror})") from None
     except (json.JSONDecodeError, UnicodeDecodeError):
         raise ArmModelError(f"{path}: not a JSON arm model") from None
     if not isinstance(data, dict) or data.get("format") != MODEL_FORMAT:
@@ -53,4 +58,7 @@ def load_arm_model(path: str | Path) -> np.ndarray:
         raise ArmModelError(f"{path}: eps: expected a 7 x 6 array of numbers") from None
     if eps.shape != (7, 6) or not np.all(np.isfinite(eps)):
         raise ArmModelError(f"{path}: eps: expected a finite 7 x 6 array, got shape {eps.shape}")
+    if np.abs(eps).max() > MAX_FRAME_ERROR:
+        raise ArmModelError(f"{path}: eps: expected errors within +-{MAX_FRAME_ERROR:g} m or rad, "
+                            f"got {np.abs(eps).max():g}")  # fmt: skip
     return eps

@@ -28,11 +28,16 @@ from ta40_task.arm_model import load_arm_model
 from ta40_task.config import EnvConfig, load_env
 from ta40_task.errors import TA40Error
 from ta40_task.executor import Mode
-from ta40_task.fileio import write_atomic
+from ta40_task.fileio import dumps_strict, write_atomic
+from ta40_task.panel.cad import PanelCAD
+from ta40_task.tasks.plan import check_frames
 from ta40_task.tasks.schema import load_task
 
 EPISODES_FILE = "episodes.jsonl"
 SUMMARY_FILE = "summary.json"
+RECORD_FIELDS = frozenset({"seed", "mode", "config_hash", "success", "reason", "base_err_mm",
+                           "sim_time_s", "real_time_factor", "drift_rms_mm"})  # fmt: skip
+"""Fields of an episode record that the summary and the plots read."""
 
 
 class CampaignError(TA40Error, ValueError):
@@ -163,6 +168,7 @@ def plan_jobs(spec: CampaignSpec) -> list[Job]:
     """
     cfg = load_env(spec.env)
     program = load_task(spec.task)
+    check_frames(program, PanelCAD.from_config(cfg))
     values: tuple[float | None, ...] = (None,) if spec.sweep is None else spec.sweep.values
     jobs = []
     for value in values:
@@ -214,16 +220,55 @@ def _key(seed: int, sweep_value: float | None) -> tuple[int, float | None]:
 
 
 def read_records(path: Path) -> list[dict]:
-    """The episode records of a JSONL file; a torn last line (from a killed run) is dropped."""
-    if not path.is_file():
+    """The episode records of a JSONL file; a torn last line (from a killed run) is dropped.
+
+    Raises:
+        CampaignError: If the file cannot be read, or a line other than a torn last one is not
+            a record (a JSON object with an integer ``seed`` and a string ``mode``), naming the
+            file and the line: a campaign is never resumed from records it cannot trust.
+    """
+    if not path.exists():
         return []
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise CampaignError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise CampaignError(f"{path}: not a text file (not UTF-8 at byte {exc.start})") from None
+    lines = text.splitlines()
     records = []
-    for line in path.read_text().splitlines():
+    for i, line in enumerate(lines, start=1):
         try:
-            records.append(json.loads(line))
+            record = json.loads(line)
         except json.JSONDecodeError:
-            continue
+            if i == len(lines) and not text.endswith("\n"):
+                break  # torn by a kill while it was written: that episode runs again
+            raise CampaignError(f"{path}: line {i}: not a JSON record") from None
+        if not isinstance(record, dict):
+            raise CampaignError(f"{path}: line {i}: expected a JSON object")
+        seed = record.get("seed")
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise CampaignError(f"{path}: line {i}: seed: expected a non-negative integer")
+        if not isinstance(record.get("mode"), str):
+            raise CampaignError(f"{path}: line {i}: mode: expected a string")
+        missing = sorted(RECORD_FIELDS - set(record))
+        if missing:
+            raise CampaignError(f"{path}: line {i}: {missing[0]}: missing field")
+        records.append(record)
     return records
+
+
+def check_out_dir(out: Path) -> None:
+    """Check, before any episode runs, that the campaign's files can be written in ``out``.
+
+    Raises:
+        CampaignError: If ``out`` or one of the campaign's files in it is of the wrong kind.
+    """
+    if out.exists() and not out.is_dir():
+        raise CampaignError(f"--out {out}: not a directory")
+    for name in (EPISODES_FILE, SUMMARY_FILE):
+        if (out / name).exists() and not (out / name).is_file():
+            raise CampaignError(f"--out {out}: {name}: not a file")
 
 
 class _Appender:
@@ -239,7 +284,7 @@ class _Appender:
         self._f = path.open("a")
 
     def add(self, record: dict) -> None:
-        self._f.write(json.dumps(record, default=float) + "\n")
+        self._f.write(dumps_strict(record) + "\n")
         self._f.flush()
         os.fsync(self._f.fileno())
 
@@ -320,6 +365,7 @@ def run_campaign(
     """
     out = Path(spec.out)
     path = out / EPISODES_FILE
+    check_out_dir(out)
     jobs = plan_jobs(spec)
     existing = read_records(path)
     if existing and not spec.resume:
@@ -352,7 +398,7 @@ def run_campaign(
     elapsed = time.perf_counter() - t0
     records = [r for r in read_records(path) if r["mode"] == spec.mode.value]
     summary = summarise(records, spec, elapsed, len(todo))
-    write_atomic(out / SUMMARY_FILE, lambda p: p.write_text(json.dumps(summary, indent=2)))
+    write_atomic(out / SUMMARY_FILE, lambda p: p.write_text(dumps_strict(summary, indent=2)))
     write_plots(records, out, spec.sweep)
     return summary
 
@@ -460,7 +506,10 @@ def write_plots(records: list[dict], out: Path, sweep: Sweep | None) -> list[Pat
     if not records:
         return []
     ok = np.array([bool(r["success"]) for r in records])
-    offset_mm = np.array([1e3 * np.linalg.norm(r["docking_offset"][:3]) for r in records])
+    # Records written before the ground-truth rename call it docking_offset.
+    offset_mm = np.array([1e3 * np.linalg.norm(r.get("true_docking_offset",
+                                                     r.get("docking_offset"))[:3])
+                          for r in records])  # fmt: skip
     drift_mm = np.array([r["drift_rms_mm"] for r in records])
     written = []
 

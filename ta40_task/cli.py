@@ -1,18 +1,24 @@
 """The ``ta40`` command.
 
 Every subcommand prints a human-readable summary, or JSON with ``--json``. A user mistake ends
-with a one-line reason on stderr and a non-zero exit status, never a traceback.
+with a one-line reason on stderr and a non-zero exit status, never a traceback. JSON output is
+strict (no ``NaN`` or ``Infinity``: None where a value does not apply) and is the only thing on
+stdout, whatever the simulator prints meanwhile.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import contextlib
+import ctypes
+import io
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from ta40_task.errors import TA40Error
+from ta40_task.fileio import dumps_strict
 
 EXIT_USAGE = 2
 EXIT_FAILED = 1
@@ -207,7 +213,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         result, report = run_camera_session(cfg, args.seed, args.poses, calib)
     report["model_file"] = str(save_arm_model(args.out, result, report))
     if args.json:
-        print(json.dumps(report, indent=2))
+        _print_json(report)
     else:
         print(f"{report['n_params']} errors from {args.poses} poses (condition "
               f"{report['condition_number']:.1f}): held-out RMS {report['rms_before_mm']:.2f} mm "
@@ -228,7 +234,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     )  # fmt: skip
     summary = run_campaign(spec)
     if args.json:
-        print(json.dumps(summary, indent=2))
+        _print_json(summary)
         return 0
     lo, hi = summary["wilson95"]
     rows = [
@@ -256,16 +262,75 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_json(obj: object) -> None:
+    """Print ``obj`` as strict JSON: non-finite numbers become null, never ``NaN``."""
+    print(dumps_strict(obj, indent=2))
+
+
+@contextlib.contextmanager
+def _stdout_for_json_only() -> Iterator[None]:
+    """Keep stdout for the JSON alone: while the command runs, whatever is written to file
+    descriptor 1 (PyBullet's GUI and C code print there) goes to stderr, and what Python
+    prints is held back and written to the real stdout at the end."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no stdout at all: nothing to keep clean
+        yield
+        return
+    real, held = sys.stdout, io.StringIO()
+    os.dup2(2, 1)
+    sys.stdout = held
+    try:
+        yield
+    finally:
+        sys.stdout = real
+        _flush_c_stdio()  # C's buffer would otherwise reach the real stdout at exit
+        os.dup2(saved, 1)
+        os.close(saved)
+        real.write(held.getvalue())
+        real.flush()
+
+
+def _flush_c_stdio() -> None:
+    with contextlib.suppress(OSError, AttributeError, TypeError):  # no C library (not POSIX)
+        ctypes.CDLL(None).fflush(None)
+
+
+def _check_run_inputs(args: argparse.Namespace) -> None:
+    """Validate every input of ``ta40 run`` before anything is built (the calibration and the
+    localiser take seconds to minutes): each error names the file, the field and the reason."""
+    from ta40_task.arm_model import load_arm_model
+    from ta40_task.config import load_env
+    from ta40_task.panel.cad import PanelCAD
+    from ta40_task.tasks.plan import check_frames
+    from ta40_task.tasks.schema import load_task
+
+    if args.video is not None and args.video.suffix.lower() != ".mp4":
+        raise UsageError(f"--video {args.video}: expected a .mp4 file name")
+    if args.gui:
+        from ta40_task.errors import DisplayUnavailableError
+        from ta40_task.sim.bullet import require_display
+
+        try:
+            require_display()
+        except DisplayUnavailableError as exc:
+            raise DisplayUnavailableError(f"--gui: {exc}") from None
+    cfg = load_env(args.env)
+    check_frames(load_task(args.task), PanelCAD.from_config(cfg))
+    if args.robot_model is not None:
+        load_arm_model(args.robot_model)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from ta40_task.executor import Mode
     from ta40_task.run import run_episode
 
-    if args.video is not None and args.video.suffix.lower() != ".mp4":
-        raise UsageError(f"--video {args.video}: expected a .mp4 file name")
+    _check_run_inputs(args)
     result = run_episode(args.env, args.task, args.seed, Mode(args.mode), gui=args.gui,
                          video=args.video, robot_model=args.robot_model)  # fmt: skip
     if args.json:
-        print(json.dumps(result, indent=2, default=float))
+        _print_json(result)
     else:
         print(f"{result['task']} ({result['mode']}): success={result['success']} "
               f"reason={result['reason']} base_err={result['base_err_mm']:.2f} mm "
@@ -278,7 +343,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     report = validate_program(args.task, args.env, args.samples, args.seed)
     if args.json:
-        print(json.dumps(report, indent=2))
+        _print_json(report)
     else:
         verdict = "feasible" if report["feasible"] else "NOT feasible"
         print(
@@ -287,7 +352,14 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         )
         for name, rate in report["waypoint_pass_rate"].items():
             print(f"  {name:<14} {100 * rate:5.1f}% pass")
-    return 0 if report["feasible"] else EXIT_FAILED
+    if report["feasible"]:
+        return 0
+    # Like every failure, one line on stderr; the report above says the rest.
+    first = report["failures"][0]["reasons"][0]
+    bad = report["n"] - round(report["feasible_fraction"] * report["n"])
+    print(f"ta40: validate {args.task}: not feasible in {bad} of {report['n']} dockings; "
+          f"first: {first}", file=sys.stderr)  # fmt: skip
+    return EXIT_FAILED
 
 
 def _cmd_calibrate_cameras(args: argparse.Namespace) -> int:
@@ -299,7 +371,7 @@ def _cmd_calibrate_cameras(args: argparse.Namespace) -> int:
     if args.out:
         report["calibration_file"] = str(calib.save(args.out))
     if args.json:
-        print(json.dumps(report, indent=2))
+        _print_json(report)
     else:
         for key, value in report.items():
             if isinstance(value, float):
@@ -315,7 +387,7 @@ def _cmd_localise(args: argparse.Namespace) -> int:
     result = run_localise(args.env, args.episodes, args.seed, calib,
                           calibration_source=args.calibration or "")  # fmt: skip
     if args.json:
-        print(json.dumps(result, indent=2))
+        _print_json(result)
     else:
         fails = result["failures_by_reason"]
         print(f"localised {result['localised']}/{result['n']} (failures {fails})")
@@ -347,7 +419,7 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
 
     result = bench_sim(args.env, args.seed, args.steps, args.pairs)
     if args.json:
-        print(json.dumps(result, indent=2))
+        _print_json(result)
     else:
         for key in ("physics_steps_per_s", "real_time_factor", "stereo_pair_ms",
                     "stereo_pair_water_ms"):  # fmt: skip
@@ -360,7 +432,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     meta = render_to_dir(args.env, args.seed, args.out, args.joints, water=not args.no_water)
     if args.json:
-        print(json.dumps(meta, indent=2))
+        _print_json(meta)
     else:
         print(
             f"wrote left.png, right.png, left_depth.npy, right_depth.npy, meta.json to {args.out}"
@@ -381,7 +453,7 @@ def _cmd_bench_ik(args: argparse.Namespace) -> int:
         repeats=args.repeats,
     )
     if args.json:
-        print(json.dumps(result, indent=2))
+        _print_json(result)
     else:
         _print_ik_table(result)
     return 0
@@ -416,16 +488,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return int(args.func(args))
+        with _stdout_for_json_only() if getattr(args, "json", False) else contextlib.nullcontext():
+            return int(args.func(args))
     except UsageError as exc:
-        print(str(exc), file=sys.stderr)
+        print(_one_line(str(exc)), file=sys.stderr)
         return EXIT_USAGE
     except TA40Error as exc:
-        print(f"ta40: {exc}", file=sys.stderr)
+        print(f"ta40: {_one_line(str(exc))}", file=sys.stderr)
+        return EXIT_FAILED
+    except OSError as exc:  # a file the command writes or reads that the library did not name
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"ta40: {where}{_one_line(exc.strerror or str(exc))}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
         print("ta40: interrupted", file=sys.stderr)
         return 130
+
+
+def _one_line(text: str) -> str:
+    """The error contract is one line: a message quoting a value with a newline keeps to it."""
+    return " ".join(text.split("\n"))
 
 
 if __name__ == "__main__":

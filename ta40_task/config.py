@@ -35,7 +35,13 @@ class EnvConfigError(TA40Error, ValueError):
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # NaN and infinity pass every bound pydantic checks (or fail it with a confusing message).
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+MAX_POSITION_M = 1000.0
+"""Largest coordinate of a pose, metres: the site is a few metres across, so anything larger is a
+typo or a unit mistake (and would break the physics)."""
 
 
 class Pose(_Model):
@@ -44,11 +50,18 @@ class Pose(_Model):
     xyz_m: Vec3 = (0.0, 0.0, 0.0)
     rpy_deg: Vec3 = (0.0, 0.0, 0.0)
 
-    @field_validator("xyz_m", "rpy_deg")
+    @field_validator("xyz_m")
     @classmethod
-    def _finite(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        if not all(math.isfinite(x) for x in v):
-            raise ValueError("expected finite numbers")
+    def _position(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if not all(math.isfinite(x) and abs(x) <= MAX_POSITION_M for x in v):
+            raise ValueError(f"expected finite metres within +-{MAX_POSITION_M:g}, got {list(v)}")
+        return v
+
+    @field_validator("rpy_deg")
+    @classmethod
+    def _angles(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if not all(math.isfinite(x) and abs(x) <= 360.0 for x in v):
+            raise ValueError(f"expected finite degrees within +-360, got {list(v)}")
         return v
 
     @property
@@ -311,7 +324,7 @@ def resolve_env_path(env: str | Path) -> Path:
     for p in sorted(envs_dir().glob("*.yaml")):
         try:
             raw = yaml.safe_load(p.read_text())
-        except yaml.YAMLError:
+        except (yaml.YAMLError, UnicodeDecodeError):
             continue
         if isinstance(raw, dict) and raw.get("id") == bare:
             return p
@@ -324,13 +337,15 @@ def _read_raw(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     if path.resolve() in seen:
         raise EnvConfigError(f"{path}: base: circular reference")
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
     except OSError as exc:
-        raise EnvConfigError(f"{path}: cannot read ({exc.strerror})") from exc
+        raise EnvConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise EnvConfigError(f"{path}: not a text file (not UTF-8 at byte {exc.start})") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""
-        raise EnvConfigError(f"{path}: not valid YAML{where}") from exc
+        raise EnvConfigError(f"{path}: not valid YAML{where}") from None
     if not isinstance(raw, dict):
         raise EnvConfigError(f"{path}: expected a mapping of fields at the top level")
     base = raw.pop("base", None)

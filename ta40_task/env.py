@@ -63,7 +63,7 @@ from ta40_task.kinematics.se3 import pose_error
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
 from ta40_task.robot_interface import LeftImage, StereoPair
-from ta40_task.tasks.plan import pose_in_panel
+from ta40_task.tasks.plan import check_frames, pose_in_panel
 from ta40_task.tasks.schema import Line, load_task
 
 TOOL_SPEED_M_S = 0.1
@@ -125,6 +125,8 @@ class SubseaPanelEnv(gym.Env):
 
     Raises:
         ValueError: For a bad argument, naming it.
+        DisplayUnavailableError: For ``render_mode="human"`` without a display (``reset``
+            raises it too if the display has gone since).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -153,12 +155,17 @@ class SubseaPanelEnv(gym.Env):
                              f"or None, got {render_mode!r}")  # fmt: skip
         if not (isinstance(control_hz, int | float) and 1.0 <= control_hz <= 240.0):
             raise ValueError(f"control_hz: expected 1..240, got {control_hz!r}")
+        if render_mode == "human":
+            from ta40_task.sim.bullet import require_display
+
+            require_display()  # before anything is built: reset() would only fail later
         self.render_mode = render_mode
         self.cfg = env if isinstance(env, EnvConfig) else load_env(env)
         self.program = load_task(task if task is not None else self.cfg.task.value)
         self.tool = ToolKind(self.program.tool.value)
         self.model = robot_with_tool(self.tool)
         self.cad = PanelCAD.from_config(self.cfg)
+        check_frames(self.program, self.cad)
         self.cache_dir = cache_dir or default_cache_dir()
         self.localise_on_reset = bool(localise_on_reset)
         self.control_hz = float(control_hz)
@@ -354,7 +361,7 @@ class SubseaPanelEnv(gym.Env):
             "localised": self._localised,
             "sim_time_s": w.time_s,
             "seed": self.world_seed,
-            "docking_offset": w.docking_offset.copy(),
+            "true_docking_offset": w.docking_offset.copy(),
             "true_T_panel_base": T_true,
             "true_base_err_m": float(np.linalg.norm(T_true[:3, 3] - self.T_panel_base_est[:3, 3])),
             "true_goal_pos_err_m": d_pos,

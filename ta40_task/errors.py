@@ -19,3 +19,8 @@ class KinematicsInputError(TA40Error, ValueError):
 class UnsupportedRobotError(TA40Error, ValueError):
     """The robot's DH structure is not one the analytic solver handles (it needs a spherical
     wrist with the TA-40's joint layout)."""
+
+
+class DisplayUnavailableError(TA40Error, RuntimeError):
+    """A GUI was asked for (``render_mode="human"``, ``ta40 run --gui``) but there is no display
+    to open it on; PyBullet would otherwise abort the whole process."""

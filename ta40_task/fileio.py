@@ -1,11 +1,15 @@
-"""Writing files so that a reader never sees half of one."""
+"""Writing files so that a reader never sees half of one, and JSON that strict parsers accept."""
 
 from __future__ import annotations
 
+import enum
+import json
+import math
 import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 
 def write_atomic(path: str | os.PathLike[str], write: Callable[[Path], object]) -> Path:
@@ -37,3 +41,42 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def strict_json_value(obj: Any) -> Any:
+    """A copy of ``obj`` that strict JSON can hold: non-finite floats become None, NumPy
+    scalars and arrays become Python numbers and lists, tuples become lists.
+
+    Args:
+        obj: Nested dicts, lists, tuples, numbers, strings, booleans, None and NumPy values.
+
+    Returns:
+        The converted value; ``json.dumps(..., allow_nan=False)`` accepts it.
+
+    Raises:
+        TypeError: For a value JSON has no form for (named in the message).
+    """
+    if isinstance(obj, bool) or obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, int):
+        return obj
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): strict_json_value(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [strict_json_value(v) for v in obj]
+    # NumPy without importing it here: scalars have item(), arrays tolist().
+    if hasattr(obj, "tolist"):
+        return strict_json_value(obj.tolist())
+    if isinstance(obj, enum.Enum):
+        return strict_json_value(obj.value)
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def dumps_strict(obj: Any, **kwargs: Any) -> str:
+    """``json.dumps`` of ``strict_json_value(obj)`` with ``allow_nan=False``: never ``NaN`` or
+    ``Infinity``, which are not JSON and which strict parsers reject."""
+    return json.dumps(strict_json_value(obj), allow_nan=False, **kwargs)

@@ -97,7 +97,7 @@ class EpisodeRunner:
         Returns:
             The JSON-ready outcome: ``success``, ``reason``, ``base_err_mm`` (the executor's last
             base estimate against the truth), ``final_err_mm`` (lateral error of the tool at
-            the interface; NaN for a valve), ``sim_time_s``, ``wall_time_s`` (this episode:
+            the interface; None for a valve), ``sim_time_s``, ``wall_time_s`` (this episode:
             building the world and running it), ``relocalisations``, ``wall_breakdown_s``
             (that wall time by where it went: physics, render, composite, water, sim_other,
             controller, setup_and_scoring) and more.
@@ -176,7 +176,7 @@ class EpisodeRunner:
             final_err = 1e3 * outcome.lateral_error_m
         else:
             outcome = w.valve_outcome(crit.interface, self.program.turn_rad)
-            final_err = float("nan")
+            final_err = None  # no lateral error for a valve; None is strict JSON, NaN is not
         success = result.completed and outcome.success
         if success:
             reason = "none"
@@ -207,7 +207,7 @@ class EpisodeRunner:
             "env": self.cfg.id, "task": self.program.name, "seed": int(seed), "mode": mode.value,
             "success": bool(success), "reason": reason, "detail": result.detail,
             "base_err_mm": base_err, "final_err_mm": final_err, "outcome": outcome.__dict__,
-            "docking_offset": w.docking_offset.tolist(), "drift_rms_mm": drift_rms_mm,
+            "true_docking_offset": w.docking_offset.tolist(), "drift_rms_mm": drift_rms_mm,
             "fixes": fixes, "sim_time_s": w.time_s, "setup_s": self.setup_s,
             "relocalisations": result.relocalisations,
             "localisation_failures": result.localisation_failures,

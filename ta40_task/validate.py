@@ -19,7 +19,7 @@ from ta40_task.bench import package_versions
 from ta40_task.config import load_env
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
-from ta40_task.tasks.plan import check_waypoints, plan_program, survey_joints
+from ta40_task.tasks.plan import check_frames, check_waypoints, plan_program, survey_joints
 from ta40_task.tasks.schema import load_task
 
 CONTROL_DT_S = 1 / 60
@@ -43,6 +43,7 @@ def validate_program(
     program = load_task(task)
     cfg = load_env(env)
     cad = PanelCAD.from_config(cfg)
+    check_frames(program, cad)
     tool = ToolKind(program.tool.value)
     robot = robot_with_tool(tool)
     d = cfg.drift.envelope

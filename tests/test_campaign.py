@@ -65,7 +65,8 @@ def test_summary_plots_and_refusal_to_overwrite(tmp_path):
     records = read_records(out / EPISODES_FILE)
     assert sorted(r["seed"] for r in records) == [0, 1, 2]
     for r in records:
-        assert {"config_hash", "docking_offset", "drift_rms_mm", "reason", "wall_time_s"} <= set(r)
+        keys = {"config_hash", "true_docking_offset", "drift_rms_mm", "reason", "wall_time_s"}
+        assert keys <= set(r)
     with pytest.raises(CampaignError, match="--resume"):
         run_campaign(spec, progress=False)
     assert len(read_records(out / EPISODES_FILE)) == 3  # nothing lost

@@ -10,18 +10,42 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Sequence
 from pathlib import Path
-from types import TracebackType
+from types import ModuleType, TracebackType
 
 import numpy as np
-import pybullet
 
 from ta40_task.assets import urdf_path
-from ta40_task.errors import RobotDescriptionError, TA40Error
+from ta40_task.errors import DisplayUnavailableError, RobotDescriptionError, TA40Error
 from ta40_task.kinematics.fk import fk_frames
 from ta40_task.kinematics.robot import N_JOINTS, TA40, RobotDescription
 from ta40_task.panel.interfaces import Box, Mesh, Solid
+
+
+def _import_pybullet() -> ModuleType:
+    """Import PyBullet without the "pybullet build time" banner it writes to file descriptor 2:
+    the command line's errors are one line on stderr, and the banner would be a second."""
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all: nothing to keep clean
+        import pybullet
+
+        return pybullet
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 2)
+    try:
+        import pybullet
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+    return pybullet
+
+
+pybullet = _import_pybullet()
 
 # Fields of PyBullet's result tuples, by name.
 _JOINT_INDEX, _JOINT_NAME, _JOINT_TYPE = 0, 1, 2
@@ -64,6 +88,26 @@ class BulletError(TA40Error, RuntimeError):
 
 class BulletClientClosedError(BulletError):
     """A ``BulletClient`` was used after ``close()``."""
+
+
+def require_display() -> None:
+    """Check that PyBullet's GUI has a display to open on.
+
+    On Linux the GUI needs an X server (``DISPLAY``; a Wayland session provides one through
+    XWayland, so ``WAYLAND_DISPLAY`` is accepted too). Without one, ``pybullet.connect(GUI)``
+    does not fail: it aborts the whole process, so this must be asked first.
+
+    Raises:
+        DisplayUnavailableError: If there is no display, saying what to do instead.
+    """
+    if not sys.platform.startswith("linux"):
+        return  # macOS and Windows always have a window server for a desktop user
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return
+    raise DisplayUnavailableError(
+        "the GUI needs a display but neither DISPLAY nor WAYLAND_DISPLAY is set; run without "
+        "the GUI (no --gui, render_mode=None or 'rgb_array'), or under a display (e.g. xvfb-run)"
+    )
 
 
 def quat_xyzw_to_matrix(quat: Sequence[float] | np.ndarray) -> np.ndarray:
@@ -180,11 +224,14 @@ class BulletClient:
 
     Raises:
         BulletError: If PyBullet cannot start the server.
+        DisplayUnavailableError: If ``gui`` is asked for without a display.
     """
 
     def __init__(self, gui: bool = False) -> None:
         self._base_com_offsets: dict[int, np.ndarray] = {}
         self._id: int | None = None
+        if gui:
+            require_display()
         client_id = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         if client_id < 0:
             raise BulletError(f"pybullet.connect failed ({'GUI' if gui else 'DIRECT'})")

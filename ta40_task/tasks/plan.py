@@ -30,6 +30,26 @@ def pose_in_panel(ref: PoseRef, cad: PanelCAD) -> np.ndarray:
     return cad.interfaces[ref.frame].T_panel_iface @ ref.T
 
 
+def check_frames(program: TaskProgram, cad: PanelCAD) -> None:
+    """Check that every program pose is given in a frame this panel has, and that the success
+    criterion names one of its interfaces (before any planning or simulation: the schema
+    cannot know the panel).
+
+    Raises:
+        TaskFileError: Naming the task file, the pose's ``frame`` field and the frames there are.
+    """
+    frames = ["panel", *sorted(cad.interfaces)]
+    for name, ref in program.poses.items():
+        if ref.frame not in frames:
+            raise TaskFileError(f"{program.source or program.name}: poses.{name}.frame: "
+                                f"{ref.frame!r} is not a frame of this panel; expected one of "
+                                f"{frames}")  # fmt: skip
+    if program.success.interface not in cad.interfaces:
+        raise TaskFileError(f"{program.source or program.name}: success.interface: "
+                            f"{program.success.interface!r} is not an interface of this panel; "
+                            f"expected one of {sorted(cad.interfaces)}")  # fmt: skip
+
+
 def survey_joints(
     T_panel_base: np.ndarray,
     robot: RobotDescription,

@@ -27,7 +27,8 @@ class TaskFileError(TA40Error, ValueError):
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # NaN and infinity pass every bound pydantic checks (or fail it with a confusing message).
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class ToolName(str, enum.Enum):
@@ -158,9 +159,15 @@ def load_task(task: str | Path) -> TaskProgram:
     if not path.is_file():
         raise TaskFileError(f"{path}: task file not found")
     try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError:
-        raise TaskFileError(f"{path}: not valid YAML") from None
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise TaskFileError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise TaskFileError(f"{path}: not a text file (not UTF-8 at byte {exc.start})") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise TaskFileError(f"{path}: not valid YAML{where}") from None
     if not isinstance(raw, dict):
         raise TaskFileError(f"{path}: expected a mapping of fields at the top level")
     try:

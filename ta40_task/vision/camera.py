@@ -7,6 +7,8 @@ with the centre of the top-left pixel at (0, 0), as in OpenCV.
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 
 import numpy as np
 
@@ -41,11 +43,20 @@ class PinholeCamera:
 
     def __post_init__(self) -> None:
         for name in ("fx", "fy"):
-            if not getattr(self, name) > 0:
-                raise CameraModelError(f"{name}: expected a positive focal length in pixels")
+            value = getattr(self, name)
+            # 1e6 px is a 1000 mm lens on a 1 um pixel: anything beyond is a broken file.
+            if not (isinstance(value, numbers.Real) and 0 < value <= 1e6):
+                raise CameraModelError(
+                    f"{name}: expected a positive focal length in pixels (at most 1e6), "
+                    f"got {value!r}"
+                )
         for name in ("width_px", "height_px"):
-            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) <= 0:
-                raise CameraModelError(f"{name}: expected a positive integer")
+            value = getattr(self, name)
+            if not (isinstance(value, numbers.Real) and value == int(value) and 0 < value <= 16384):
+                raise CameraModelError(f"{name}: expected a positive integer (at most 16384), "
+                                       f"got {value!r}")  # fmt: skip
+        if not (isinstance(self.skew, numbers.Real) and math.isfinite(self.skew)):
+            raise CameraModelError(f"skew: expected a finite number, got {self.skew!r}")
         if not (0 <= self.cx <= self.width_px and 0 <= self.cy <= self.height_px):
             raise CameraModelError("cx/cy: expected the principal point inside the image")
 

@@ -141,7 +141,14 @@ class StereoCalibration:
                 fields = data[side]
                 if not isinstance(fields, dict):
                     raise CalibrationFileError(f"{where}: {side}: expected an object")
-                cams[side] = PinholeCamera(**fields)
+                try:
+                    cams[side] = PinholeCamera(**fields)
+                except CameraModelError as exc:
+                    raise CalibrationFileError(f"{side}.{exc}") from None
+                except TypeError:  # an unknown or missing field of the camera
+                    raise CalibrationFileError(
+                        f"{side}: expected fields fx, fy, cx, cy[, width_px, height_px, skew]"
+                    ) from None
             return cls(
                 left=cams["left"], right=cams["right"], dist_left=data["dist_left"],
                 dist_right=data["dist_right"], T_left_right=data["T_left_right"],
@@ -170,9 +177,15 @@ class StereoCalibration:
         """
         path = Path(path)
         try:
-            data = json.loads(path.read_text())
+            data = json.loads(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise CalibrationFileError(f"{path}: calibration file not found") from None
-        except (OSError, json.JSONDecodeError) as exc:
+        except OSError as exc:
+            raise CalibrationFileError(f"{path}: cannot read ({exc.strerror})") from None
+        except UnicodeDecodeError as exc:
+            raise CalibrationFileError(
+                f"{path}: not a JSON calibration (not UTF-8 at byte {exc.start})"
+            ) from None
+        except json.JSONDecodeError as exc:
             raise CalibrationFileError(f"{path}: cannot read a JSON calibration ({exc})") from None
         return cls.from_dict(data, str(path))
