@@ -24,6 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from ta40_task.assets import envs_dir
 from ta40_task.errors import TA40Error
+from ta40_task.faults import FaultsConfig
 
 Vec2 = Annotated[tuple[float, float], Field()]
 Vec3 = Annotated[tuple[float, float, float], Field()]
@@ -261,6 +262,8 @@ class EnvConfig(_Model):
     drift: DriftConfig = DriftConfig()
     water: WaterConfig = WaterConfig()
     task: TaskName = TaskName.HOT_STAB
+    faults: FaultsConfig = FaultsConfig()
+    """Faults the simulator injects (``ta40_task.faults``); none by default."""
     source: str = Field(default="", exclude=True)
     """The file this was loaded from (not part of the file's content)."""
 
@@ -278,7 +281,10 @@ class EnvConfig(_Model):
 
     def config_hash(self) -> str:
         """A short hash of the configuration content, for campaign records."""
-        text = json.dumps(self.model_dump(mode="json"), sort_keys=True)
+        content = self.model_dump(mode="json")
+        if not self.faults.any_configured:  # hashes of files without faults stay as they were
+            del content["faults"]
+        text = json.dumps(content, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -46,6 +46,7 @@ from scipy.spatial.transform import Rotation
 
 from ta40_task.config import EnvConfig, load_env
 from ta40_task.errors import TA40Error
+from ta40_task.faults import FaultsConfig
 from ta40_task.fileio import write_atomic
 from ta40_task.kinematics import RobotDescription, fk, fk_frames, ik
 from ta40_task.sim.world import SubseaWorld, default_cache_dir
@@ -717,6 +718,8 @@ def run_calibration(
         raise CalibrationSiteError(f"n_views: expected an integer of at least 4, got {n_views!r}")
     settings = settings or CalibrationSettings()
     spec = settings.spec
+    # The session is before the dive: the environment's injected faults are the dive's.
+    config = config.model_copy(update={"faults": FaultsConfig()})
     T_base_face = settings.mount.T_base_face(config)
     with SubseaWorld(config, seed, cache_dir=cache_dir) as world:
         board = world.add_textured_plate(
@@ -809,6 +812,7 @@ def calibration_for_env(
         if isinstance(env_name_or_config, EnvConfig)
         else load_env(env_name_or_config)
     )
+    config = config.model_copy(update={"faults": FaultsConfig()})  # see run_calibration
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     key = calibration_cache_key(config, seed, n_views, water, frame_errors)
     path = root / "calibration" / f"{key}.json"

@@ -9,6 +9,10 @@ two faces:
 - the simulator's ground truth, for scoring and diagnostics only: methods and properties named
   ``true_...``, and the task outcomes.
 
+The environment's ``faults:`` (``ta40_task.sim.faults``) act on the robot's face only: the
+delivered images, the encoder readings, the servos, the base motion and the cameras' true mount.
+``true_fault_log`` says which were on and when, for scoring.
+
 The arm's reaction forces on the vehicle are ignored: the ROV's motion is prescribed by the drift
 model and the arm's base is moved with it at every physics step.
 """
@@ -54,6 +58,7 @@ from ta40_task.sim.cameras import (
     gl_view_from_pose,
     linearise_depth,
 )
+from ta40_task.sim.faults import FaultSchedule
 from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool, tool_spec
 from ta40_task.tasks.plan import survey_joints
 from ta40_task.vision.camera import PinholeCamera
@@ -264,7 +269,8 @@ class SubseaWorld:
 
     Args:
         config: The environment.
-        seed: Seeds the docking offset, the drift, the encoder noise and the image noise.
+        seed: Seeds the docking offset, the drift, the encoder noise, the image noise and the
+            drawn schedule of the environment's injected faults (``ta40_task.sim.faults``).
         tool: Tool on the flange; ``None`` takes the one the environment's task needs.
         gui: Open PyBullet's GUI instead of running headless.
         q0: Initial joint positions, shape (6,), radians; ``None`` is the survey pose.
@@ -306,6 +312,11 @@ class SubseaWorld:
         self.dt_s = config.physics.time_step_s
         root = np.random.default_rng(self.seed)
         self._rng_base, self._rng_encoder, self._rng_image = root.spawn(3)
+        # A fourth stream, spawned after the others, so that they (and so every episode without
+        # faults) are unchanged by it.
+        (rng_faults,) = root.spawn(1)
+        left = self.rig.left
+        self._faults = FaultSchedule(config.faults, rng_faults, (left.width_px, left.height_px))
         self._client = BulletClient(gui=gui)
         try:
             self._build(q0, cache_dir or default_cache_dir(), gui)
@@ -442,6 +453,9 @@ class SubseaWorld:
         start = self.q_survey if q0 is None else np.asarray(q0, dtype=float)
         self.arm.set_q(start)
         self._servo = _Servo(self.robot, self.dt_s, start)
+        self._servo_vmax, self._servo_amax = self._servo.vmax.copy(), self._servo.amax.copy()
+        self._servo_changes = list(self._faults.servo_change_times_s())
+        self._next_servo_change_s = self._servo_changes.pop(0) if self._servo_changes else math.inf
         self._max_force = {b: 0.0 for b in self.site_bodies + [self.rov_body, self.floor_body]}
         self._record_base(T_world_base)
 
@@ -474,9 +488,13 @@ class SubseaWorld:
         arm = self.arm
         gains = self._servo_gains
         T_world_bases = self._motion.sample(n)  # (n, 4, 4): one draw for all the steps
+        if self._faults.has_gusts:
+            T_world_bases = self._add_gusts(T_world_bases)
         for T_world_base in T_world_bases:
             self._time_s += self.dt_s
             self._steps += 1
+            if self._time_s >= self._next_servo_change_s:
+                self._update_servo_limits()
             c.set_base_pose(arm.body, T_world_base)
             c.set_base_pose(self.rov_body, T_world_base @ self._T_base_body)
             self._record_base(T_world_base)
@@ -499,6 +517,25 @@ class SubseaWorld:
                 if f > self._max_force.get(body, 0.0):
                     self._max_force[body] = f
 
+    def _add_gusts(self, T_world_bases: np.ndarray) -> np.ndarray:
+        """The base poses of the next steps (n, 4, 4) with the gust fault's motion added: each
+        gust offset is applied in the docked frame, on top of the drift."""
+        n = T_world_bases.shape[0]
+        t = self._time_s + self.dt_s * np.arange(1, n + 1)
+        offsets = self._faults.gust_offsets(t)
+        if offsets is None:
+            return T_world_bases
+        T_world_dock = self._motion.T_world_dock
+        T_dock_world = np.linalg.inv(T_world_dock)
+        return T_world_dock @ drift_mod.offset_to_transform(offsets) @ T_dock_world @ T_world_bases
+
+    def _update_servo_limits(self) -> None:
+        """Apply the servo-degradation fault's limits from now on (at a window's start or end)."""
+        scale = self._faults.servo_scale(self._time_s)
+        self._servo.vmax = self._servo_vmax * scale
+        self._servo.amax = self._servo_amax * scale
+        self._next_servo_change_s = self._servo_changes.pop(0) if self._servo_changes else math.inf
+
     def read_joints(self) -> np.ndarray:
         """Joint encoder readings: true positions plus noise, quantised, shape (6,), radians."""
         q, _ = self._check_open().joint_states(self.arm.body, self.arm.joint_indices)
@@ -506,6 +543,8 @@ class SubseaWorld:
         q = q + self._rng_encoder.normal(0.0, a.encoder_noise_rad, 6)
         if a.encoder_resolution_rad > 0:
             q = np.round(q / a.encoder_resolution_rad) * a.encoder_resolution_rad
+        if self._faults.has_encoder_fault:
+            q = self._faults.encoder_reading(q, self._time_s)
         return q
 
     def command_joints(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
@@ -541,12 +580,10 @@ class SubseaWorld:
         Returns:
             The stereo frame (depth and segmentation are simulator truth, for diagnostics).
         """
-        T_world_flange = self.true_T_world_flange()
+        T_world_left, T_world_right = self.true_T_world_cameras()
         rig = self.rig
-        left = self.render_view(rig.left, T_world_flange @ rig.T_flange_left, water, segmentation)
-        right = self.render_view(
-            rig.right, T_world_flange @ rig.T_flange_right, water, segmentation
-        )
+        left = self._capture("left", rig.left, T_world_left, water, segmentation)
+        right = self._capture("right", rig.right, T_world_right, water, segmentation)
         return StereoFrame(left, right, self._time_s)
 
     def capture_left(self, *, water: bool = True) -> CameraImage:
@@ -555,8 +592,31 @@ class SubseaWorld:
         Args:
             water: Apply the environment's underwater image model.
         """
-        T_world_left = self.true_T_world_flange() @ self.rig.T_flange_left
-        return self.render_view(self.rig.left, T_world_left, water)
+        T_world_left, _ = self.true_T_world_cameras()
+        return self._capture("left", self.rig.left, T_world_left, water, False)
+
+    def _capture(
+        self, camera: str, cam: PinholeCamera, T_world_cam: np.ndarray, water: bool, seg: bool
+    ) -> CameraImage:
+        """One wrist camera's image as the robot receives it: rendered, then the faults on."""
+        faults = self._faults
+        if not faults.affects_images:
+            return self.render_view(cam, T_world_cam, water, seg)
+        t = self._time_s
+        base = self.water_model
+        model = faults.water_model(base, t)
+        img = self._render(cam, T_world_cam, water, seg, model)
+        gain = faults.image_gain(base, t)
+        if gain != 1.0 and (not water or model.water is WaterType.NONE):
+            rgb = np.rint(img.rgb * np.float32(gain)).astype(np.uint8)
+            img = CameraImage(rgb, img.depth_m, img.segmentation)
+        disparity_px = cam.fx * self.rig.baseline_m / self._occlusion_range_m
+        return faults.process_image(camera, img, t, disparity_px if camera == "right" else 0.0)
+
+    @property
+    def _occlusion_range_m(self) -> float:
+        occ = self.config.faults.occlusion
+        return 1.0 if occ is None else occ.range_m
 
     def render_view(
         self, cam: PinholeCamera, T_world_cam: np.ndarray, water: bool = True, seg: bool = False
@@ -569,6 +629,13 @@ class SubseaWorld:
             water: Apply the underwater image model.
             seg: Also return per-pixel body ids.
         """
+        return self._render(cam, T_world_cam, water, seg, self.water_model)
+
+    def _render(
+        self, cam: PinholeCamera, T_world_cam: np.ndarray, water: bool, seg: bool,
+        model: WaterModel,
+    ) -> CameraImage:  # fmt: skip
+        """``render_view`` with a given water model."""
         c = self._check_open()
         times = self.wall_times
         t0 = time.perf_counter()
@@ -582,7 +649,7 @@ class SubseaWorld:
             plane.composite(cam, T_world_cam, rgb, depth, seg_ids)
         t2 = time.perf_counter()
         if water:
-            rgb = degrade(rgb, depth, cam.K, self.water_model, self._rng_image)
+            rgb = degrade(rgb, depth, cam.K, model, self._rng_image)
         t3 = time.perf_counter()
         times.render_s += t1 - t0
         times.composite_s += t2 - t1
@@ -707,9 +774,28 @@ class SubseaWorld:
         return x
 
     def true_T_world_cameras(self) -> tuple[np.ndarray, np.ndarray]:
-        """True poses of the left and right cameras (OpenCV axes) in the world, (4, 4) each."""
+        """True poses of the left and right cameras (OpenCV axes) in the world, (4, 4) each
+        (after a mount-shift fault, where the knocked mount put them)."""
         T = self.true_T_world_flange()
-        return T @ self.rig.T_flange_left, T @ self.rig.T_flange_right
+        if not self._faults.has_mount_shift:
+            return T @ self.rig.T_flange_left, T @ self.rig.T_flange_right
+        T_flange_left = self.true_T_flange_left()
+        return T @ T_flange_left, T @ (T_flange_left @ self.rig.T_left_right)
+
+    def true_T_flange_left(self) -> np.ndarray:
+        """True pose of the left camera on the flange now, (4, 4), metres: the rig's, or where
+        a mount-shift fault knocked it."""
+        T_knock = self._faults.T_left_knocked(self._time_s)
+        if T_knock is None:
+            return self.rig.T_flange_left
+        return self.rig.T_flange_left @ T_knock
+
+    def true_fault_log(self) -> list[dict]:
+        """The faults injected in this episode (the drawn schedule), JSON-ready, for scoring
+        only: one dict per configured fault with ``kind``, ``start_s``, ``end_s`` (``None``: to
+        the end of the episode), its parameters and its drawn details (``ta40_task.sim.faults``).
+        Empty without faults."""
+        return self._faults.true_log()
 
     def T_world_interface(self, name: str) -> np.ndarray:
         """Pose of an interface frame (mouth centre, z out of the panel) in the world."""
