@@ -214,6 +214,8 @@ class EpisodeRunner:
             "tracked_fixes": result.tracked,
             # Wall time, so kept apart from the fixes (which a seed reproduces exactly).
             "fix_processing_ms": [ms for *_, ms in result.fixes],
+            # The injected faults (which, when), for scoring only.
+            "true_faults": w.true_fault_log(),
         }  # fmt: skip
 
 
