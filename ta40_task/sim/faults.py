@@ -350,7 +350,7 @@ class FaultSchedule:
         lumps = np.zeros_like(rho)
         for kx, ky, phase in b.waves:
             lumps += np.cos(kx * u + ky * v + phase)
-        alpha[y0:y1, x0:x1] = fault.opacity * edge * (0.85 + 0.05 * lumps)
+        alpha[y0:y1, x0:x1] = fault.opacity * edge * (0.8 + 0.08 * lumps)
         return np.clip(alpha, 0.0, 1.0, out=alpha)
 
     def _composite_blob(self, rgb: np.ndarray, t_s: float, disparity_px: float) -> np.ndarray:

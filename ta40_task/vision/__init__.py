@@ -7,4 +7,6 @@ everything here runs on real camera frames as well as on simulated ones.
 Modules:
     underwater: Degrades clean renders with a depth-aware underwater image formation model
         (attenuation, lamp falloff, backscatter, forward scatter, marine snow, sensor noise).
+    image_health: Cheap checks of a camera frame (black, frozen, level, contrast), with which a
+        controller notices camera faults.
 """
