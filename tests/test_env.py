@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from ta40_task.config import available_envs
 from ta40_task.env import ActionMode, SubseaPanelEnv, env_ids
 
 
@@ -22,7 +23,7 @@ def env():
 
 def test_one_registered_id_per_environment_file():
     ids = env_ids()
-    assert "ta40_task/SubseaPanel-v0" in ids and len(ids) == 5
+    assert "ta40_task/SubseaPanel-v0" in ids and len(ids) == len(available_envs())
     for env_id in ids:
         assert env_id in gym.registry
 

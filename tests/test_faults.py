@@ -1,0 +1,376 @@
+"""Injected faults: the environment file's schema, the seeded schedule, each fault's effect in
+the simulator within its window (and not outside it), and the image health checks."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from ta40_task.campaign import Sweep
+from ta40_task.config import EnvConfigError, load_env
+from ta40_task.faults import FaultKind, FaultsConfig
+from ta40_task.sim.faults import FaultSchedule
+from ta40_task.sim.world import SubseaWorld
+from ta40_task.vision.image_health import (
+    ImageHealthConfig,
+    ImageHealthError,
+    grey_thumbnail,
+    image_health,
+)
+
+ENV = load_env("subsea_panel")
+FAULTS_ENV = load_env("subsea_panel_faults")
+SIZE = (640, 480)
+
+
+def faulty(**faults) -> object:
+    """The reference site with the given faults."""
+    return ENV.with_overrides({"faults": faults})
+
+
+def run_until(world: SubseaWorld, t_s: float) -> None:
+    """Step the world to just past ``t_s``."""
+    n = math.ceil((t_s - world.time_s) / world.dt_s)
+    if n > 0:
+        world.step(n)
+
+
+# --- the schema ------------------------------------------------------------------------------
+
+
+def test_example_file_configures_every_fault_kind():
+    configured = [kind for kind, _ in FAULTS_ENV.faults.configured()]
+    assert configured == list(FaultKind)
+    assert FAULTS_ENV.faults.camera_blackout.cameras.value == "right"
+    assert ENV.faults == FaultsConfig() and not ENV.faults.any_configured
+
+
+@pytest.mark.parametrize(
+    "faults, match",
+    [
+        ({"camera_blackout": {"start_s": 1, "cameras": "top"}}, "faults.camera_blackout.cameras"),
+        ({"camera_blackout": {"duration_s": 1}}, "faults.camera_blackout.start_s: missing field"),
+        ({"frozen_frame": {"start_s": [3, 1]}}, r"faults.frozen_frame.start_s: .*lo <= hi"),
+        ({"frozen_frame": {"start_s": -1}}, "faults.frozen_frame.start_s: expected finite"),
+        ({"lamp_failure": {"start_s": 1, "duration_s": 0}}, "faults.lamp_failure.duration_s"),
+        ({"lamp_failure": {"start_s": 1, "side": "up"}}, "faults.lamp_failure.side"),
+        ({"occlusion": {"start_s": 1}}, "faults.occlusion: duration_s"),
+        ({"occlusion": {"start_s": 1, "duration_s": 1, "coverage": 2}},
+         "faults.occlusion.coverage"),
+        ({"servo_degradation": {"start_s": 1, "joint": 7}}, "faults.servo_degradation.joint"),
+        ({"servo_degradation": {"start_s": 1, "gain_factor": 1.5}},
+         "faults.servo_degradation.gain_factor"),
+        ({"encoder_glitch": {"start_s": 1, "mode": "wobble"}}, "faults.encoder_glitch.mode"),
+        ({"encoder_glitch": {"start_s": 1, "jump_rad": 0}}, "faults.encoder_glitch: jump_rad"),
+        ({"mount_shift": {"start_s": 1, "duration_s": 2}}, "faults.mount_shift.duration_s"),
+        ({"gusts": {"start_s": 1, "amplitude": 2}}, "faults.gusts.amplitude: unknown field"),
+        ({"earthquake": {"start_s": 1}}, "faults.earthquake: unknown field"),
+    ],
+)  # fmt: skip
+def test_bad_fault_fields_give_one_line_naming_the_file_and_field(tmp_path, faults, match):
+    raw = yaml.safe_load(Path(ENV.source).read_text())
+    raw["faults"] = faults
+    path = tmp_path / "site.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(EnvConfigError, match=match) as info:
+        load_env(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_sweep_reaches_a_fault_field():
+    sweep = Sweep.parse("faults.camera_blackout.start_s=5,10,15")
+    assert sweep.values == (5.0, 10.0, 15.0)
+    swept = FAULTS_ENV.with_overrides(sweep.override(10.0))
+    assert swept.faults.camera_blackout.start_s == 10.0
+    assert swept.faults.camera_blackout.cameras.value == "right"  # the rest of the entry stays
+    added = ENV.with_overrides(sweep.override(5.0))  # a file without the fault gets one
+    assert added.faults.camera_blackout.start_s == 5.0
+    assert added.config_hash() != ENV.config_hash()
+
+
+def test_config_hash_of_files_without_faults_ignores_the_section():
+    content = ENV.model_dump(mode="json", exclude={"faults"})
+    text = json.dumps(content, sort_keys=True)
+    assert ENV.config_hash() == hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def test_schedule_is_drawn_from_the_seed_within_its_ranges():
+    def log(seed: int, faults: FaultsConfig) -> list[dict]:
+        return FaultSchedule(faults, np.random.default_rng(seed), SIZE).true_log()
+
+    a, b, c = (log(s, FAULTS_ENV.faults) for s in (7, 7, 8))
+    assert a == b and a != c
+    by_kind = {e["kind"]: e for e in a}
+    assert 8.0 <= by_kind["camera_blackout"]["start_s"] <= 12.0
+    assert by_kind["camera_blackout"]["end_s"] == pytest.approx(
+        by_kind["camera_blackout"]["start_s"] + 2.0
+    )
+    assert by_kind["mount_shift"]["end_s"] is None
+    json.dumps(a)  # JSON-ready
+    # Each kind draws from its own stream: dropping the others leaves its draw as it was.
+    only = FaultsConfig(camera_blackout=FAULTS_ENV.faults.camera_blackout)
+    assert log(7, only) == [by_kind["camera_blackout"]]
+
+
+def test_the_world_reports_the_same_schedule_for_the_same_seed():
+    with SubseaWorld(FAULTS_ENV, seed=3) as w:
+        first = w.true_fault_log()
+    with SubseaWorld(FAULTS_ENV, seed=3) as w:
+        assert w.true_fault_log() == first
+    assert [e["kind"] for e in first] == [k.value for k in FaultKind]
+    with SubseaWorld(ENV, seed=3) as w:
+        assert w.true_fault_log() == []
+
+
+# --- the faults in the simulator -------------------------------------------------------------
+
+
+def test_camera_blackout_gives_black_frames_in_its_window_only():
+    cfg = faulty(camera_blackout={"start_s": 0.2, "duration_s": 0.3, "cameras": "right"})
+    with SubseaWorld(cfg, seed=1) as w:
+        before = w.capture_stereo()
+        run_until(w, 0.3)
+        during = w.capture_stereo()
+        run_until(w, 0.6)
+        after = w.capture_stereo()
+    assert not np.any(during.right.rgb) and image_health(during.right.rgb).black
+    for img in (before.left, before.right, during.left, after.left, after.right):
+        assert not image_health(img.rgb).black
+
+
+def test_frozen_frame_repeats_the_last_frame_while_the_arm_moves():
+    cfg = faulty(frozen_frame={"start_s": 0.2, "duration_s": 0.4, "cameras": "left"})
+    with SubseaWorld(cfg, seed=2) as w:
+        w.command_joints(w.q_survey + np.radians([8.0, 0, 0, 0, 0, 8.0]))
+        run_until(w, 0.1)
+        last = w.capture_stereo()
+        q_last = w.true_q()
+        run_until(w, 0.3)
+        frozen = w.capture_stereo()
+        run_until(w, 0.5)
+        still_frozen = w.capture_left()
+        q_frozen = w.true_q()
+        run_until(w, 0.7)
+        live = w.capture_left()
+    assert np.abs(q_frozen - q_last).max() > math.radians(2.0)  # the arm moved
+    np.testing.assert_array_equal(frozen.left.rgb, last.left.rgb)
+    np.testing.assert_array_equal(still_frozen.rgb, last.left.rgb)
+    assert image_health(frozen.left.rgb, last.left.rgb).frozen
+    assert not image_health(frozen.right.rgb, last.right.rgb).frozen  # the right one is live
+    assert not image_health(live.rgb, still_frozen.rgb).frozen
+
+
+def test_occlusion_covers_part_of_the_view_in_its_window_only():
+    cfg = faulty(occlusion={"start_s": 0.2, "duration_s": 1.0, "coverage": 0.3})
+    frames = []
+    for config in (ENV, cfg):
+        with SubseaWorld(config, seed=4) as w:
+            shots = [w.capture_stereo()]
+            run_until(w, 0.7)
+            shots.append(w.capture_stereo())
+            run_until(w, 1.3)
+            shots.append(w.capture_stereo())
+            frames.append(shots)
+    clean, occluded = frames
+    for k in (0, 2):  # before and after the window: bit for bit the clean images
+        np.testing.assert_array_equal(occluded[k].left.rgb, clean[k].left.rgb)
+        np.testing.assert_array_equal(occluded[k].right.rgb, clean[k].right.rgb)
+    for side in ("left", "right"):
+        diff = np.abs(
+            getattr(occluded[1], side).rgb.astype(int) - getattr(clean[1], side).rgb.astype(int)
+        ).max(axis=-1)
+        covered = float(np.mean(diff > 10))
+        assert 0.1 < covered < 0.45, (side, covered)
+
+
+def test_lamp_failure_darkens_the_images_and_moves_the_shadows():
+    cfg = faulty(lamp_failure={"start_s": 0.2, "duration_s": 0.3, "side": "port"})
+    with SubseaWorld(cfg, seed=5) as w:
+        before = w.capture_stereo()
+        run_until(w, 0.3)
+        during = w.capture_stereo()
+        run_until(w, 0.6)
+        after = w.capture_stereo()
+
+    def grey(img) -> np.ndarray:
+        return img.rgb.astype(float).mean(axis=-1)
+
+    def left_right_ratio(img) -> float:
+        g = grey(img)
+        w = g.shape[1]
+        return float(g[:, : w // 3].mean() / g[:, -w // 3 :].mean())
+
+    for side in ("left", "right"):
+        b, d, a = (getattr(f, side) for f in (before, during, after))
+        assert grey(d).mean() < 0.8 * grey(b).mean()
+        assert grey(a).mean() == pytest.approx(grey(b).mean(), rel=0.05)
+        # Only the starboard lamps are left: the port side of the view darkens most.
+        assert left_right_ratio(d) < left_right_ratio(b) - 0.05
+
+
+def test_gusts_move_the_base_in_their_pulses_only():
+    gusts = {"start_s": 0.3, "duration_s": 1.0, "rate_per_min": 240.0, "amplitude_mm": 50.0,
+             "gust_duration_s": 0.5}  # fmt: skip
+    # Without the site's own drift and docking offset the docked frame is the level nominal one.
+    still = ENV.with_overrides({"drift": {"profile": "none"}})
+    trajectories = []
+    for config in (still, still.with_overrides({"faults": {"gusts": gusts}})):
+        with SubseaWorld(config, seed=6) as w:
+            for _ in range(48):
+                w.step(10)
+            trajectories.append(w.true_base_trajectory())
+            log = w.true_fault_log()
+    (t, T_clean), (t2, T_gust) = trajectories
+    np.testing.assert_array_equal(t, t2)
+    pulses = [(g["t0_s"], g["t0_s"] + 0.5) for g in log[0]["gusts"]] if log else []
+    assert pulses and all(0.3 <= t0 < 1.3 for t0, _ in pulses)
+    in_pulse = np.zeros(t.shape, bool)
+    for t0, t1 in pulses:
+        in_pulse |= (t >= t0) & (t < t1)
+    shift = np.linalg.norm(T_gust[:, :3, 3] - T_clean[:, :3, 3], axis=-1)
+    assert shift[~in_pulse].max() < 1e-9
+    assert shift[in_pulse].max() > 0.02
+    # Horizontal in the docked frame: no heave.
+    assert np.abs(T_gust[:, 2, 3] - T_clean[:, 2, 3]).max() < 1e-9
+
+
+def test_servo_degradation_makes_its_joint_lag_its_command():
+    cfg = faulty(servo_degradation={"start_s": 0.0, "duration_s": 1.0, "joint": 2,
+                                    "gain_factor": 0.2})  # fmt: skip
+    lag = {}
+    for name, config in (("healthy", ENV), ("degraded", cfg)):
+        with SubseaWorld(config, seed=7) as w:
+            goal = w.q_survey + np.radians([5.0, 10.0, 0, 0, 0, 0])
+            w.command_joints(goal)
+            run_until(w, 0.8)
+            in_window = np.abs(w.true_q() - goal)
+            run_until(w, 3.0)
+            lag[name] = (in_window, np.abs(w.true_q() - goal))
+    healthy, degraded = lag["healthy"], lag["degraded"]
+    assert healthy[0][1] < math.radians(1.0)
+    assert degraded[0][1] > math.radians(5.0)  # joint 2 lags in the window
+    assert degraded[0][0] < math.radians(1.0)  # joint 1 does not
+    assert degraded[1][1] < math.radians(0.5)  # and it catches up after the window
+
+
+def test_encoder_jump_offsets_its_joint_in_the_window_only():
+    cfg = faulty(encoder_glitch={"start_s": 0.2, "duration_s": 0.3, "joint": 3, "mode": "jump",
+                                 "jump_rad": 0.05})  # fmt: skip
+    with SubseaWorld(cfg, seed=8) as w:
+        errors = []
+        for t in (0.1, 0.3, 0.6):
+            run_until(w, t)
+            errors.append(w.read_joints() - w.true_q())
+    before, during, after = (np.abs(e) for e in errors)
+    assert during[2] == pytest.approx(0.05, abs=1e-3)
+    assert np.delete(during, 2).max() < 1e-3
+    assert before.max() < 1e-3 and after.max() < 1e-3
+
+
+def test_encoder_stick_holds_the_last_reading_while_the_joint_moves():
+    cfg = faulty(encoder_glitch={"start_s": 0.2, "duration_s": 0.4, "joint": 1, "mode": "stick"})
+    with SubseaWorld(cfg, seed=9) as w:
+        w.command_joints(w.q_survey + np.radians([10.0, 0, 0, 0, 0, 0]))
+        run_until(w, 0.15)
+        last = w.read_joints()
+        readings, truths = [], []
+        for t in (0.3, 0.4, 0.5):
+            run_until(w, t)
+            readings.append(w.read_joints())
+            truths.append(w.true_q())
+        run_until(w, 0.7)
+        after = w.read_joints() - w.true_q()
+    assert all(r[0] == last[0] for r in readings)
+    assert truths[-1][0] - last[0] > math.radians(2.0)  # the joint moved on
+    assert np.abs(readings[-1][1:] - truths[-1][1:]).max() < 1e-3  # the others read true
+    assert np.abs(after).max() < 1e-3
+
+
+def test_mount_shift_moves_the_cameras_on_the_flange_for_good():
+    cfg = faulty(mount_shift={"start_s": 0.2, "shift_mm": 3.0, "rotation_deg": 0.3})
+    with SubseaWorld(cfg, seed=10) as w:
+
+        def cameras_on_flange() -> tuple[np.ndarray, np.ndarray]:
+            T_flange_world = np.linalg.inv(w.true_T_world_flange())
+            T_world_left, T_world_right = w.true_T_world_cameras()
+            return T_flange_world @ T_world_left, T_flange_world @ T_world_right
+
+        before_left, before_right = cameras_on_flange()
+        run_until(w, 0.3)
+        after_left, after_right = cameras_on_flange()
+        run_until(w, 1.0)
+        later_left, _ = cameras_on_flange()
+        rig = w.rig
+    np.testing.assert_allclose(before_left, rig.T_flange_left, atol=1e-9)
+    shift_mm = 1e3 * np.linalg.norm(after_left[:3, 3] - before_left[:3, 3])
+    R = before_left[:3, :3].T @ after_left[:3, :3]
+    angle_deg = math.degrees(math.acos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+    # The rotation about the camera also moves the right camera; the left one moves 3 mm.
+    assert shift_mm == pytest.approx(3.0, abs=1e-6)
+    assert angle_deg == pytest.approx(0.3, abs=1e-6)
+    # The rig moves as one body: the stereo extrinsics still hold.
+    np.testing.assert_allclose(
+        np.linalg.inv(after_left) @ after_right, np.linalg.inv(before_left) @ before_right,
+        atol=1e-12,
+    )  # fmt: skip
+    np.testing.assert_allclose(later_left, after_left, atol=1e-12)  # a step, permanent
+
+
+# --- the image health checks (synthetic images) ----------------------------------------------
+
+
+def _scene(rng: np.random.Generator, noise: float = 2.0) -> np.ndarray:
+    """A textured synthetic frame (H, W, 3) uint8 with read noise."""
+    y, x = np.mgrid[0:480, 0:640]
+    base = 100 + 60 * np.sin(x / 23.0) * np.cos(y / 31.0)
+    img = base[..., None] + rng.normal(0.0, noise, (480, 640, 3))
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def test_image_health_flags_black_frames():
+    rng = np.random.default_rng(0)
+    black = np.clip(rng.normal(1.0, 1.0, (480, 640, 3)), 0, 255).astype(np.uint8)
+    h = image_health(black)
+    assert h.black and not h.frozen and not h.usable and math.isnan(h.change)
+    dim = (_scene(rng) * 0.15).astype(np.uint8)  # dark, but with structure
+    assert not image_health(dim).black
+    assert not image_health(_scene(rng)).black
+
+
+def test_image_health_tells_a_repeated_frame_from_a_live_still_one():
+    rng = np.random.default_rng(1)
+    a = _scene(rng)
+    b = _scene(rng)  # the same view, fresh read noise
+    assert image_health(a, a.copy()).frozen
+    live = image_health(b, a)
+    assert not live.frozen and live.change > 3 * ImageHealthConfig().frozen_change
+    shifted = np.roll(a, 5, axis=1)
+    assert not image_health(shifted, a).frozen
+    black = np.zeros_like(a)
+    assert not image_health(black, black).frozen  # black, not frozen
+
+
+def test_image_health_levels_and_validation():
+    rng = np.random.default_rng(2)
+    a = _scene(rng)
+    h = image_health(a)
+    assert h.mean_level == pytest.approx(100.0, abs=3.0)
+    assert 20.0 < h.contrast < 40.0 and not h.low_contrast
+    flat = np.full((480, 640, 3), 120, np.uint8)
+    assert image_health(flat).low_contrast
+    assert grey_thumbnail(a).shape == (60, 80)
+    assert grey_thumbnail(a[:, :, 0], 1).shape == (480, 640)
+    with pytest.raises(ImageHealthError, match="image"):
+        image_health(np.zeros((4, 4, 4), np.uint8))
+    with pytest.raises(ImageHealthError, match="previous"):
+        image_health(a, a[:100])
+    with pytest.raises(ImageHealthError, match="downsample"):
+        ImageHealthConfig(downsample=0)
+    with pytest.raises(ImageHealthError, match="frozen_change"):
+        ImageHealthConfig(frozen_change=-1.0)
