@@ -194,7 +194,7 @@ class GustsFault(FaultWindow):
     """
 
     rate_per_min: float = Field(default=6.0, gt=0.0, le=600.0)
-    amplitude_mm: float = Field(default=60.0, gt=0.0, le=1000.0)
+    amplitude_mm: float = Field(default=40.0, gt=0.0, le=1000.0)
     gust_duration_s: float = Field(default=4.0, gt=0.0, le=120.0)
     yaw_deg: float = Field(default=0.5, ge=0.0, le=10.0)
     """Largest peak yaw of one gust (drawn uniformly in [-yaw_deg, yaw_deg])."""

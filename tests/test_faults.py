@@ -107,9 +107,9 @@ def test_schedule_is_drawn_from_the_seed_within_its_ranges():
     a, b, c = (log(s, FAULTS_ENV.faults) for s in (7, 7, 8))
     assert a == b and a != c
     by_kind = {e["kind"]: e for e in a}
-    assert 8.0 <= by_kind["camera_blackout"]["start_s"] <= 12.0
+    assert 3.0 <= by_kind["camera_blackout"]["start_s"] <= 6.0
     assert by_kind["camera_blackout"]["end_s"] == pytest.approx(
-        by_kind["camera_blackout"]["start_s"] + 2.0
+        by_kind["camera_blackout"]["start_s"] + 1.5
     )
     assert by_kind["mount_shift"]["end_s"] is None
     json.dumps(a)  # JSON-ready
