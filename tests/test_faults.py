@@ -193,10 +193,14 @@ def test_lamp_failure_darkens_the_images_and_moves_the_shadows():
     cfg = faulty(lamp_failure={"start_s": 0.2, "duration_s": 0.3, "side": "port"})
     with SubseaWorld(cfg, seed=5) as w:
         before = w.capture_stereo()
+        dry_before = w.capture_left(water=False)
         run_until(w, 0.3)
         during = w.capture_stereo()
+        dry_during = w.capture_left(water=False)
         run_until(w, 0.6)
         after = w.capture_stereo()
+    # Without the water model, the image loses the failed lamps' share of the light: half.
+    assert dry_during.rgb.mean() == pytest.approx(0.5 * dry_before.rgb.mean(), rel=0.02)
 
     def grey(img) -> np.ndarray:
         return img.rgb.astype(float).mean(axis=-1)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ta40_task.config import EnvConfig
+from ta40_task.faults import FaultsConfig
 from ta40_task.kinematics import TA40
 from ta40_task.kinematics.calibration import (
     ERROR_LABELS,
@@ -94,7 +95,10 @@ def run_tracker_session(
     chosen = candidates[select_poses(candidates, n_poses)]
     random_pick = candidates[rng.choice(CANDIDATES, n_poses, replace=False)]
     held_out = _in_limits(rng, HELD_OUT)
-    still = cfg.with_overrides({"drift": {"profile": "none"}})
+    # A still vehicle, and no injected faults (a calibration session is before the dive).
+    still = cfg.with_overrides({"drift": {"profile": "none"}}).model_copy(
+        update={"faults": FaultsConfig()}
+    )
     noise = noise_mm * 1e-3
     with SubseaWorld(still, seed, true_frame_errors=eps_true) as w:
         T_base_world = np.linalg.inv(w.true_T_world_base())
@@ -207,7 +211,10 @@ def run_camera_session(
     T_base_face = settings.mount.T_base_face(cfg)
     T_base_board = T_base_face @ spec.T_face_board
     point = np.asarray(cfg.cameras.T_flange_left.T)[:3, 3]  # the design mount
-    still = cfg.with_overrides({"drift": {"profile": "none"}})
+    # A still vehicle, and no injected faults (a calibration session is before the dive).
+    still = cfg.with_overrides({"drift": {"profile": "none"}}).model_copy(
+        update={"faults": FaultsConfig()}
+    )
     held_out = _in_limits(rng, HELD_OUT)
     with SubseaWorld(still, seed, true_frame_errors=eps_true) as w:
         board = w.add_textured_plate(settings.mount.texture(spec), spec.size_m,
