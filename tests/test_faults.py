@@ -378,3 +378,21 @@ def test_image_health_levels_and_validation():
         ImageHealthConfig(downsample=0)
     with pytest.raises(ImageHealthError, match="frozen_change"):
         ImageHealthConfig(frozen_change=-1.0)
+
+
+def test_faults_outside_their_windows_change_nothing():
+    late = {kind.value: {"start_s": 1000.0} for kind in FaultKind}
+    late["occlusion"]["duration_s"] = 1.0
+    digests = []
+    for config in (ENV, faulty(**late)):
+        with SubseaWorld(config, seed=11) as w:
+            w.command_joints(w.q_survey + np.radians([3.0, -3.0, 3.0, 5.0, -5.0, 10.0]))
+            w.step(120)
+            frame = w.capture_stereo()
+            h = hashlib.sha256()
+            arrays = (frame.left.rgb, frame.right.rgb, w.capture_left().rgb, w.read_joints())
+            arrays += (w.true_base_trajectory()[1], *w.true_T_world_cameras(), w.true_q())
+            for a in arrays:
+                h.update(np.ascontiguousarray(a).tobytes())
+            digests.append(h.hexdigest())
+    assert digests[0] == digests[1]
