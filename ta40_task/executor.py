@@ -43,6 +43,7 @@ from ta40_task.supervisor import (
 )
 from ta40_task.tasks.plan import pose_in_panel, survey_joints
 from ta40_task.tasks.schema import JointMove, Line, PoseRef, TaskProgram, Turn
+from ta40_task.vision.image_health import image_health
 from ta40_task.vision.localise import Localisation, Localiser
 from ta40_task.vision.rig import StereoCalibration
 from ta40_task.vision.track import PanelTracker
@@ -252,6 +253,9 @@ class Executor:
         self._tracked = 0
         self._sup = Supervisor(self.config.supervisor, 0)
         self._last_sigma_m: float | None = None
+        self._last_images: dict[str, np.ndarray] = {}
+        self._last_image_q: np.ndarray | None = None
+        self._image_fault = ""
         self._relocs = 0
         self._reloc_fails = 0
         self._last_fix_s = 0.0
@@ -268,6 +272,9 @@ class Executor:
         With ``current``, accept only an estimate consistent with it (``_accept``)."""
         pair = self.robot.capture_stereo()
         q = self.robot.read_joints()
+        if not self._images_usable(q, pair.left, pair.right):
+            self._reloc_fails += 1
+            return None
         res = self.localiser.localise(
             pair.left, pair.right, q, p_check_panel=p_work, prior_T_panel_base=current
         )
@@ -296,7 +303,11 @@ class Executor:
         tr = self.tracker
         if tr is not None and tr.active:
             frame = self.robot.capture_left()
-            res = tr.track(frame.image, self.robot.read_joints(), current, p_work)
+            q = self.robot.read_joints()
+            if not self._images_usable(q, frame.image):
+                self._reloc_fails += 1
+                return None, 0.0, False
+            res = tr.track(frame.image, q, current, p_work)
             if res.ok:
                 if not self._accept(res, current, p_work):
                     return None, 0.0, True
@@ -310,6 +321,30 @@ class Executor:
                 self._record(res, tracked=True, processing_ms=ms)
                 return res, cfg.track_latency_s, False
         return self._localise(current, p_work), cfg.localisation_latency_s, False
+
+    def _images_usable(
+        self, q: np.ndarray, left: np.ndarray, right: np.ndarray | None = None
+    ) -> bool:
+        """Whether the cameras' frames can be localised from: not black, and not a repeat of
+        the last frame while the arm has moved since (a frozen camera). A bad frame is logged
+        with what is wrong, once until it changes."""
+        moved = self._last_image_q is not None and np.abs(q - self._last_image_q).max() > 1e-3
+        bad = []
+        for name, img in (("left", left), ("right", right)):
+            if img is None:
+                continue
+            health = image_health(img, self._last_images.get(name) if moved else None)
+            self._last_images[name] = img
+            if health.black:
+                bad.append(f"{name} camera black")
+            elif health.frozen:
+                bad.append(f"{name} camera frozen")
+        self._last_image_q = np.array(q, dtype=float)
+        why = ", ".join(bad)
+        if why and why != self._image_fault:
+            self._sup.note(self.robot.time_s, Phase.CAMERAS, Verdict(Decision.HOLD, why))
+        self._image_fault = why
+        return not bad
 
     def _accept(
         self,
@@ -391,6 +426,8 @@ class Executor:
         """
         self._relocs = self._reloc_fails = self._tracked = 0
         self._fixes = []
+        self._sup = Supervisor(self.config.supervisor, program.retries)
+        self._retry_s = 0.0
         cfg = self.config
         q = self.robot.read_joints()
         T_pb = self.T_panel_dock.copy()
@@ -439,8 +476,7 @@ class Executor:
             T_pb = self._measure(mode, T_pb)
 
         # 2. The segments, under the supervisor.
-        self._sup = sup = Supervisor(cfg.supervisor, program.retries)
-        self._retry_s = 0.0
+        sup = self._sup
         first, retry_from = _engagement(program, self.cad)
         t_back_off: float | None = None
         i = 0
@@ -755,8 +791,13 @@ class Executor:
         # past it); a turn keeps what its line left.
         meets_stop = pose_dist - 0.005
         press_before = att.press_m if att is not None else 0.0
-        phase = Phase.RETREAT if retreat else (
-            Phase.TURN if isinstance(seg, Turn) else Phase.ENGAGE if engaged else Phase.APPROACH)
+        phase = (
+            Phase.RETREAT
+            if retreat
+            else (
+                Phase.TURN if isinstance(seg, Turn) else Phase.ENGAGE if engaged else Phase.APPROACH
+            )
+        )
         q_from = q_ref
         weights = np.ones(1)
         blend_start = 0

@@ -53,6 +53,8 @@ class Phase(str, enum.Enum):
     ENGAGE = "engage"
     TURN = "turn"
     RETREAT = "retreat"
+    CAMERAS = "cameras"
+    """A camera's frame was unusable (black, or frozen while the arm moved): no fix from it."""
 
 
 @dataclasses.dataclass(frozen=True)

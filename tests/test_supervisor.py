@@ -148,9 +148,10 @@ def test_bad_rules_are_refused_by_name():
 # --- the float follower -------------------------------------------------------------------------
 
 
-def _follow(true_offset_m: np.ndarray, press_m, steps: int, R=np.eye(3)):
+def _follow(true_offset_m: np.ndarray, press_m, steps: int, R=None):
     """A stiff interface holding the tool at ``true_offset_m`` (base frame) from where the arm
     put the float's centre: the stroke is what the follower has not yet taken up."""
+    R = np.eye(3) if R is None else R
     f = FloatFollower(FloatFollowConfig(), 1 / 60)
     strokes = []
     for _ in range(steps):
@@ -178,10 +179,10 @@ def test_follower_moves_no_faster_than_its_limit():
 def test_follower_holds_the_planned_press_both_ways():
     cfg = FloatFollowConfig()
     # Pushed 40 mm into the float where 20 are planned: it takes back all but the band.
-    f, strokes = _follow(np.array([0.0, 0.0, -0.040]), 0.020, 400)
+    _, strokes = _follow(np.array([0.0, 0.0, -0.040]), 0.020, 400)
     assert -strokes[-1, 2] == pytest.approx(0.020 + cfg.axial_band_m, abs=5e-4)
     # Pulled off its stop: it goes in until the float holds the press again.
-    f, strokes = _follow(np.array([0.0, 0.0, 0.0]), 0.020, 400)
+    _, strokes = _follow(np.array([0.0, 0.0, 0.0]), 0.020, 400)
     assert -strokes[-1, 2] == pytest.approx(0.020 - cfg.axial_band_m, abs=5e-4)
 
 
