@@ -434,6 +434,13 @@ def _block(records: list[dict]) -> dict:
         "success_rate": wins / n if n else None,
         "wilson95": [lo, hi],
         "failures_by_cause": dict(Counter(r["reason"] for r in records if not r["success"])),
+        # Records from before the supervisor carry no class: a failure there is "failed".
+        "outcome_classes": dict(Counter(
+            r.get("outcome_class", "success" if r["success"] else "failed") for r in records)),
+        "aborted_by_cause": dict(Counter(
+            r["reason"] for r in records if r.get("outcome_class") == "aborted")),
+        "retries": sum(int(r.get("retries", 0)) for r in records),
+        "retry_time_s": _stats([r["retry_time_s"] for r in records if r.get("retries")]),
         "base_err_mm": {
             "survey_fix": _stats(first_fix),
             "final_estimate": _stats([r["base_err_mm"] for r in records]),
@@ -519,17 +526,26 @@ def write_plots(records: list[dict], out: Path, sweep: Sweep | None) -> list[Pat
         plt.close(fig)
         written.append(path)
 
-    for x, label, name in ((offset_mm, "docking offset (mm)", "success_vs_offset.png"),
-                           (drift_mm, "base drift during the episode, RMS (mm)",
-                            "success_vs_drift.png")):  # fmt: skip
+    classes = ("damaged", "failed", "aborted", "success")
+    cls = np.array([classes.index(r.get("outcome_class", "success" if r["success"] else "failed"))
+                    for r in records])  # fmt: skip
+    onset = np.array([min((f["start_s"] for f in r.get("true_faults", [])), default=np.nan)
+                      for r in records])  # fmt: skip
+    panels = [(offset_mm, "docking offset (mm)", "success_vs_offset.png"),
+              (drift_mm, "base drift during the episode, RMS (mm)", "success_vs_drift.png")]
+    if np.isfinite(onset).any():
+        panels.append((onset, "first injected fault's onset (s)", "outcome_vs_fault_onset.png"))
+    for x, label, name in panels:  # fmt: skip
         fig, ax = plt.subplots(figsize=(6, 3.5))
-        ax.scatter(x[ok], np.ones(ok.sum()), marker="o", label="success", alpha=0.6)
-        ax.scatter(x[~ok], np.zeros((~ok).sum()), marker="x", color="C3", label="failure")
+        for k, (c, colour) in enumerate(zip(classes, ("C3", "C1", "C0", "C2"), strict=True)):
+            sel = cls == k
+            ax.scatter(x[sel], np.full(sel.sum(), k), marker="o" if k == 3 else "x", alpha=0.6,
+                       color=colour, label=f"{c} {sel.sum()}")  # fmt: skip
         ax.set_xlabel(label)
-        ax.set_yticks([0, 1], ["failure", "success"])
-        ax.set_ylim(-0.5, 1.5)
-        ax.set_title(f"{ok.sum()}/{len(ok)} succeeded")
-        ax.legend(loc="center right")
+        ax.set_yticks(range(len(classes)), classes)
+        ax.set_ylim(-0.5, len(classes) - 0.5)
+        ax.set_title(f"{ok.sum()}/{len(ok)} succeeded, {(cls == 0).sum()} damaged")
+        ax.legend(loc="center right", fontsize=8)
         fig.tight_layout()
         save(fig, name)
     errs = [f["base_err_mm"] for r in records for f in r.get("fixes", [])[:1]]
