@@ -435,10 +435,14 @@ def _block(records: list[dict]) -> dict:
         "wilson95": [lo, hi],
         "failures_by_cause": dict(Counter(r["reason"] for r in records if not r["success"])),
         # Records from before the supervisor carry no class: a failure there is "failed".
-        "outcome_classes": dict(Counter(
-            r.get("outcome_class", "success" if r["success"] else "failed") for r in records)),
-        "aborted_by_cause": dict(Counter(
-            r["reason"] for r in records if r.get("outcome_class") == "aborted")),
+        "outcome_classes": dict(
+            Counter(
+                r.get("outcome_class", "success" if r["success"] else "failed") for r in records
+            )
+        ),
+        "aborted_by_cause": dict(
+            Counter(r["reason"] for r in records if r.get("outcome_class") == "aborted")
+        ),
         "retries": sum(int(r.get("retries", 0)) for r in records),
         "retry_time_s": _stats([r["retry_time_s"] for r in records if r.get("retries")]),
         "base_err_mm": {
@@ -531,8 +535,10 @@ def write_plots(records: list[dict], out: Path, sweep: Sweep | None) -> list[Pat
                     for r in records])  # fmt: skip
     onset = np.array([min((f["start_s"] for f in r.get("true_faults", [])), default=np.nan)
                       for r in records])  # fmt: skip
-    panels = [(offset_mm, "docking offset (mm)", "success_vs_offset.png"),
-              (drift_mm, "base drift during the episode, RMS (mm)", "success_vs_drift.png")]
+    panels = [
+        (offset_mm, "docking offset (mm)", "success_vs_offset.png"),
+        (drift_mm, "base drift during the episode, RMS (mm)", "success_vs_drift.png"),
+    ]
     if np.isfinite(onset).any():
         panels.append((onset, "first injected fault's onset (s)", "outcome_vs_fault_onset.png"))
     for x, label, name in panels:  # fmt: skip

@@ -53,6 +53,9 @@ MAX_BLEND_STRETCHES = 12
 BLEND_STRETCH = 1.25
 BLEND_LIMIT_SHARE = 0.6
 """Share of each joint limit a correction may first plan to use (the path uses the rest)."""
+BLEND_CHECK_SHARE = 0.85
+"""Share of each joint limit a correction's blend may use in all (the float follower's
+corrections ride on top of it)."""
 MAX_BACKOFF = 4
 """After failed on-the-fly fixes, the wait before the next grows up to this many periods."""
 HOLD_FOLLOW_M = 0.005
@@ -428,6 +431,10 @@ class Executor:
         self._fixes = []
         self._sup = Supervisor(self.config.supervisor, program.retries)
         self._retry_s = 0.0
+        self._attempt = _Attempt(
+            EngagementMonitor(self.config.supervisor, self.robot.read_tool()),
+            FloatFollower(self.config.follow, self.config.control_dt_s),
+        )
         cfg = self.config
         q = self.robot.read_joints()
         T_pb = self.T_panel_dock.copy()
@@ -515,6 +522,11 @@ class Executor:
             else:
                 engaged = first is not None and i >= first
                 result = self._fine_segment(i, seg, program, q, T_pb, mode, engaged=engaged)
+                near = first is not None and i >= first - 1 and retry_from is not None
+                if (isinstance(result, ExecutionResult) and near
+                        and result.cause is Cause.PLAN_COLLISION):  # fmt: skip
+                    # At the interface already touching it as the estimate has it: leave first.
+                    result = _BackOff(q, T_pb, result.detail)
                 if isinstance(result, ExecutionResult):
                     return result
                 if isinstance(result, _BackOff):
@@ -677,6 +689,18 @@ class Executor:
         shift[:3, 3] = -v * (self.robot.time_s - t_capture + cfg.drift_lead_s)
         return T_new @ shift
 
+    @property
+    def _blend_model(self) -> RobotDescription:
+        """The model with the limits a blend may use: a share of each is kept free for the
+        float follower, which rides on every command while the tool is engaged."""
+        m = self.model
+        share = BLEND_CHECK_SHARE
+        return dataclasses.replace(
+            m, qd_max_rad_s=tuple(share * v for v in m.qd_max_rad_s),
+            qdd_max_rad_s2=tuple(share * v for v in m.qdd_max_rad_s2),
+            qddd_max_rad_s3=tuple(share * v for v in m.qddd_max_rad_s3),
+        )  # fmt: skip
+
     def _blend_weights(
         self, q_from: np.ndarray, q_to: np.ndarray, k: int, q_sent: np.ndarray
     ) -> np.ndarray | None:
@@ -708,7 +732,7 @@ class Executor:
             qd = np.diff(q, axis=0) / dt
             qdd = np.diff(qd, axis=0) / dt
             t = np.arange(len(qdd)) * dt
-            if check_limits(JointTrajectory(t, q[2:], qd[1:], qdd), self.model).ok:
+            if check_limits(JointTrajectory(t, q[2:], qd[1:], qdd), self._blend_model).ok:
                 return w
             duration *= BLEND_STRETCH
         return None

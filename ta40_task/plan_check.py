@@ -25,7 +25,8 @@ class PlanChecker(Protocol):
         Args:
             q: Joint samples, shape (n, 6), radians, in time order.
             T_panel_base: Where the base is taken to be, (4, 4), panel frame.
-            turning: The motion turns a valve: the tool may touch the paddle.
+            turning: The motion turns a valve: the tool may touch the interfaces (it sits in a
+                bucket and pushes its paddle round), not the panel, vehicle or sea floor.
 
         Returns:
             What is hit and at which sample (e.g. ``"sample 12: the tool hits the panel"``).

@@ -37,8 +37,32 @@ def test_episode_outcomes(env, task, mode, expect):
         else:
             assert r["base_err_mm"] < 5.0
     else:
-        assert r["reason"] in ("collision", "tolerance", "unreachable")
+        # Open loop misses the receptacle: the supervisor feels the nose stop and backs off.
+        assert not r["outcome"]["damaged"], r
+        assert r["outcome_class"] in ("aborted", "failed")
+        assert r["reason"] in ("back_off", "plan_collision", "tolerance", "unreachable")
     assert r["sim_time_s"] > 5.0 and r["wall_time_s"] > 0
+
+
+def test_closed_loop_never_reads_the_truth_through_faults_and_retries(monkeypatch):
+    """Closed mode with a truth function that raises, on a site where every fault is injected:
+    the episode runs to an honest end (no call to the truth), without damage."""
+    import ta40_task.run as run_mod
+
+    class Honest(run_mod.Executor):
+        def __init__(self, *args, **kwargs):
+            def truth():
+                raise AssertionError("the closed loop read the true base pose")
+
+            kwargs["base_oracle"] = truth
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(run_mod, "Executor", Honest)
+    r = run_episode("subsea_panel_faults", "hot_stab", seed=1, mode=Mode.CLOSED)
+    assert not r["outcome"]["damaged"], r
+    assert r["outcome_class"] in ("success", "aborted"), r
+    assert r["true_faults"], "the site injects faults"
+    assert any(d["reason"] for d in r["decisions"]), "the faults were noticed"
 
 
 def test_ta40_run_json_keys():
@@ -196,6 +220,7 @@ def _fake_fix(T_panel_base, ok=True):
         ok=ok, status=PoseStatus.OK if ok else PoseStatus.TOO_FEW_INLIERS,
         T_panel_base=T_panel_base if ok else np.full((4, 4), np.nan),
         panel=types.SimpleNamespace(T_left_panel=np.eye(4)), track=(), timings_ms={"total": 5.0},
+        sigma_check_m=0.0005, sigma_base_pos_m=0.001,
     )  # fmt: skip
 
 
@@ -225,6 +250,7 @@ def _executor_with(tracker, stereo_result):
     import types
 
     from ta40_task.executor import Executor, ExecutorConfig
+    from ta40_task.supervisor import Supervisor
 
     ex = Executor.__new__(Executor)
     ex.config = ExecutorConfig()
@@ -244,6 +270,8 @@ def _executor_with(tracker, stereo_result):
     ex._relocs = ex._reloc_fails = ex._tracked = 0
     ex._last_fix_s = 4.8
     ex._fixes = []
+    ex._last_images, ex._last_image_q, ex._image_fault = {}, None, ""
+    ex._sup = Supervisor(ex.config.supervisor, 0)
     return ex
 
 

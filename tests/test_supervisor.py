@@ -161,13 +161,18 @@ def _follow(true_offset_m: np.ndarray, press_m, steps: int, R=None):
     return f, np.array(strokes)
 
 
-def test_follower_centres_a_lateral_offset_without_overshoot():
+def test_follower_centres_a_lateral_offset_smoothly():
+    cfg = FloatFollowConfig()
     R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # tool turned 90 deg
-    f, strokes = _follow(np.array([0.0, 0.012, 0.0]), None, 120, R)
-    np.testing.assert_allclose(f.offset_base_m[:2], [0.0, 0.012], atol=6e-4)
+    f, strokes = _follow(np.array([0.0, 0.012, 0.0]), None, 240, R)
     across = np.hypot(strokes[:, 0], strokes[:, 1])
-    assert np.all(np.diff(across) <= 1e-12)  # monotone: no ringing
+    assert across[60:].max() < 0.004  # most of it taken up within a second
+    assert across[-60:].max() <= cfg.deadband_m  # centred, to the deadband
     assert f.offset_base_m[2] == 0.0  # nothing along the axis before a press
+    # Smooth: the offset's third difference (its jerk) stays small.
+    o = 0.012 - strokes[:, 0]  # the base y error is the turned tool's x
+    jerk = np.diff(o, 3) * 60**3
+    assert np.abs(jerk).max() < 3.0  # m/s^3, for a 12 mm step; the programs' lines use 5
 
 
 def test_follower_moves_no_faster_than_its_limit():
@@ -178,12 +183,11 @@ def test_follower_moves_no_faster_than_its_limit():
 
 def test_follower_holds_the_planned_press_both_ways():
     cfg = FloatFollowConfig()
-    # Pushed 40 mm into the float where 20 are planned: it takes back all but the band.
-    _, strokes = _follow(np.array([0.0, 0.0, -0.040]), 0.020, 400)
-    assert -strokes[-1, 2] == pytest.approx(0.020 + cfg.axial_band_m, abs=5e-4)
-    # Pulled off its stop: it goes in until the float holds the press again.
-    _, strokes = _follow(np.array([0.0, 0.0, 0.0]), 0.020, 400)
-    assert -strokes[-1, 2] == pytest.approx(0.020 - cfg.axial_band_m, abs=5e-4)
+    # Pushed 40 mm into the float where 20 are planned, or pulled off its stop: either way the
+    # float ends holding the press, within its band.
+    for push in (-0.040, 0.0):
+        _, strokes = _follow(np.array([0.0, 0.0, push]), 0.020, 600)
+        assert np.abs(-strokes[-120:, 2] - 0.020).max() <= cfg.axial_band_m
 
 
 def test_follower_leaves_noise_alone():

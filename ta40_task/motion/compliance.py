@@ -26,6 +26,7 @@ class FloatFollowConfig:
         deadband_m: Lateral stroke below this is left alone (the float is rigid below its
             breakaway force, so a reading this small is noise or friction).
         max_speed_m_s: Fastest the goal may move for the float.
+        smoothing_s: Time constant of each of two smoothing stages on the offset.
         axial_band_m: Along the axis, stroke further than this from the planned press is
             corrected.
     """
@@ -33,12 +34,13 @@ class FloatFollowConfig:
     gain: float = 0.08
     deadband_m: float = 0.0005
     max_speed_m_s: float = 0.12
+    smoothing_s: float = 0.1
     axial_band_m: float = 0.006
 
     def __post_init__(self) -> None:
         if not 0.0 < self.gain <= 1.0:
             raise ValueError(f"gain: expected 0 < gain <= 1, got {self.gain}")
-        for name in ("deadband_m", "max_speed_m_s", "axial_band_m"):
+        for name in ("deadband_m", "max_speed_m_s", "smoothing_s", "axial_band_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
 
@@ -56,6 +58,8 @@ class FloatFollower:
         self.dt_s = dt_s
         self.offset_base_m = np.zeros(3)
         """The goal's offset so far, shape (3,), metres, base frame."""
+        self._raw = np.zeros(3)
+        self._mid = np.zeros(3)
 
     def update(
         self, stroke_m: np.ndarray, R_base_tool: np.ndarray, press_m: float | None
@@ -81,10 +85,15 @@ class FloatFollower:
             off = s[2] + max(press_m, 0.0)
             if abs(off) > c.axial_band_m:
                 err[2] = off - np.sign(off) * c.axial_band_m
+        # An integrator on the stroke, rate-limited, then two first-order stages: the readings'
+        # noise and quantum steps must not become jerks the arm's limits forbid.
         step = c.gain * (np.asarray(R_base_tool, dtype=float) @ err)
         limit = c.max_speed_m_s * self.dt_s
         n = float(np.linalg.norm(step))
         if n > limit:
             step *= limit / n
-        self.offset_base_m = self.offset_base_m + step
+        self._raw = self._raw + step
+        k = 1.0 - np.exp(-self.dt_s / c.smoothing_s)
+        self._mid = self._mid + k * (self._raw - self._mid)
+        self.offset_base_m = self.offset_base_m + k * (self._mid - self.offset_base_m)
         return self.offset_base_m.copy()

@@ -44,7 +44,6 @@ class CadPlanChecker:
         w = self._world
         c = w.client
         self._site = [*w.site_bodies, w.rov_body, w.floor_body]
-        self._paddles = {e["paddle"] for e in w.interfaces.values() if "paddle" in e}
         self._names = {w.rov_body: "the vehicle", w.floor_body: "the sea floor",
                        w.panel_body: "the panel"}  # fmt: skip
         self._free_links = [i for name, i in c.link_indices_by_name(w.arm.body).items()
@@ -69,8 +68,8 @@ class CadPlanChecker:
         for k in idx:
             w.arm.set_q(q[k])
             for body in self._site:
-                if turning and body in self._paddles:
-                    continue  # the tool is meant to push the paddle round
+                if turning and body not in self._names:
+                    continue  # the tool turns in its bucket and pushes the paddle round
                 links = self._free_links if body == w.rov_body else [None]
                 depth = max(c.penetration_m(w.arm.body, body, li) for li in links)
                 if depth > PENETRATION_TOL_M:

@@ -849,8 +849,10 @@ class SubseaWorld:
     def touching_site(self) -> bool:
         """Ground truth: the arm or its tool touches the panel, an interface or the sea floor."""
         c = self._check_open()
-        return any(c.penetration_m(self.arm.body, b) > 0.0 or bool(
-            c.contact_forces(self.arm.body).get(b)) for b in [*self.site_bodies, self.floor_body])
+        return any(
+            c.penetration_m(self.arm.body, b) > 0.0 or bool(c.contact_forces(self.arm.body).get(b))
+            for b in [*self.site_bodies, self.floor_body]
+        )
 
     @property
     def max_contact_force_n(self) -> float:
