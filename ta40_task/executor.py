@@ -30,7 +30,7 @@ from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
 from ta40_task.motion.joint import plan_joint_move
 from ta40_task.motion.trajectory import JointTrajectory, MotionStatus, check_limits
 from ta40_task.panel.cad import PanelCAD
-from ta40_task.plan_check import PlanChecker
+from ta40_task.plan_check import Collision, PlanChecker
 from ta40_task.robot_interface import RobotInterface
 from ta40_task.supervisor import (
     Decision,
@@ -413,9 +413,9 @@ class Executor:
         """A Ruckig move, checked against the site at the estimate ``T_pb`` before it starts."""
         plan = plan_joint_move(q0, q1, self.model, self.config.control_dt_s, speed_scale=scale)
         if plan.ok:
-            refused = self._check_plan(plan.trajectory.q, T_pb, i)
-            if refused is not None:
-                return refused
+            hit = self._first_hit(plan.trajectory.q, T_pb)
+            if hit is not None:
+                return self._refused(hit, T_pb, i)
             self._stream(plan.trajectory.q, plan.trajectory.qd)
         return plan.status
 
@@ -521,12 +521,10 @@ class Executor:
                 q = sol.q
             else:
                 engaged = first is not None and i >= first
-                result = self._fine_segment(i, seg, program, q, T_pb, mode, engaged=engaged)
                 near = first is not None and i >= first - 1 and retry_from is not None
-                if (isinstance(result, ExecutionResult) and near
-                        and result.cause is Cause.PLAN_COLLISION):  # fmt: skip
-                    # At the interface already touching it as the estimate has it: leave first.
-                    result = _BackOff(q, T_pb, result.detail)
+                result = self._fine_segment(
+                    i, seg, program, q, T_pb, mode, engaged=engaged, near=near
+                )
                 if isinstance(result, ExecutionResult):
                     return result
                 if isinstance(result, _BackOff):
@@ -643,20 +641,19 @@ class Executor:
             return got.q, got.T_panel_base
         return got
 
-    def _check_plan(
-        self, q_samples: np.ndarray, T_pb: np.ndarray, i: int, turning: bool = False,
-        note: bool = True,
-    ) -> ExecutionResult | None:  # fmt: skip
-        """A failed result if the planned motion hits the site as the CAD puts it at the
-        estimate ``T_pb``; None if it is clear (or there is no checker)."""
+    def _first_hit(
+        self, q_samples: np.ndarray, T_pb: np.ndarray, turning: bool = False
+    ) -> Collision | None:
+        """Where the planned motion first hits the site as the CAD puts it at the estimate
+        ``T_pb``; None if it is clear (or there is no checker)."""
         if self.plan_checker is None:
             return None
-        hit = self.plan_checker.first_collision(q_samples, T_pb, turning=turning)
-        if hit is None:
-            return None
+        return self.plan_checker.first_collision(q_samples, T_pb, turning=turning)
+
+    def _refused(self, hit: Collision, T_pb: np.ndarray, i: int) -> ExecutionResult:
+        """The result of a motion refused before it started (the arm stopped where it is)."""
         why = f"segment {i}: the plan for the current estimate is not clear ({hit}); arm stopped"
-        if note:
-            self._sup.note(self.robot.time_s, Phase.TRANSIT, Verdict(Decision.ABORT, why))
+        self._sup.note(self.robot.time_s, Phase.TRANSIT, Verdict(Decision.ABORT, why))
         return self._result(Cause.PLAN_COLLISION, why, T_pb, max(i, 0), aborted=True)
 
     def _updated(self, T_prior: np.ndarray, fix: Localisation, p_work: np.ndarray) -> np.ndarray:
@@ -752,8 +749,8 @@ class Executor:
             q = sol.q
         return q, new
 
-    def _fine_segment(self, i, seg, program, q, T_pb, mode, *, engaged=False, retreat=False,
-                      T_goal=None):  # fmt: skip
+    def _fine_segment(self, i, seg, program, q, T_pb, mode, *, engaged=False, near=False,
+                      retreat=False, T_goal=None):  # fmt: skip
         """A line or turn: planned for the current estimate, then followed in joint space. An
         on-the-fly re-localisation (``Line.relocalise_at_m``) re-solves the rest of the path and
         moves onto it with a jerk-limited blend; in ORACLE mode the path is re-solved every
@@ -800,13 +797,16 @@ class Executor:
         n = len(q_ref)
         # Checked up to the pose: a press past it is meant to meet the stop.
         clear = travelled <= pose_dist + 1e-3 if isinstance(seg, Line) else np.ones(n, bool)
-        refused = self._check_plan(q_ref[clear], T_pb, i, turning=isinstance(seg, Turn),
-                                   note=not retreat)  # fmt: skip
-        if refused is not None:
-            if not retreat:
-                return refused
-            self._sup.note(self.robot.time_s, Phase.RETREAT,
-                           Verdict(Decision.GO, "retreating though " + refused.detail))  # fmt: skip
+        hit = self._first_hit(q_ref[clear], T_pb, turning=isinstance(seg, Turn))
+        if hit is not None:
+            if retreat:  # leaving is still the best there is
+                why = f"retreating though the plan is not clear ({hit})"
+                self._sup.note(self.robot.time_s, Phase.RETREAT, Verdict(Decision.GO, why))
+            elif hit.sample == 0 and (engaged or near):
+                # Already touching the interface, as the estimate has it: leave, then retry.
+                return _BackOff(q, T_pb, f"segment {i}: touching at its start ({hit})")
+            else:
+                return self._refused(hit, T_pb, i)
         att = self._attempt if (engaged or retreat) else None
         monitor = att.monitor if (att is not None and engaged) else None
         follower = att.follower if att is not None else None

@@ -8,9 +8,28 @@ PyBullet implementation; ``ta40 validate`` uses the same one.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Collision:
+    """Where a planned motion first hits the site.
+
+    Attributes:
+        sample: Index of the first colliding joint sample.
+        what: What is hit, in words (``"the panel"``, ``"an interface"``, ...).
+        depth_m: How deep, metres.
+    """
+
+    sample: int
+    what: str
+    depth_m: float
+
+    def __str__(self) -> str:
+        return f"sample {self.sample}: the arm hits {self.what} ({1e3 * self.depth_m:.1f} mm deep)"
 
 
 @runtime_checkable
@@ -19,7 +38,7 @@ class PlanChecker(Protocol):
 
     def first_collision(
         self, q: np.ndarray, T_panel_base: np.ndarray, *, turning: bool = False
-    ) -> str | None:
+    ) -> Collision | None:
         """The first collision along a planned motion, or None if it is clear.
 
         Args:
@@ -29,6 +48,6 @@ class PlanChecker(Protocol):
                 bucket and pushes its paddle round), not the panel, vehicle or sea floor.
 
         Returns:
-            What is hit and at which sample (e.g. ``"sample 12: the tool hits the panel"``).
+            The first collision, or None.
         """
         ...

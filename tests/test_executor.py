@@ -44,6 +44,17 @@ def test_episode_outcomes(env, task, mode, expect):
     assert r["sim_time_s"] > 5.0 and r["wall_time_s"] > 0
 
 
+def test_a_program_through_the_panel_is_refused_before_it_moves_there(tmp_path):
+    # The approach ends 40 mm behind the face beside the receptacle (whose mouth stands 120 mm
+    # proud of the face): its line runs through the panel.
+    path = _task_file(tmp_path, lambda r: r["poses"]["mouth"].update(xyz_m=[0.15, 0.0, -0.16]))
+    r = run_episode("subsea_panel_docked", str(path), seed=1, mode=Mode.CLOSED)
+    assert r["reason"] == "plan_collision", r
+    assert r["outcome_class"] == "aborted" and r["true_clear_of_panel"]
+    assert r["outcome"]["max_force_n"] < 50.0  # it never touched the panel
+    assert r["detail"].startswith("segment 1: the plan for the current estimate is not clear")
+
+
 def test_closed_loop_never_reads_the_truth_through_faults_and_retries(monkeypatch):
     """Closed mode with a truth function that raises, on a site where every fault is injected:
     the episode runs to an honest end (no call to the truth), without damage."""

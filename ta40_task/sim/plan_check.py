@@ -14,6 +14,7 @@ import numpy as np
 
 from ta40_task.config import EnvConfig
 from ta40_task.panel.interfaces import ToolKind
+from ta40_task.plan_check import Collision
 
 COLLISION_EVERY_S = 0.2
 """Checked samples are this far apart along a motion sampled at ``CONTROL_DT_S``."""
@@ -53,7 +54,7 @@ class CadPlanChecker:
 
     def first_collision(
         self, q: np.ndarray, T_panel_base: np.ndarray, *, turning: bool = False
-    ) -> str | None:
+    ) -> Collision | None:
         """See ``ta40_task.plan_check.PlanChecker``."""
         w = self._world
         c = w.client
@@ -73,8 +74,7 @@ class CadPlanChecker:
                 links = self._free_links if body == w.rov_body else [None]
                 depth = max(c.penetration_m(w.arm.body, body, li) for li in links)
                 if depth > PENETRATION_TOL_M:
-                    what = self._names.get(body, "an interface")
-                    return f"sample {k}: the arm hits {what} ({1e3 * depth:.1f} mm deep)"
+                    return Collision(k, self._names.get(body, "an interface"), float(depth))
         return None
 
     def close(self) -> None:
