@@ -5,8 +5,8 @@ from the survey pose (as the executor would, with the design camera mount), and 
 - every waypoint reachable, with a joint-limit margin and a singularity margin;
 - every segment planned (Ruckig durations, the sampled trajectory within all limits);
 - no collision of the arm or tool with the panel, the receptacles, the ROV or the sea floor
-  (PyBullet closest points on the posed arm), except the tool on the valve paddle while turning,
-  which the task expects.
+  (``CadPlanChecker``, the check the executor makes before every motion), except the tool on
+  the valve's bucket and paddle while turning, which the task expects.
 """
 
 from __future__ import annotations
@@ -23,8 +23,6 @@ from ta40_task.tasks.plan import check_frames, check_waypoints, plan_program, su
 from ta40_task.tasks.schema import load_task
 
 CONTROL_DT_S = 1 / 60
-COLLISION_EVERY_S = 0.2
-PENETRATION_TOL_M = 1e-4
 
 
 def validate_program(
@@ -37,8 +35,8 @@ def validate_program(
         The JSON-ready report; ``feasible`` is True only if every docking passes.
     """
     from ta40_task.sim.drift import DockingEnvelope, offset_to_transform
+    from ta40_task.sim.plan_check import CadPlanChecker
     from ta40_task.sim.urdf import robot_with_tool, tool_spec
-    from ta40_task.sim.world import SubseaWorld
 
     program = load_task(task)
     cfg = load_env(env)
@@ -63,15 +61,7 @@ def validate_program(
     names = list(program.poses)
     passes = {n: 0 for n in names}
     results = []
-    cfg_static = cfg.with_overrides({"drift": {"profile": "none"}})
-    with SubseaWorld(cfg_static, seed, tool=tool, q0=survey_q) as world:
-        c = world.client
-        site = [b for b in world.site_bodies] + [world.rov_body, world.floor_body]
-        paddles = {e["paddle"] for e in world.interfaces.values() if "paddle" in e}
-        # The mount and the turret sit in the vehicle by design; every other link may not.
-        mounted = {"base_link", "link_1_rotor", "link_1"}
-        free_links = [i for name, i in c.link_indices_by_name(world.arm.body).items()
-                      if name not in mounted]  # fmt: skip
+    with CadPlanChecker(cfg, tool) as checker:
         # A press past a line's pose must stay within the tool float's axial travel.
         float_travel = tool_spec(tool).compliance.axial_travel_m
         press_reasons = [
@@ -96,29 +86,16 @@ def validate_program(
                 if p.status.value != "ok":
                     reasons.append(f"segment {p.index} ({p.kind}): {p.status.value} {p.detail}")
             reasons += press_reasons
-            # Collisions on the posed arm, base where this docking puts it.
-            T_world_base = T_world_panel @ T_panel_base
-            c.set_base_pose(world.arm.body, T_world_base)
-            c.set_base_pose(world.rov_body, T_world_base @ cfg.rov.T_base_body.T)
-            step = max(1, round(COLLISION_EVERY_S / CONTROL_DT_S))
-            collided = ""
+            # Collisions on the posed arm, base where this docking puts it: the executor's check.
             for p in plans:
-                if p.trajectory is None or collided:
+                if p.trajectory is None:
                     continue
-                for q in p.trajectory.q[::step]:
-                    world.arm.set_q(q)
-                    for body in site:
-                        if p.kind == "turn" and body in paddles:
-                            continue  # the tool is meant to push the paddle round
-                        links = free_links if body == world.rov_body else [None]
-                        depth = max(c.penetration_m(world.arm.body, body, li) for li in links)
-                        if depth > PENETRATION_TOL_M:
-                            collided = f"segment {p.index} ({p.kind}): collision with body {body}"
-                            break
-                    if collided:
-                        break
-            if collided:
-                reasons.append(collided)
+                hit = checker.first_collision(
+                    p.trajectory.q, T_panel_base, turning=p.kind == "turn"
+                )
+                if hit is not None:
+                    reasons.append(f"segment {p.index} ({p.kind}): {hit}")
+                    break
             results.append({"offset": off.tolist(), "corner": k < 64, "ok": not reasons,
                             "duration_s": duration, "reasons": reasons})  # fmt: skip
     ok = np.array([r["ok"] for r in results])
