@@ -58,6 +58,12 @@ BLEND_CHECK_SHARE = 0.85
 corrections ride on top of it)."""
 MAX_BACKOFF = 4
 """After failed on-the-fly fixes, the wait before the next grows up to this many periods."""
+RETREAT_FROM_READ_RAD = 0.2
+"""A back-off starts from the encoders' reading when it is within this of the command."""
+RETREAT_WAIT_STROKE_M = 0.012
+"""A retreat stops along its path while the float is pushed this far across ..."""
+RETREAT_WAIT_MAX_S = 5.0
+"""... for at most this long in all."""
 HOLD_FOLLOW_M = 0.005
 """While holding before an entry, the arm is moved back onto its pose once the estimate puts
 it this far off."""
@@ -93,6 +99,8 @@ class Cause(enum.Enum):
     """The supervisor backed off an engagement and had no retries left (arm at the stand-off)."""
     HOLD = "hold"
     """The conditions for entering never came within the hold budget (arm at the stand-off)."""
+    JOINT_TRACKING = "joint_tracking"
+    """A joint did not follow its command (a lagging servo, a jumping or stuck encoder)."""
     PLAN_COLLISION = "plan_collision"
     """A planned motion would hit the site, as the CAD puts it at the current estimate."""
 
@@ -397,11 +405,18 @@ class Executor:
 
     # --- motion -----------------------------------------------------------------------------
 
-    def _stream(self, q: np.ndarray, qd: np.ndarray) -> None:
+    def _stream(self, q: np.ndarray, qd: np.ndarray) -> Verdict:
+        """Stream a planned move; it stops (holding the last command) as soon as a joint does
+        not follow."""
         dt = self.config.control_dt_s
         for k in range(len(q)):
             self.robot.command_joints(q[k], qd[k])
             self.robot.advance(dt)
+            verdict = self._sup.tracking(q[k], self.robot.read_joints())
+            if verdict.decision is not Decision.GO:
+                self._hold(q[k], 0.0)
+                return verdict
+        return Verdict(Decision.GO)
 
     def _hold(self, q: np.ndarray, seconds: float) -> None:
         self.robot.command_joints(q)
@@ -416,7 +431,11 @@ class Executor:
             hit = self._first_hit(plan.trajectory.q, T_pb)
             if hit is not None:
                 return self._refused(hit, T_pb, i)
-            self._stream(plan.trajectory.q, plan.trajectory.qd)
+            verdict = self._stream(plan.trajectory.q, plan.trajectory.qd)
+            if verdict.decision is not Decision.GO:
+                self._sup.note(self.robot.time_s, Phase.TRANSIT, verdict)
+                why = f"segment {i}: {verdict.reason}; arm stopped in free water"
+                return self._result(Cause.JOINT_TRACKING, why, T_pb, max(i, 0), aborted=True)
         return plan.status
 
     # --- the program ----------------------------------------------------------------------
@@ -485,15 +504,21 @@ class Executor:
         # 2. The segments, under the supervisor.
         sup = self._sup
         first, retry_from = _engagement(program, self.cad)
+        # The sensors are watched from the line that approaches the interface on: a gust can
+        # throw the vehicle at the panel before the tool is in.
+        watch = first
+        if first is not None and retry_from is not None and first - 1 > retry_from:
+            watch = first - 1
         t_back_off: float | None = None
         i = 0
         while i < len(program.segments):
             seg = program.segments[i]
-            if i == first:
+            if i == watch:
                 self._attempt = _Attempt(
                     EngagementMonitor(cfg.supervisor, self.robot.read_tool()),
                     FloatFollower(cfg.follow, cfg.control_dt_s),
                 )
+            if i == first:
                 if t_back_off is not None:
                     self._retry_s += self.robot.time_s - t_back_off
                 if mode is Mode.CLOSED:
@@ -520,7 +545,7 @@ class Executor:
                     return fail(Cause.LIMITS, f"segment {i}: {status.value}", i)
                 q = sol.q
             else:
-                engaged = first is not None and i >= first
+                engaged = watch is not None and i >= watch
                 near = first is not None and i >= first - 1 and retry_from is not None
                 result = self._fine_segment(
                     i, seg, program, q, T_pb, mode, engaged=engaged, near=near
@@ -627,6 +652,11 @@ class Executor:
         """Back off along the interface axis to the stand-off (the pose the attempt started
         from), jerk-limited, following the float: ``(q, T_pb)`` or a failed result."""
         cfg = self.config
+        # Stop where the arm is, not where it was sent: a lagging joint would otherwise go on
+        # pushing the tool into the interface. Not on encoders that have jumped.
+        q_read = self.robot.read_joints()
+        if self._sup.encoders_trusted and np.abs(q_read - q).max() < RETREAT_FROM_READ_RAD:
+            q = q_read
         self._hold(q, 2 * cfg.control_dt_s)  # stop (within the servos' acceleration)
         to = program.segments[retry_from].to if retry_from is not None else None
         if to is None:
@@ -653,7 +683,8 @@ class Executor:
     def _refused(self, hit: Collision, T_pb: np.ndarray, i: int) -> ExecutionResult:
         """The result of a motion refused before it started (the arm stopped where it is)."""
         why = f"segment {i}: the plan for the current estimate is not clear ({hit}); arm stopped"
-        self._sup.note(self.robot.time_s, Phase.TRANSIT, Verdict(Decision.ABORT, why))
+        if i >= 0:  # a small correction at a hold or checkpoint (i < 0) is only left out
+            self._sup.note(self.robot.time_s, Phase.TRANSIT, Verdict(Decision.ABORT, why))
         return self._result(Cause.PLAN_COLLISION, why, T_pb, max(i, 0), aborted=True)
 
     def _updated(self, T_prior: np.ndarray, fix: Localisation, p_work: np.ndarray) -> np.ndarray:
@@ -815,13 +846,15 @@ class Executor:
         # past it); a turn keeps what its line left.
         meets_stop = pose_dist - 0.005
         press_before = att.press_m if att is not None else 0.0
-        phase = (
-            Phase.RETREAT
-            if retreat
-            else (
-                Phase.TURN if isinstance(seg, Turn) else Phase.ENGAGE if engaged else Phase.APPROACH
-            )
-        )
+        # Approaching in free water, a fix that jumps is the gate's business, not a reason to
+        # back off: only contact is.
+        approaching = isinstance(seg, Line) and not _engages(seg, program, self.cad)
+        if retreat:
+            phase = Phase.RETREAT
+        elif isinstance(seg, Turn):
+            phase = Phase.TURN
+        else:
+            phase = Phase.APPROACH if approaching or not engaged else Phase.ENGAGE
         q_from = q_ref
         weights = np.ones(1)
         blend_start = 0
@@ -837,8 +870,10 @@ class Executor:
         last = i == len(program.segments) - 1
         hold = max(1, round(cfg.settle_s / dt)) if last else 1
         step = -1
+        paused = 0  # control steps a retreat has waited for the float to centre
+        hold_path = False
         while True:
-            step += 1
+            step += 0 if hold_path else 1
             blending = step - blend_start < len(weights) - 1
             if step >= n + hold and not blending:
                 break
@@ -871,7 +906,7 @@ class Executor:
                         wait_steps = min(MAX_BACKOFF * track_steps, 2 * wait_steps)
                 if pending and step >= pending[0][0] and not ending:
                     _, fix, t_capture = pending.pop(0)
-                    if monitor is not None:
+                    if monitor is not None and not approaching:
                         p_w = np.append(T_panel_goal[:3, 3], 1.0)
                         d = np.linalg.inv(T_pb) @ p_w - np.linalg.inv(fix.T_panel_base) @ p_w
                         jump = np.linalg.norm(d[:3])
@@ -922,6 +957,12 @@ class Executor:
                     sol = ik(T_bt @ tool_inv, q_prev, self.model)
                     if sol.ok:
                         q_cmd = sol.q
+                # A retreat waits, the float follower working, while the interface holds the
+                # tool hard across: pulling it out loaded is what jams it.
+                across = float(np.hypot(*reading.stroke_m[:2]))
+                hold_path = (retreat and across > RETREAT_WAIT_STROKE_M
+                             and paused < RETREAT_WAIT_MAX_S / dt)  # fmt: skip
+                paused += hold_path
                 if monitor is not None:
                     att.press_m = press or 0.0
                     verdict = monitor.update(reading, att.press_m)
@@ -931,6 +972,15 @@ class Executor:
             self.robot.command_joints(q_cmd, (q_cmd - q_prev) / dt)
             self.robot.advance(dt)
             q_prev = q_cmd
+            if not retreat:
+                verdict = self._sup.tracking(q_cmd, self.robot.read_joints())
+                if verdict.decision is not Decision.GO:
+                    self._sup.note(self.robot.time_s, phase, verdict)
+                    if engaged or near:
+                        return _BackOff(q_prev, T_pb, verdict.reason)
+                    self._hold(q_prev, 0.0)
+                    why = f"segment {i}: {verdict.reason}; arm stopped in free water"
+                    return self._result(Cause.JOINT_TRACKING, why, T_pb, i, aborted=True)
         return q_prev, T_pb
 
 

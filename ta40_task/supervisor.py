@@ -80,6 +80,11 @@ class SupervisorConfig:
             advance than the plan expects (the nose stopped short of the seat).
         fix_jump_m: Back off when an engaged fix moves the working point this far from where
             the estimate had it (the base surged, or the fix is wrong).
+        joint_error_rad: A joint whose encoder reads this far from its command, a control step
+            after it, does not follow (a servo that lags, an encoder that jumps or sticks): the
+            executor backs off if engaged, else stops. Healthy joints stay within 10 mrad.
+        encoder_jump_rad: An encoder reading that moves this far in one control step jumped
+            (no joint moves that fast): the encoders are then not trusted to stop the arm on.
     """
 
     entry_max_fix_age_s: float = 1.2
@@ -93,6 +98,8 @@ class SupervisorConfig:
     lateral_stroke_limit_m: float = 0.025
     stall_stroke_m: float = 0.012
     fix_jump_m: float = 0.020
+    joint_error_rad: float = 0.02
+    encoder_jump_rad: float = 0.03
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -173,6 +180,10 @@ class Supervisor:
         self.retries = retries
         self.retries_used = 0
         self.log: list[LoggedDecision] = []
+        self.encoders_trusted = True
+        """False once an encoder reading has jumped: the arm is then stopped on its last
+        command, never on what the encoders say."""
+        self._last_read: np.ndarray | None = None
 
     def note(self, time_s: float, phase: Phase, verdict: Verdict) -> Verdict:
         """Log a decision (every one but a plain ``GO``) and pass it on."""
@@ -218,6 +229,30 @@ class Supervisor:
         if held_s >= c.hold_budget_s:
             return Verdict(Decision.ABORT, f"held {held_s:.0f} s: " + ", ".join(why))
         return Verdict(Decision.HOLD, ", ".join(why))
+
+    def tracking(self, q_cmd: np.ndarray, q_read: np.ndarray) -> Verdict:
+        """Whether the joints follow their commands.
+
+        Args:
+            q_cmd: The last command, shape (6,), radians.
+            q_read: The encoders a control step after it, shape (6,), radians.
+
+        Returns:
+            ``GO``, or ``BACK_OFF`` naming the worst joint.
+        """
+        q_read = np.asarray(q_read, dtype=float)
+        jumped = self._last_read is not None and (
+            np.abs(q_read - self._last_read).max() > self.config.encoder_jump_rad
+        )
+        if jumped:
+            self.encoders_trusted = False
+        self._last_read = q_read.copy()
+        err = np.abs(q_read - np.asarray(q_cmd, dtype=float))
+        j = int(np.argmax(err))
+        if err[j] > self.config.joint_error_rad:
+            why = f"joint {j + 1} does not follow its command ({1e3 * err[j]:.0f} mrad)"
+            return Verdict(Decision.BACK_OFF, why)
+        return GO
 
     def after_back_off(self, reason: str) -> Verdict:
         """After a back-off to the stand-off: retry while retries are left, else abort."""

@@ -172,7 +172,7 @@ def test_follower_centres_a_lateral_offset_smoothly():
     # Smooth: the offset's third difference (its jerk) stays small.
     o = 0.012 - strokes[:, 0]  # the base y error is the turned tool's x
     jerk = np.diff(o, 3) * 60**3
-    assert np.abs(jerk).max() < 3.0  # m/s^3, for a 12 mm step; the programs' lines use 5
+    assert np.abs(jerk).max() < 5.0  # m/s^3, for a 12 mm step at once: the programs' lines use 5
 
 
 def test_follower_moves_no_faster_than_its_limit():

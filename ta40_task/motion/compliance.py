@@ -34,7 +34,7 @@ class FloatFollowConfig:
     gain: float = 0.08
     deadband_m: float = 0.0005
     max_speed_m_s: float = 0.12
-    smoothing_s: float = 0.1
+    smoothing_s: float = 0.05
     axial_band_m: float = 0.006
 
     def __post_init__(self) -> None:
