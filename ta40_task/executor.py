@@ -35,6 +35,7 @@ from ta40_task.robot_interface import RobotInterface
 from ta40_task.supervisor import (
     Decision,
     EngagementMonitor,
+    LoggedDecision,
     Phase,
     Supervisor,
     SupervisorConfig,
@@ -272,6 +273,11 @@ class Executor:
         self._last_fix_s = 0.0
         self._fixes: list[tuple[float, np.ndarray, bool, float]] = []
         self._last_update: tuple[float, np.ndarray] | None = None  # (capture time, estimate)
+
+    @property
+    def supervisor_log(self) -> tuple[LoggedDecision, ...]:
+        """The supervisor's decisions so far in this run, oldest first."""
+        return tuple(self._sup.log)
 
     # --- the base estimate ----------------------------------------------------------------
 

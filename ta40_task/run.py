@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import enum
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import cv2
@@ -153,6 +153,8 @@ class EpisodeRunner:
                 ),
                 plan_checker=self.plan_checker,
             )  # fmt: skip
+            if film is not None:
+                film.decisions = lambda: ex.supervisor_log
             t_run = time.perf_counter()
             try:
                 result = ex.run(self.program, mode)
@@ -314,14 +316,21 @@ VIDEO_FPS = 10.0
 
 
 class _Film(RobotPassThrough):
-    """Films the site (``SubseaWorld.external_view``) about every ``1 / VIDEO_FPS`` of
-    simulated time, at the controller's steps."""
+    """Films the episode about every ``1 / VIDEO_FPS`` of simulated time, at the controller's
+    steps: the site from behind the ROV (``SubseaWorld.external_view``) beside the last image
+    the left wrist camera gave the controller, with the supervisor's phase and last decision,
+    the tool's stroke and load as the controller read them, and the injected faults active
+    (ground truth: the film is for people, never for the controller)."""
 
     def __init__(self, robot: RobotInterface, world, path: Path, interface: str) -> None:
         super().__init__(robot)
         self._world = world
         self._interface = interface
-        first = world.external_view(interface)
+        self.decisions: Callable[[], Sequence] = tuple
+        """The supervisor's log so far (set once the executor exists)."""
+        self._left: np.ndarray | None = None
+        self._tool: ToolReading | None = None
+        first = self._frame()
         h, w = first.shape[:2]
         self._writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), VIDEO_FPS,
                                        (w, h))  # fmt: skip
@@ -329,6 +338,46 @@ class _Film(RobotPassThrough):
             raise OSError(f"{path}: cannot open a video writer")
         self._next_s = 0.0
         self._write(first)
+
+    def capture_stereo(self) -> StereoPair:
+        pair = self._robot.capture_stereo()
+        self._left = pair.left
+        return pair
+
+    def capture_left(self) -> LeftImage:
+        frame = self._robot.capture_left()
+        self._left = frame.image
+        return frame
+
+    def read_tool(self) -> ToolReading:
+        self._tool = self._robot.read_tool()
+        return self._tool
+
+    def _frame(self) -> np.ndarray:
+        site = self._world.external_view(self._interface)
+        h, w = site.shape[:2]
+        left = np.zeros_like(site) if self._left is None else cv2.resize(self._left, (w, h))
+        frame = np.ascontiguousarray(np.hstack([site, left]))
+        t = self._world.time_s
+        log = self.decisions()
+        lines = [f"t {t:5.1f} s"]
+        if log:
+            d = log[-1]
+            lines.append(f"{d.phase.value}: {d.decision.value} ({d.time_s:.1f} s)")
+            lines.append(d.reason[:60])
+        if self._tool is not None:
+            s, f = 1e3 * self._tool.stroke_m, self._tool.wrench[:3]
+            lines.append(f"stroke {s[0]:+5.1f} {s[1]:+5.1f} {s[2]:+5.1f} mm")
+            lines.append(f"load {f[0]:+5.0f} {f[1]:+5.0f} {f[2]:+5.0f} N")
+        active = [e["kind"] for e in self._world.true_fault_log()
+                  if e["start_s"] <= t and (e["end_s"] is None or t < e["end_s"])]  # fmt: skip
+        if active:
+            lines.append("fault: " + ", ".join(active))
+        for k, text in enumerate(lines):
+            y = 22 + 22 * k
+            cv2.putText(frame, text, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 3)
+            cv2.putText(frame, text, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1)
+        return frame
 
     def _write(self, rgb: np.ndarray) -> None:
         self._writer.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
@@ -338,7 +387,7 @@ class _Film(RobotPassThrough):
         # Never split the controller's step: filming must not change the episode.
         self._robot.advance(dt_s)
         while self._next_s <= self._robot.time_s + 1e-9:
-            self._write(self._world.external_view(self._interface))
+            self._write(self._frame())
 
     def close(self) -> None:
         self._writer.release()
