@@ -535,10 +535,15 @@ def write_plots(records: list[dict], out: Path, sweep: Sweep | None) -> list[Pat
                     for r in records])  # fmt: skip
     onset = np.array([min((f["start_s"] for f in r.get("true_faults", [])), default=np.nan)
                       for r in records])  # fmt: skip
+    speed = np.array([r.get("true_drift_speed_max_mm_s", np.nan) for r in records], float)
     panels = [
         (offset_mm, "docking offset (mm)", "success_vs_offset.png"),
         (drift_mm, "base drift during the episode, RMS (mm)", "success_vs_drift.png"),
     ]
+    if np.isfinite(speed).any():
+        panels.append(
+            (speed, "fastest drift of the base, over 0.5 s (mm/s)", "outcome_vs_drift_speed.png")
+        )
     if np.isfinite(onset).any():
         panels.append((onset, "first injected fault's onset (s)", "outcome_vs_fault_onset.png"))
     for x, label, name in panels:  # fmt: skip

@@ -236,6 +236,7 @@ class EpisodeRunner:
             })  # fmt: skip
         rel = np.linalg.inv(T_log[0]) @ T_log
         drift_rms_mm = 1e3 * float(np.sqrt(np.mean(np.sum(rel[:, :3, 3] ** 2, axis=-1))))
+        speed_max = _max_speed_mm_s(t_log, T_log[:, :3, 3])
         return {
             "env": self.cfg.id, "task": self.program.name, "seed": int(seed), "mode": mode.value,
             "success": bool(success), "reason": reason, "detail": result.detail,
@@ -244,6 +245,7 @@ class EpisodeRunner:
             "decisions": list(result.decisions),
             "base_err_mm": base_err, "final_err_mm": final_err, "outcome": outcome.__dict__,
             "true_docking_offset": w.docking_offset.tolist(), "drift_rms_mm": drift_rms_mm,
+            "true_drift_speed_max_mm_s": speed_max,
             "fixes": fixes, "sim_time_s": w.time_s, "setup_s": self.setup_s,
             "relocalisations": result.relocalisations,
             "localisation_failures": result.localisation_failures,
@@ -253,6 +255,22 @@ class EpisodeRunner:
             # The injected faults (which, when), for scoring only.
             "true_faults": w.true_fault_log(),
         }  # fmt: skip
+
+
+DRIFT_SPEED_WINDOW_S = 0.5
+"""The base's drift speed is measured over this window (the vehicle's own response time)."""
+
+
+def _max_speed_mm_s(t_s: np.ndarray, p_m: np.ndarray) -> float:
+    """Largest speed of the base over the episode, mm/s, from its positions ``p_m`` (n, 3)
+    at times ``t_s`` (n,), each over ``DRIFT_SPEED_WINDOW_S``."""
+    t = np.asarray(t_s, dtype=float)
+    if len(t) < 2 or t[-1] - t[0] < DRIFT_SPEED_WINDOW_S:
+        return 0.0
+    k = np.searchsorted(t, t + DRIFT_SPEED_WINDOW_S)
+    ok = k < len(t)
+    d = np.linalg.norm(p_m[k[ok]] - p_m[ok], axis=-1) / (t[k[ok]] - t[ok])
+    return 1e3 * float(d.max())
 
 
 class OutcomeClass(str, enum.Enum):
