@@ -61,6 +61,9 @@ MAX_BACKOFF = 4
 """After failed on-the-fly fixes, the wait before the next grows up to this many periods."""
 RETREAT_FROM_READ_RAD = 0.2
 """A back-off starts from the encoders' reading when it is within this of the command."""
+RETREAT_PRESSED_M = 0.003
+"""Retreating, a float compressed further than this along the axis holds the nose on a stop
+(a face, a lip): it is pulled straight off before anything across is followed."""
 RETREAT_WAIT_STROKE_M = 0.012
 """A retreat stops along its path while the float is pushed this far across ..."""
 RETREAT_WAIT_MAX_S = 5.0
@@ -508,7 +511,6 @@ class Executor:
             T_pb = self._measure(mode, T_pb)
 
         # 2. The segments, under the supervisor.
-        sup = self._sup
         first, retry_from = _engagement(program, self.cad)
         # The sensors are watched from the line that approaches the interface on: a gust can
         # throw the vehicle at the panel before the tool is in.
@@ -529,6 +531,16 @@ class Executor:
                     self._retry_s += self.robot.time_s - t_back_off
                 if mode is Mode.CLOSED:
                     q, T_pb, verdict = self._hold_for_entry(q, T_pb, program, seg)
+                    if verdict.decision is Decision.BACK_OFF:
+                        t_back_off = self.robot.time_s
+                        got = self._back_off_and_decide(
+                            _BackOff(q, T_pb, verdict.reason), program, retry_from, mode, i
+                        )
+                        if isinstance(got, ExecutionResult):
+                            return got
+                        q, T_pb = got
+                        i = retry_from + 1
+                        continue
                     if verdict.decision is Decision.ABORT:
                         got = self._retreat(q, T_pb, program, retry_from, mode, i)
                         if isinstance(got, ExecutionResult):
@@ -560,21 +572,12 @@ class Executor:
                     return result
                 if isinstance(result, _BackOff):
                     t_back_off = self.robot.time_s
-                    got = self._retreat(result.q, result.T_panel_base, program, retry_from, mode,
-                                        i, keep_rotation=isinstance(seg, Turn))  # fmt: skip
+                    got = self._back_off_and_decide(
+                        result, program, retry_from, mode, i, turned=isinstance(seg, Turn)
+                    )
                     if isinstance(got, ExecutionResult):
                         return got
                     q, T_pb = got
-                    if isinstance(seg, Turn) or retry_from is None:
-                        verdict = Verdict(Decision.ABORT, f"{result.reason} (not retried: "
-                                          "the interface may have moved)")  # fmt: skip
-                    else:
-                        verdict = sup.after_back_off(result.reason)
-                    sup.note(self.robot.time_s, Phase.RETREAT, verdict)
-                    if verdict.decision is not Decision.RETRY:
-                        return self._result(Cause.BACK_OFF, verdict.reason, T_pb, i, aborted=True)
-                    ref = program.poses[program.segments[retry_from].to]
-                    q, T_pb = self._checkpoint(q, T_pb, ref, mode)
                     i = retry_from + 1
                     continue
                 q, T_pb = result
@@ -582,6 +585,28 @@ class Executor:
                 q, T_pb = self._checkpoint(q, T_pb, program.poses[seg.to], mode)
             i += 1
         return self._result(Cause.NONE, "", T_pb, len(program.segments))
+
+    def _back_off_and_decide(
+        self, back: _BackOff, program: TaskProgram, retry_from: int | None, mode: Mode, i: int,
+        turned: bool = False,
+    ):  # fmt: skip
+        """Retreat to the stand-off, then retry or abort: ``(q, T_pb)`` re-localised at the
+        stand-off for a retry from ``retry_from + 1``, or the aborted result."""
+        got = self._retreat(back.q, back.T_panel_base, program, retry_from, mode, i,
+                            keep_rotation=turned)  # fmt: skip
+        if isinstance(got, ExecutionResult):
+            return got
+        q, T_pb = got
+        if turned or retry_from is None:
+            why = f"{back.reason} (not retried: the interface may have moved)"
+            verdict = Verdict(Decision.ABORT, why)
+        else:
+            verdict = self._sup.after_back_off(back.reason)
+        self._sup.note(self.robot.time_s, Phase.RETREAT, verdict)
+        if verdict.decision is not Decision.RETRY:
+            return self._result(Cause.BACK_OFF, verdict.reason, T_pb, i, aborted=True)
+        ref = program.poses[program.segments[retry_from].to]
+        return self._checkpoint(q, T_pb, ref, mode)
 
     def _result(
         self, cause: Cause, detail: str, T_pb: np.ndarray, done: int, *, aborted: bool = False
@@ -637,9 +662,13 @@ class Executor:
                 last_reason = verdict.reason
             if verdict.decision is Decision.ABORT:
                 return q, T_pb, verdict
-            self._hold(q, cfg.hold_period_s)
-            fix, latency_s, _ = self._fix_on_the_fly(T_pb, p_work)
-            self._hold(q, latency_s)  # processing
+            touched = self._watched_hold(q, cfg.hold_period_s)
+            if touched is None:
+                fix, latency_s, _ = self._fix_on_the_fly(T_pb, p_work)
+                touched = self._watched_hold(q, latency_s)  # processing
+            if touched is not None:
+                sup.note(self.robot.time_s, Phase.HOLD, touched)
+                return q, T_pb, touched
             if fix is None:
                 continue
             T_pb = self._updated(T_pb, fix, p_work)
@@ -652,6 +681,19 @@ class Executor:
             sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
             if sol.ok and self._joint_move(q, sol.q, 0.2, T_pb, -1) is MotionStatus.OK:
                 q = sol.q
+
+    def _watched_hold(self, q: np.ndarray, seconds: float) -> Verdict | None:
+        """Hold ``q`` for ``seconds`` in free water, watching the tool: the back-off verdict
+        if it touches anything, else None."""
+        dt = self.config.control_dt_s
+        monitor = self._attempt.monitor
+        self.robot.command_joints(q)
+        for _ in range(max(0, round(seconds / dt))):
+            self.robot.advance(dt)
+            verdict = monitor.free_water(self.robot.read_tool())
+            if verdict.decision is Decision.BACK_OFF:
+                return verdict
+        return None
 
     def _retreat(self, q, T_pb, program: TaskProgram, retry_from: int | None, mode: Mode,
                  i: int, keep_rotation: bool = False):  # fmt: skip
@@ -877,6 +919,8 @@ class Executor:
         hold = max(1, round(cfg.settle_s / dt)) if last else 1
         step = -1
         paused = 0  # control steps a retreat has waited for the float to centre
+        q_read = None  # the encoders after the last command
+        q_plan_prev = q  # the plan's part of the last command (without the float's offset)
         hold_path = False
         while True:
             step += 0 if hold_path else 1
@@ -946,6 +990,7 @@ class Executor:
                 at = min(step, len(q_ref) - 1)  # corrected plans run on past the path's end
                 q_cmd = q_from[at] + w * (q_ref[at] - q_from[at])
             history = [*history[1:], q_cmd]  # the plan's commands: blends join them
+            q_plan_now = q_cmd
             if follower is not None:
                 reading = self.robot.read_tool()
                 if retreat:
@@ -957,7 +1002,18 @@ class Executor:
                 else:
                     press = None
                 T_bt = fk(q_cmd, self.model) @ self.model.tool
-                shift = follower.update(reading.stroke_m, T_bt[:3, :3], press) - offset0
+                realised = None
+                if q_read is not None and self._sup.encoders_trusted:
+                    p_read = (fk(q_read, self.model) @ self.model.tool)[:3, 3]
+                    p_plan = (fk(q_plan_prev, self.model) @ self.model.tool)[:3, 3]
+                    realised = p_read - p_plan + offset0
+                stroke = np.array(reading.stroke_m, dtype=float)
+                pressed = abs(stroke[2]) > RETREAT_PRESSED_M
+                if retreat and pressed:
+                    # Leaving a nose pressed on a face: friction, not a bore, holds it across;
+                    # nothing to follow until it lifts off.
+                    stroke[:2] = 0.0
+                shift = follower.update(stroke, T_bt[:3, :3], press, realised) - offset0
                 if np.linalg.norm(shift) > 1e-6:
                     T_bt[:3, 3] += shift
                     sol = ik(T_bt @ tool_inv, q_prev, self.model)
@@ -966,7 +1022,7 @@ class Executor:
                 # A retreat waits, the float follower working, while the interface holds the
                 # tool hard across: pulling it out loaded is what jams it.
                 across = float(np.hypot(*reading.stroke_m[:2]))
-                hold_path = (retreat and across > RETREAT_WAIT_STROKE_M
+                hold_path = (retreat and not pressed and across > RETREAT_WAIT_STROKE_M
                              and paused < RETREAT_WAIT_MAX_S / dt)  # fmt: skip
                 paused += hold_path
                 if monitor is not None:
@@ -978,8 +1034,10 @@ class Executor:
             self.robot.command_joints(q_cmd, (q_cmd - q_prev) / dt)
             self.robot.advance(dt)
             q_prev = q_cmd
+            q_plan_prev = q_plan_now
+            q_read = self.robot.read_joints()
             if not retreat:
-                verdict = self._sup.tracking(q_cmd, self.robot.read_joints())
+                verdict = self._sup.tracking(q_cmd, q_read)
                 if verdict.decision is not Decision.GO:
                     self._sup.note(self.robot.time_s, phase, verdict)
                     if engaged or near:

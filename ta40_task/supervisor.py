@@ -83,6 +83,9 @@ class SupervisorConfig:
         joint_error_rad: A joint whose encoder reads this far from its command, a control step
             after it, does not follow (a servo that lags, an encoder that jumps or sticks): the
             executor backs off if engaged, else stops. Healthy joints stay within 10 mrad.
+        free_water_load_n: Holding in free water before an entry, a load over this means the
+            vehicle has thrown the tool onto the interface: back off.
+        free_water_stroke_m: Likewise, a float pushed further than this.
         encoder_jump_rad: An encoder reading that moves this far in one control step jumped
             (no joint moves that fast): the encoders are then not trusted to stop the arm on.
     """
@@ -99,6 +102,8 @@ class SupervisorConfig:
     stall_stroke_m: float = 0.012
     fix_jump_m: float = 0.020
     joint_error_rad: float = 0.02
+    free_water_load_n: float = 150.0
+    free_water_stroke_m: float = 0.003
     encoder_jump_rad: float = 0.03
 
     def __post_init__(self) -> None:
@@ -307,6 +312,16 @@ class EngagementMonitor:
             return Verdict(Decision.BACK_OFF,
                            f"nose stopped: float took up {1e3 * taken_up:.0f} mm more than "
                            "planned")  # fmt: skip
+        return GO
+
+    def free_water(self, reading: ToolReading) -> Verdict:
+        """Check a reading where the tool should touch nothing (holding before an entry)."""
+        c = self.config
+        load = float(np.linalg.norm(self.load(reading)[:3]))
+        stroke = float(np.linalg.norm(reading.stroke_m))
+        if load > c.free_water_load_n or stroke > c.free_water_stroke_m:
+            why = f"touched in free water ({load:.0f} N, float {1e3 * stroke:.0f} mm)"
+            return Verdict(Decision.BACK_OFF, why)
         return GO
 
     def fix(self, innovation_m: float) -> Verdict:

@@ -27,6 +27,8 @@ class FloatFollowConfig:
             breakaway force, so a reading this small is noise or friction).
         max_speed_m_s: Fastest the goal may move for the float.
         smoothing_s: Time constant of each of two smoothing stages on the offset.
+        max_lead_m: Furthest the offset may run ahead of where the arm has the tool (a
+            healthy servo lags its goal by a few millimetres at the tool).
         axial_band_m: Along the axis, stroke further than this from the planned press is
             corrected.
     """
@@ -35,12 +37,13 @@ class FloatFollowConfig:
     deadband_m: float = 0.0005
     max_speed_m_s: float = 0.12
     smoothing_s: float = 0.05
+    max_lead_m: float = 0.01
     axial_band_m: float = 0.006
 
     def __post_init__(self) -> None:
         if not 0.0 < self.gain <= 1.0:
             raise ValueError(f"gain: expected 0 < gain <= 1, got {self.gain}")
-        for name in ("deadband_m", "max_speed_m_s", "smoothing_s", "axial_band_m"):
+        for name in ("deadband_m", "max_speed_m_s", "smoothing_s", "max_lead_m", "axial_band_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
 
@@ -62,7 +65,11 @@ class FloatFollower:
         self._mid = np.zeros(3)
 
     def update(
-        self, stroke_m: np.ndarray, R_base_tool: np.ndarray, press_m: float | None
+        self,
+        stroke_m: np.ndarray,
+        R_base_tool: np.ndarray,
+        press_m: float | None,
+        realised_m: np.ndarray | None = None,
     ) -> np.ndarray:
         """Take one stroke reading.
 
@@ -71,6 +78,10 @@ class FloatFollower:
             R_base_tool: The tool's orientation in the base frame, shape (3, 3).
             press_m: How far the plan now presses the tool past its stop, metres; None while
                 the tool should not touch a stop yet (nothing is corrected along the axis).
+            realised_m: How far the arm, by its encoders, actually has the tool from its plan,
+                shape (3,), metres, base frame; None if not known. The offset is then kept
+                within ``max_lead_m`` of it, so that an arm that cannot keep up does not wind
+                it up past the interface (the float would then swing from stop to stop).
 
         Returns:
             The offset, shape (3,), metres, base frame.
@@ -93,6 +104,11 @@ class FloatFollower:
         if n > limit:
             step *= limit / n
         self._raw = self._raw + step
+        if realised_m is not None:  # no further ahead of the arm than a healthy servo lags
+            lead = self._raw - np.asarray(realised_m, dtype=float)
+            n = float(np.linalg.norm(lead))
+            if n > c.max_lead_m:
+                self._raw = self._raw - lead * (1.0 - c.max_lead_m / n)
         k = 1.0 - np.exp(-self.dt_s / c.smoothing_s)
         self._mid = self._mid + k * (self._raw - self._mid)
         self.offset_base_m = self.offset_base_m + k * (self._mid - self.offset_base_m)
