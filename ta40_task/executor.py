@@ -11,6 +11,11 @@ planned as straight lines in the panel frame for the current estimate. In ``CLOS
 base is re-localised at checkpoints (at rest) and on the fly at the distances a line names; a
 fresh estimate re-solves the rest of the path, and the arm moves onto it with a jerk-limited
 blend, so that it never jumps. The tool's compliance takes up what drift remains.
+
+What is here is the program loop and its supervision. The base estimate's front end (stereo
+and tracked fixes, the image checks, the innovation gate, the fix log and the drift
+extrapolation) is ``ta40_task.fixes.FixSource``; the correction blend is
+``ta40_task.motion.blend``.
 """
 
 from __future__ import annotations
@@ -18,17 +23,18 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
-import time
 from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ta40_task.fixes import FixSource
 from ta40_task.kinematics import RobotDescription, fk, ik
-from ta40_task.motion.cartesian import blend_profile, ik_path, plan_line
+from ta40_task.motion.blend import BLEND_HORIZON_STEPS, blend_weights, held
+from ta40_task.motion.cartesian import ik_path, plan_line
 from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
 from ta40_task.motion.joint import plan_joint_move
-from ta40_task.motion.trajectory import JointTrajectory, MotionStatus, check_limits
+from ta40_task.motion.trajectory import MotionStatus
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.plan_check import Collision, PlanChecker
 from ta40_task.robot_interface import RobotInterface
@@ -40,23 +46,13 @@ from ta40_task.supervisor import (
     Supervisor,
     SupervisorConfig,
     Verdict,
-    drift_velocity,
 )
 from ta40_task.tasks.plan import pose_in_panel, survey_joints
 from ta40_task.tasks.schema import JointMove, Line, PoseRef, TaskProgram, Turn
-from ta40_task.vision.image_health import image_health
 from ta40_task.vision.localise import Localisation, Localiser
 from ta40_task.vision.rig import StereoCalibration
 from ta40_task.vision.track import PanelTracker
 
-MAX_BLEND_STRETCHES = 12
-"""Times a correction's blend is stretched (by ``BLEND_STRETCH``) to keep within the limits."""
-BLEND_STRETCH = 1.25
-BLEND_LIMIT_SHARE = 0.6
-"""Share of each joint limit a correction may first plan to use (the path uses the rest)."""
-BLEND_CHECK_SHARE = 0.85
-"""Share of each joint limit a correction's blend may use in all (the float follower's
-corrections ride on top of it)."""
 MAX_BACKOFF = 4
 """After failed on-the-fly fixes, the wait before the next grows up to this many periods."""
 RETREAT_FROM_READ_RAD = 0.2
@@ -73,9 +69,6 @@ HOLD_FOLLOW_M = 0.005
 it this far off."""
 ALIGN_M = 0.0005
 """Before an entry, the arm is moved onto the axis if the estimate puts it further off."""
-BLEND_HORIZON_STEPS = 600
-"""Steps ahead (10 s at 60 Hz) over which a correction's plan is laid out: past a path's end
-its last sample is held, so that a blend can run on there without stopping the arm dead."""
 
 
 class Mode(enum.Enum):
@@ -265,151 +258,30 @@ class Executor:
         self.base_oracle = base_oracle
         self.tracker = tracker
         self.plan_checker = plan_checker
-        self._tracked = 0
         self._sup = Supervisor(self.config.supervisor, 0)
-        self._last_sigma_m: float | None = None
-        self._last_images: dict[str, np.ndarray] = {}
-        self._last_image_q: np.ndarray | None = None
-        self._image_fault = ""
-        self._relocs = 0
-        self._reloc_fails = 0
-        self._last_fix_s = 0.0
-        self._fixes: list[tuple[float, np.ndarray, bool, float]] = []
-        self._last_update: tuple[float, np.ndarray] | None = None  # (capture time, estimate)
+        self.fix_source = FixSource(robot, localiser, self.config, tracker, self._camera_fault)
 
     @property
     def supervisor_log(self) -> tuple[LoggedDecision, ...]:
         """The supervisor's decisions so far in this run, oldest first."""
         return tuple(self._sup.log)
 
+    def _camera_fault(self, why: str) -> None:
+        """Log a bad camera frame (``FixSource`` reports it, once until it changes)."""
+        self._sup.note(self.robot.time_s, Phase.CAMERAS, Verdict(Decision.HOLD, why))
+
     # --- the base estimate ----------------------------------------------------------------
 
-    def _localise(
-        self, current: np.ndarray | None = None, p_work: np.ndarray | None = None
-    ) -> Localisation | None:
-        """Capture a stereo pair and localise; the tracker follows the panel from this fix.
-
-        With ``current``, accept only an estimate consistent with it (``_accept``)."""
-        pair = self.robot.capture_stereo()
-        q = self.robot.read_joints()
-        if not self._images_usable(q, pair.left, pair.right):
-            self._reloc_fails += 1
-            return None
-        res = self.localiser.localise(
-            pair.left, pair.right, q, p_check_panel=p_work, prior_T_panel_base=current
-        )
-        if not self._accept(res, current, p_work):
-            return None
-        self._record(res, tracked=False, processing_ms=res.timings_ms["total"])
-        if self.tracker is not None:
-            self.tracker.start(pair.left, res.track)
-        return res
-
-    def _fix_on_the_fly(
-        self, current: np.ndarray, p_work: np.ndarray
-    ) -> tuple[Localisation | None, float, bool]:
-        """A fix while moving: ``(fix or None, its latency, whether a good estimate was only
-        turned away by the gate)``.
-
-        Tracked while the tracker follows points, else (or if the track fails) a stereo
-        localisation, which restarts the tracker. When a track leaves fewer than
-        ``track_min_points``, the same image's features are matched around the tracked pose to
-        give the tracker new ones. (Localising from the left image alone was tried: close to
-        the panel it was 2.4 mm off at the 95th percentile, against 0.7 mm for a track or a
-        stereo fix.) A good track that the gate turns away is not followed by a stereo fix:
-        that would be turned away too (the estimate has fallen behind a fast drift, and the
-        gate widens with time); the tracker keeps its points."""
-        cfg = self.config
-        tr = self.tracker
-        if tr is not None and tr.active:
-            frame = self.robot.capture_left()
-            q = self.robot.read_joints()
-            if not self._images_usable(q, frame.image):
-                self._reloc_fails += 1
-                return None, 0.0, False
-            res = tr.track(frame.image, q, current, p_work)
-            if res.ok:
-                if not self._accept(res, current, p_work):
-                    return None, 0.0, True
-                ms = res.timings_ms["total"]
-                if tr.n_points < cfg.track_min_points:
-                    t0 = time.perf_counter()
-                    fresh = self.localiser.left_matches(frame.image, res.panel.T_left_panel)
-                    if len(fresh) > tr.n_points:
-                        tr.start(frame.image, fresh)
-                    ms += 1e3 * (time.perf_counter() - t0)  # the refresh is this fix's work too
-                self._record(res, tracked=True, processing_ms=ms)
-                return res, cfg.track_latency_s, False
-        return self._localise(current, p_work), cfg.localisation_latency_s, False
-
-    def _images_usable(
-        self, q: np.ndarray, left: np.ndarray, right: np.ndarray | None = None
-    ) -> bool:
-        """Whether the cameras' frames can be localised from: not black, and not a repeat of
-        the last frame while the arm has moved since (a frozen camera). A bad frame is logged
-        with what is wrong, once until it changes."""
-        moved = self._last_image_q is not None and np.abs(q - self._last_image_q).max() > 1e-3
-        bad = []
-        for name, img in (("left", left), ("right", right)):
-            if img is None:
-                continue
-            health = image_health(img, self._last_images.get(name) if moved else None)
-            self._last_images[name] = img
-            if health.black:
-                bad.append(f"{name} camera black")
-            elif health.frozen:
-                bad.append(f"{name} camera frozen")
-        self._last_image_q = np.array(q, dtype=float)
-        why = ", ".join(bad)
-        if why and why != self._image_fault:
-            self._sup.note(self.robot.time_s, Phase.CAMERAS, Verdict(Decision.HOLD, why))
-        self._image_fault = why
-        return not bad
-
-    def _accept(
-        self,
-        res: Localisation,
-        current: np.ndarray | None,
-        p_work: np.ndarray | None,
-    ) -> bool:
-        """Whether a localisation is usable (a failure is counted). With ``current``, only one
-        consistent with it is: an innovation gate that widens with the time since the last
-        accepted fix, on the base pose, or with ``p_work`` (3,), panel frame, on where the two
-        put that working point in the base frame."""
-        ok = res.ok
-        if ok and current is not None:
-            d = np.linalg.inv(current) @ res.T_panel_base
-            age = self.robot.time_s - self._last_fix_s
-            gate = self.config.gate_m + self.config.gate_growth_m_s * age
-            if p_work is None:
-                angle = math.degrees(Rotation.from_matrix(d[:3, :3]).magnitude())
-                rot_gate = self.config.gate_deg * gate / self.config.gate_m
-                ok = np.linalg.norm(d[:3, 3]) <= gate and angle <= rot_gate
-            else:
-                b_cur = np.linalg.inv(current) @ np.append(p_work, 1.0)
-                b_new = np.linalg.inv(res.T_panel_base) @ np.append(p_work, 1.0)
-                ok = np.linalg.norm(b_cur[:3] - b_new[:3]) <= gate
-        if not ok:
-            self._reloc_fails += 1
-        return ok
-
-    def _record(self, res: Localisation, tracked: bool, processing_ms: float) -> None:
-        """Count an accepted fix and keep it with its processing time."""
-        self._relocs += 1
-        self._tracked += tracked
-        self._last_fix_s = self.robot.time_s
-        self._fixes.append((self.robot.time_s, res.T_panel_base, tracked, float(processing_ms)))
-        sigma = res.sigma_check_m
-        self._last_sigma_m = float(sigma) if math.isfinite(sigma) else res.sigma_base_pos_m
-
     def _measure(self, mode: Mode, current: np.ndarray) -> np.ndarray | None:
+        """The base estimate ``T_panel_base`` (4, 4) in ``mode``, from ``current``: itself
+        (OPEN), the oracle's (ORACLE), or a gated stereo fix at rest (CLOSED; None if none)."""
         if mode is Mode.OPEN:
             return current
         if mode is Mode.ORACLE:
             if self.base_oracle is None:
                 raise ValueError("base_oracle: Mode.ORACLE needs a base_oracle function")
             return self.base_oracle()
-        fix = self._localise(current)
+        fix = self.fix_source.localise(current)
         return None if fix is None else fix.T_panel_base
 
     # --- motion -----------------------------------------------------------------------------
@@ -455,8 +327,7 @@ class Executor:
         Returns:
             The result; on failure the arm is left holding its last commanded position.
         """
-        self._relocs = self._reloc_fails = self._tracked = 0
-        self._fixes = []
+        self.fix_source.new_run()
         self._sup = Supervisor(self.config.supervisor, program.retries)
         self._retry_s = 0.0
         self._attempt = _Attempt(
@@ -499,7 +370,7 @@ class Executor:
                     continue
                 q = q_s
                 self._hold(q, cfg.settle_s)
-                fix = self._localise()
+                fix = self.fix_source.localise()
                 self._hold(q, cfg.localisation_latency_s)  # processing the pair
                 if fix is not None:
                     found = fix.T_panel_base
@@ -611,24 +482,14 @@ class Executor:
     def _result(
         self, cause: Cause, detail: str, T_pb: np.ndarray, done: int, *, aborted: bool = False
     ) -> ExecutionResult:
-        sup = self._sup
+        sup, fs = self._sup, self.fix_source
         return ExecutionResult(
-            cause is Cause.NONE, cause, detail, T_pb, self._relocs, self._reloc_fails, done,
-            tuple(self._fixes), self._tracked, aborted, sup.retries_used, self._retry_s,
+            cause is Cause.NONE, cause, detail, T_pb, fs.relocs, fs.reloc_fails, done,
+            tuple(fs.log), fs.tracked, aborted, sup.retries_used, self._retry_s,
             tuple(d.to_json() for d in sup.log),
         )  # fmt: skip
 
     # --- supervision ----------------------------------------------------------------------
-
-    def _drift_at(self, p_work: np.ndarray) -> np.ndarray | None:
-        """The working point's drift velocity seen from the base, from the recent fixes."""
-        c = self.config.supervisor
-        if not self._fixes:
-            return None
-        t = np.array([f[0] for f in self._fixes])
-        T_base_panel = np.linalg.inv(np.stack([f[1] for f in self._fixes]))
-        p = T_base_panel[:, :3, :3] @ p_work + T_base_panel[:, :3, 3]
-        return drift_velocity(t, p, self.robot.time_s, c.drift_window_s, c.drift_min_fixes)
 
     def _hold_for_entry(self, q, T_pb, program: TaskProgram, seg):
         """Hold in free water until the supervisor lets the tool in: ``(q, T_pb, verdict)``.
@@ -636,15 +497,15 @@ class Executor:
         While holding, the base is re-localised every ``hold_period_s`` (tracked when the
         tracker holds the panel) and the arm kept on its pose as each fix puts it."""
         cfg = self.config
-        sup = self._sup
+        sup, fs = self._sup, self.fix_source
         ref = _pose_before(program, seg)
         p_work = pose_in_panel(program.poses[seg.to], self.cad)[:3, 3]
         t0 = self.robot.time_s
         last_reason = None
         while True:
             now = self.robot.time_s
-            last = self._fixes[-1][0] if self._fixes else None
-            verdict = sup.entry(now, last, self._last_sigma_m, self._drift_at(p_work), now - t0)
+            last = fs.log[-1][0] if fs.log else None
+            verdict = sup.entry(now, last, fs.last_sigma_m, fs.drift_at(p_work), now - t0)
             if verdict.decision is Decision.GO:
                 if now > t0:
                     why = f"entering after {now - t0:.1f} s"
@@ -664,14 +525,14 @@ class Executor:
                 return q, T_pb, verdict
             touched = self._watched_hold(q, cfg.hold_period_s)
             if touched is None:
-                fix, latency_s, _ = self._fix_on_the_fly(T_pb, p_work)
+                fix, latency_s, _ = fs.on_the_fly(T_pb, p_work)
                 touched = self._watched_hold(q, latency_s)  # processing
             if touched is not None:
                 sup.note(self.robot.time_s, Phase.HOLD, touched)
                 return q, T_pb, touched
             if fix is None:
                 continue
-            T_pb = self._updated(T_pb, fix, p_work)
+            T_pb = fs.updated(T_pb, fix, p_work)
             # In free water a few mm off the hold pose cost nothing: the line in is planned
             # from the estimate; a larger drift is followed, so as not to leave the axis.
             T_goal = np.linalg.inv(T_pb) @ pose_in_panel(ref, self.cad)
@@ -735,84 +596,6 @@ class Executor:
             self._sup.note(self.robot.time_s, Phase.TRANSIT, Verdict(Decision.ABORT, why))
         return self._result(Cause.PLAN_COLLISION, why, T_pb, max(i, 0), aborted=True)
 
-    def _updated(self, T_prior: np.ndarray, fix: Localisation, p_work: np.ndarray) -> np.ndarray:
-        """The estimate after an on-the-fly fix: the fix itself when its rotation is well
-        determined, else only its placing of the working point (close to the panel the cameras
-        may see too small a patch to fix the rotation)."""
-        rot_cov = fix.covariance_base[:3, :3]
-        sigma_rot = math.degrees(math.sqrt(max(np.linalg.eigvalsh(rot_cov).max(), 0.0)))
-        if sigma_rot <= self.config.full_update_max_deg:
-            return fix.T_panel_base
-        return _at_working_point(T_prior, fix.T_panel_base, p_work)
-
-    def _extrapolated(self, T_new: np.ndarray, t_capture: float, p_work: np.ndarray) -> np.ndarray:
-        """An updated estimate, captured at ``t_capture``, moved along the base's drift to
-        ``drift_lead_s`` after now: the velocity is that of the working point ``p_work`` (3,),
-        panel frame, as seen from the base, between the previous update and this one."""
-        cfg = self.config
-        prev, self._last_update = self._last_update, (t_capture, T_new)
-        if prev is None or cfg.drift_lead_s <= 0:
-            return T_new
-        dt = t_capture - prev[0]
-        if not 0.0 < dt <= cfg.drift_window_s:
-            return T_new
-        p = np.append(p_work, 1.0)
-        v = (np.linalg.inv(T_new) @ p - np.linalg.inv(prev[1]) @ p)[:3] / dt
-        speed = float(np.linalg.norm(v))
-        if speed > cfg.drift_max_m_s:
-            v *= cfg.drift_max_m_s / speed
-        shift = np.eye(4)
-        shift[:3, 3] = -v * (self.robot.time_s - t_capture + cfg.drift_lead_s)
-        return T_new @ shift
-
-    @property
-    def _blend_model(self) -> RobotDescription:
-        """The model with the limits a blend may use: a share of each is kept free for the
-        float follower, which rides on every command while the tool is engaged."""
-        m = self.model
-        share = BLEND_CHECK_SHARE
-        return dataclasses.replace(
-            m, qd_max_rad_s=tuple(share * v for v in m.qd_max_rad_s),
-            qdd_max_rad_s2=tuple(share * v for v in m.qdd_max_rad_s2),
-            qddd_max_rad_s3=tuple(share * v for v in m.qddd_max_rad_s3),
-        )  # fmt: skip
-
-    def _blend_weights(
-        self, q_from: np.ndarray, q_to: np.ndarray, k: int, q_sent: np.ndarray
-    ) -> np.ndarray | None:
-        """The blend from path ``q_from`` onto ``q_to`` (both (n, 6)) starting at sample ``k``,
-        after the commands ``q_sent`` (3, 6), oldest first: the shortest, from
-        ``correction_time_s`` up, whose commands stay within the joint limits; None if even a
-        slow one would not (the correction is then dropped)."""
-        cfg = self.config
-        dt = cfg.control_dt_s
-        # The shortest blend the limits allow for this offset (the blend's speed, acceleration
-        # and jerk peak at 2, 8 and 64 times the offset over T, T^2 and T^3), using the share
-        # of each limit the path leaves free; then stretched until the commands pass the check.
-        delta = np.abs(q_to[k] - q_from[k])
-        m = self.model
-        share = BLEND_LIMIT_SHARE
-        duration = max(
-            cfg.correction_time_s,
-            float(np.max(2.0 * delta / (share * np.asarray(m.qd_max_rad_s)))),
-            float(np.max(np.sqrt(8.0 * delta / (share * np.asarray(m.qdd_max_rad_s2))))),
-            float(np.max(np.cbrt(64.0 * delta / (share * np.asarray(m.qddd_max_rad_s3))))),
-        )
-        for _ in range(MAX_BLEND_STRETCHES):
-            w = blend_profile(duration, dt)
-            # Past the path's end the loop holds its last sample while the blend runs on.
-            n = len(w) + 2
-            qf, qt = _held(q_from, k + n)[k : k + n], _held(q_to, k + n)[k : k + n]
-            ww = np.append(w, np.ones(2))[:, None]
-            q = np.vstack([q_sent, qf + ww * (qt - qf)])
-            qd = np.diff(q, axis=0) / dt
-            qdd = np.diff(qd, axis=0) / dt
-            t = np.arange(len(qdd)) * dt
-            if check_limits(JointTrajectory(t, q[2:], qd[1:], qdd), self._blend_model).ok:
-                return w
-            duration *= BLEND_STRETCH
-        return None
-
     def _checkpoint(self, q, T_pb, ref, mode):
         """Re-localise at rest and move onto the pose just reached as the new estimate puts it."""
         cfg = self.config
@@ -841,6 +624,7 @@ class Executor:
         replaces the line's pose (panel frame)."""
         cfg = self.config
         dt = cfg.control_dt_s
+        fs = self.fix_source
         tool_inv = np.linalg.inv(self.model.tool)
         T_base_tool0 = fk(q, self.model) @ self.model.tool
         T_panel_start = T_pb @ T_base_tool0
@@ -948,7 +732,7 @@ class Executor:
                     due = True
                 if due:
                     last_capture = step
-                    fix, latency_s, gated = self._fix_on_the_fly(T_pb, T_panel_goal[:3, 3])
+                    fix, latency_s, gated = fs.on_the_fly(T_pb, T_panel_goal[:3, 3])
                     if fix is not None:  # usable once processed; the arm goes on meanwhile
                         pending.append((step + round(latency_s / dt), fix, self.robot.time_s))
                         wait_steps = track_steps
@@ -964,8 +748,8 @@ class Executor:
                         if verdict.decision is Decision.BACK_OFF:
                             self._sup.note(self.robot.time_s, phase, verdict)
                             return _BackOff(q_prev, T_pb, verdict.reason)
-                    T_pb = self._extrapolated(
-                        self._updated(T_pb, fix, T_panel_goal[:3, 3]), t_capture,
+                    T_pb = fs.extrapolated(
+                        fs.updated(T_pb, fix, T_panel_goal[:3, 3]), t_capture,
                         T_panel_goal[:3, 3],
                     )  # fmt: skip
                     q_new, bad = ik_path(
@@ -977,13 +761,16 @@ class Executor:
                     # What is being commanded, step by step (the path's end held after it),
                     # with the blend under way running on: the new blend starts from it.
                     length = max(len(q_ref), step + BLEND_HORIZON_STEPS)
-                    q_from_s, q_ref_s = _held(q_from, length), _held(q_ref, length)
+                    q_from_s, q_ref_s = held(q_from, length), held(q_ref, length)
                     j = np.arange(length)
                     w_on = weights[np.clip(j - blend_start, 0, len(weights) - 1)][:, None]
                     q_blended = q_from_s + w_on * (q_ref_s - q_from_s)
                     q_target = q_ref_s.copy()
-                    q_target[step:] = _held(q_new, length - step)
-                    w_new = self._blend_weights(q_blended, q_target, step, np.stack(history))
+                    q_target[step:] = held(q_new, length - step)
+                    w_new = blend_weights(
+                        q_blended, q_target, step, np.stack(history), self.model, dt,
+                        cfg.correction_time_s,
+                    )  # fmt: skip
                     if w_new is not None:
                         q_from, q_ref, weights, blend_start = q_blended, q_target, w_new, step
                 w = weights[min(step - blend_start, len(weights) - 1)]
@@ -1046,22 +833,6 @@ class Executor:
                     why = f"segment {i}: {verdict.reason}; arm stopped in free water"
                     return self._result(Cause.JOINT_TRACKING, why, T_pb, i, aborted=True)
         return q_prev, T_pb
-
-
-def _held(q: np.ndarray, length: int) -> np.ndarray:
-    """Joint samples ``q`` (n, 6) extended to ``length`` by holding the last one."""
-    if len(q) >= length:
-        return q
-    return np.vstack([q, np.repeat(q[-1:], length - len(q), axis=0)])
-
-
-def _at_working_point(T_prior: np.ndarray, T_fix: np.ndarray, p_panel: np.ndarray) -> np.ndarray:
-    """The prior base estimate moved so that the working point ``p_panel`` (3,), panel frame,
-    sits where a fix puts it in the base frame (the prior's rotation is kept)."""
-    p_base = np.linalg.inv(T_fix)[:3, :3] @ p_panel + np.linalg.inv(T_fix)[:3, 3]
-    T = T_prior.copy()
-    T[:3, 3] = p_panel - T_prior[:3, :3] @ p_base
-    return T
 
 
 @dataclasses.dataclass

@@ -195,7 +195,8 @@ def test_fixes_are_extrapolated_along_the_drift():
     base will be ``drift_lead_s`` after now; a fast pair is capped, an old pair is not used."""
     import types
 
-    from ta40_task.executor import Executor, ExecutorConfig
+    from ta40_task.executor import ExecutorConfig
+    from ta40_task.fixes import FixSource
 
     def T_at(t, v):  # the panel seen from a base that moves at v (panel frame), m/s
         T = np.eye(4)
@@ -204,22 +205,21 @@ def test_fixes_are_extrapolated_along_the_drift():
 
     p_work = np.array([0.1, -0.2, 0.05])
     v = np.array([0.01, -0.004, 0.002])
-    ex = Executor.__new__(Executor)
-    ex.config = ExecutorConfig()
-    ex.robot = types.SimpleNamespace(time_s=2.9)
-    ex._last_update = None
-    assert np.array_equal(ex._extrapolated(T_at(2.0, v), 2.0, p_work), T_at(2.0, v))
-    got = ex._extrapolated(T_at(2.6, v), 2.6, p_work)
-    want = T_at(2.9 + ex.config.drift_lead_s, v)
+    robot = types.SimpleNamespace(time_s=2.9)
+    fs = FixSource(robot, None, ExecutorConfig(), None, on_image_fault=lambda why: None)
+    assert fs.last_update is None
+    assert np.array_equal(fs.extrapolated(T_at(2.0, v), 2.0, p_work), T_at(2.0, v))
+    got = fs.extrapolated(T_at(2.6, v), 2.6, p_work)
+    want = T_at(2.9 + fs.config.drift_lead_s, v)
     np.testing.assert_allclose(got, want, atol=1e-12)
     fast = 10 * v
-    ex._last_update = (3.0, T_at(3.0, fast))
-    ex.robot.time_s = 3.9
-    got = ex._extrapolated(T_at(3.6, fast), 3.6, p_work)
+    fs.last_update = (3.0, T_at(3.0, fast))
+    robot.time_s = 3.9
+    got = fs.extrapolated(T_at(3.6, fast), 3.6, p_work)
     moved = np.linalg.norm(got[:3, 3] - T_at(3.6, fast)[:3, 3])
-    assert moved == pytest.approx(ex.config.drift_max_m_s * (0.3 + ex.config.drift_lead_s))
-    ex._last_update = (0.0, T_at(0.0, v))
-    assert np.array_equal(ex._extrapolated(T_at(3.6, v), 3.6, p_work), T_at(3.6, v))
+    assert moved == pytest.approx(fs.config.drift_max_m_s * (0.3 + fs.config.drift_lead_s))
+    fs.last_update = (0.0, T_at(0.0, v))
+    assert np.array_equal(fs.extrapolated(T_at(3.6, v), 3.6, p_work), T_at(3.6, v))
 
 
 def _fake_fix(T_panel_base, ok=True):
@@ -257,33 +257,29 @@ class _FakeTracker:
         self.n_points = 0
 
 
-def _executor_with(tracker, stereo_result):
+def _fix_source_with(tracker, stereo_result):
+    """A ``FixSource`` on a fake arm and localiser at t = 5 s, its last fix 0.2 s before; it
+    counts the stereo localisations asked for in ``stereo_calls``."""
     import types
 
-    from ta40_task.executor import Executor, ExecutorConfig
-    from ta40_task.supervisor import Supervisor
+    from ta40_task.executor import ExecutorConfig
+    from ta40_task.fixes import FixSource
 
-    ex = Executor.__new__(Executor)
-    ex.config = ExecutorConfig()
     frame = types.SimpleNamespace(image=None, left=None, right=None)
-    ex.robot = types.SimpleNamespace(
+    robot = types.SimpleNamespace(
         time_s=5.0, capture_left=lambda: frame, capture_stereo=lambda: frame,
         read_joints=lambda: np.zeros(6),
     )  # fmt: skip
-    ex.stereo_calls = 0
 
     def localise(*args, **kwargs):
-        ex.stereo_calls += 1
+        fs.stereo_calls += 1
         return stereo_result
 
-    ex.localiser = types.SimpleNamespace(localise=localise, left_matches=lambda *a: ())
-    ex.tracker = tracker
-    ex._relocs = ex._reloc_fails = ex._tracked = 0
-    ex._last_fix_s = 4.8
-    ex._fixes = []
-    ex._last_images, ex._last_image_q, ex._image_fault = {}, None, ""
-    ex._sup = Supervisor(ex.config.supervisor, 0)
-    return ex
+    localiser = types.SimpleNamespace(localise=localise, left_matches=lambda *a: ())
+    fs = FixSource(robot, localiser, ExecutorConfig(), tracker, on_image_fault=lambda why: None)
+    fs.stereo_calls = 0
+    fs.last_fix_s = 4.8
+    return fs
 
 
 def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
@@ -297,32 +293,50 @@ def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
     far = np.eye(4)
     far[:3, 3] = (0.05, 0.0, 0.0)  # beyond the gate 0.2 s after the last fix
 
-    ex = _executor_with(_FakeTracker(_fake_fix(near)), _fake_fix(near))
-    fix, latency, gated = ex._fix_on_the_fly(current, p_work)
-    assert fix is not None and not gated and latency == ex.config.track_latency_s
-    assert ex.stereo_calls == 0 and ex._tracked == 1 and ex._fixes[-1][2:] == (True, 5.0)
+    fs = _fix_source_with(_FakeTracker(_fake_fix(near)), _fake_fix(near))
+    fix, latency, gated = fs.on_the_fly(current, p_work)
+    assert fix is not None and not gated and latency == fs.config.track_latency_s
+    assert fs.stereo_calls == 0 and fs.tracked == 1 and fs.log[-1][2:] == (True, 5.0)
 
-    ex = _executor_with(_FakeTracker(_fake_fix(near, ok=False)), _fake_fix(near))
-    fix, latency, gated = ex._fix_on_the_fly(current, p_work)
-    assert fix is not None and not gated and latency == ex.config.localisation_latency_s
-    assert ex.stereo_calls == 1 and ex._tracked == 0 and ex._fixes[-1][2] is False
+    fs = _fix_source_with(_FakeTracker(_fake_fix(near, ok=False)), _fake_fix(near))
+    fix, latency, gated = fs.on_the_fly(current, p_work)
+    assert fix is not None and not gated and latency == fs.config.localisation_latency_s
+    assert fs.stereo_calls == 1 and fs.tracked == 0 and fs.log[-1][2] is False
 
     tracker = _FakeTracker(_fake_fix(far))
-    ex = _executor_with(tracker, _fake_fix(far))
-    fix, _, gated = ex._fix_on_the_fly(current, p_work)
-    assert fix is None and gated and ex.stereo_calls == 0
-    assert tracker.active and tracker.resets == 0 and ex._reloc_fails == 1
+    fs = _fix_source_with(tracker, _fake_fix(far))
+    fix, _, gated = fs.on_the_fly(current, p_work)
+    assert fix is None and gated and fs.stereo_calls == 0
+    assert tracker.active and tracker.resets == 0 and fs.reloc_fails == 1
+
+
+def test_a_bad_camera_frame_is_logged_by_the_supervisor_of_the_run():
+    """The fix source reports a bad frame to the executor, which logs it with the supervisor
+    of the run under way (``run`` replaces it), as the cameras' HOLD."""
+    import types
+
+    from ta40_task.executor import Executor
+    from ta40_task.supervisor import Decision, Phase, Supervisor
+
+    robot = types.SimpleNamespace(time_s=7.0)
+    ex = Executor(robot, None, None, None, None, np.eye(4), 0.5)
+    ex._sup = Supervisor(ex.config.supervisor, 0)  # as a run starts
+    ex.fix_source.on_image_fault("left camera black")
+    (entry,) = ex.supervisor_log
+    assert (entry.time_s, entry.phase, entry.decision) == (7.0, Phase.CAMERAS, Decision.HOLD)
+    assert entry.reason == "left camera black"
 
 
 @pytest.mark.parametrize("k_from_end", [0, 1, 3])
 def test_a_blend_at_the_end_of_a_path_is_checked_for_as_long_as_it_runs(k_from_end):
     # At the path's end the loop holds its last sample while a blend runs on. A correction that
     # arrives while the arm still moves there would stop it dead; the check must see that.
+    from ta40_task.executor import ExecutorConfig
     from ta40_task.kinematics.robot import TA40
+    from ta40_task.motion.blend import blend_weights
 
-    ex = _executor_with(None, None)
-    ex.model = TA40
-    dt = ex.config.control_dt_s
+    cfg = ExecutorConfig()
+    dt = cfg.control_dt_s
     n = 40
     q_end = np.full(6, 0.3)
     q_from = np.repeat(q_end[None], n, axis=0)  # the path has arrived: at rest at its end
@@ -330,8 +344,8 @@ def test_a_blend_at_the_end_of_a_path_is_checked_for_as_long_as_it_runs(k_from_e
     q_sent = q_end - v * dt * np.array([[3.0], [2.0], [1.0]])
     q_to = q_from + 0.002
     k = n - 1 - k_from_end
-    assert ex._blend_weights(q_from, q_to, k, q_sent) is None
+    assert blend_weights(q_from, q_to, k, q_sent, TA40, dt, cfg.correction_time_s) is None
     # Joining the same commands smoothly is accepted.
     still = np.repeat(q_end[None], 3, axis=0)
-    w = ex._blend_weights(q_from, q_to, k, still)
+    w = blend_weights(q_from, q_to, k, still, TA40, dt, cfg.correction_time_s)
     assert w is not None and w[0] == 0.0 and w[-1] == pytest.approx(1.0)

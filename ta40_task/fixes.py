@@ -1,0 +1,282 @@
+"""The base estimate's front end: localise, track, gate, update and extrapolate.
+
+``FixSource`` turns the wrist cameras' images into base estimates for the executor: a stereo
+localisation at rest, a tracked fix (falling back to stereo) on the fly, each checked for
+usable images and passed through an innovation gate, then logged. It also keeps what the
+supervisor's rules read from that log: the time and uncertainty of the last fix and the working
+point's drift velocity. Like the executor, it talks to the arm only through ``RobotInterface``
+and imports nothing from the simulator.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ta40_task.robot_interface import RobotInterface
+from ta40_task.supervisor import drift_velocity
+from ta40_task.vision.image_health import image_health
+from ta40_task.vision.localise import Localisation, Localiser
+from ta40_task.vision.track import PanelTracker
+
+if TYPE_CHECKING:  # the executor owns a FixSource: its config is only a type here
+    from ta40_task.executor import ExecutorConfig
+
+
+class FixSource:
+    """Base estimates from the wrist cameras, with the log of every fix accepted.
+
+    The counters and the fix log are cleared by ``new_run``; the image-health memory, the
+    gate's last-fix time, the last sigma and the last update (for the drift extrapolation)
+    carry over from one run to the next.
+
+    Args:
+        robot: The arm (encoders, images, time).
+        localiser: The base localiser (calibrated rig, panel map).
+        config: The executor's settings (gate, latencies, tracking, drift).
+        tracker: Follows the panel between full localisations on the fly (left camera only);
+            None makes every fix a full localisation.
+        on_image_fault: Called with what is wrong (e.g. ``"left camera black"``) when the
+            cameras' frames turn bad, once until that changes.
+
+    Attributes:
+        relocs: Accepted localisations this run (tracked ones included).
+        reloc_fails: Failed attempts this run: fixes the gate turned away, unusable images
+            and failed stereo localisations.
+        tracked: Accepted fixes this run that came from the tracker.
+        log: Every accepted fix this run: ``(time_s, T_panel_base (4, 4), tracked,
+            processing_ms)``.
+        last_fix_s: Time of the last accepted fix, s (the gate widens from it).
+        last_sigma_m: The last accepted fix's 1-sigma position uncertainty at the check point
+            (or of the base, without one), m; None before any.
+        last_update: ``(capture time s, T_panel_base (4, 4))`` of the last on-the-fly update,
+            the start of the next drift velocity; None before any.
+    """
+
+    def __init__(
+        self,
+        robot: RobotInterface,
+        localiser: Localiser,
+        config: ExecutorConfig,
+        tracker: PanelTracker | None,
+        on_image_fault: Callable[[str], None],
+    ) -> None:
+        self.robot = robot
+        self.localiser = localiser
+        self.config = config
+        self.tracker = tracker
+        self.on_image_fault = on_image_fault
+        self.relocs = 0
+        self.reloc_fails = 0
+        self.tracked = 0
+        self.log: list[tuple[float, np.ndarray, bool, float]] = []
+        self.last_fix_s = 0.0
+        self.last_sigma_m: float | None = None
+        self.last_update: tuple[float, np.ndarray] | None = None
+        self._last_images: dict[str, np.ndarray] = {}
+        self._last_image_q: np.ndarray | None = None
+        self._image_fault = ""
+
+    def new_run(self) -> None:
+        """Clear the counters and the fix log for a new program run."""
+        self.relocs = self.reloc_fails = self.tracked = 0
+        self.log = []
+
+    # --- fixes ----------------------------------------------------------------------------
+
+    def localise(
+        self, current: np.ndarray | None = None, p_work: np.ndarray | None = None
+    ) -> Localisation | None:
+        """Capture a stereo pair and localise; the tracker follows the panel from this fix.
+
+        Args:
+            current: The current estimate ``T_panel_base``, (4, 4); with it, only a fix
+                consistent with it is accepted (``accept``).
+            p_work: The working point, (3,), panel frame, m: the gate is on where the two
+                estimates put it (else on the base pose).
+
+        Returns:
+            The accepted localisation, or None (counted as a failure).
+        """
+        pair = self.robot.capture_stereo()
+        q = self.robot.read_joints()
+        if not self.images_usable(q, pair.left, pair.right):
+            self.reloc_fails += 1
+            return None
+        res = self.localiser.localise(
+            pair.left, pair.right, q, p_check_panel=p_work, prior_T_panel_base=current
+        )
+        if not self.accept(res, current, p_work):
+            return None
+        self.record(res, tracked=False, processing_ms=res.timings_ms["total"])
+        if self.tracker is not None:
+            self.tracker.start(pair.left, res.track)
+        return res
+
+    def on_the_fly(
+        self, current: np.ndarray, p_work: np.ndarray
+    ) -> tuple[Localisation | None, float, bool]:
+        """A fix while moving: ``(fix or None, its latency s, whether a good estimate was only
+        turned away by the gate)``.
+
+        Tracked while the tracker follows points, else (or if the track fails) a stereo
+        localisation, which restarts the tracker. When a track leaves fewer than
+        ``track_min_points``, the same image's features are matched around the tracked pose to
+        give the tracker new ones. (Localising from the left image alone was tried: close to
+        the panel it was 2.4 mm off at the 95th percentile, against 0.7 mm for a track or a
+        stereo fix.) A good track that the gate turns away is not followed by a stereo fix:
+        that would be turned away too (the estimate has fallen behind a fast drift, and the
+        gate widens with time); the tracker keeps its points.
+
+        Args:
+            current: The current estimate ``T_panel_base``, (4, 4).
+            p_work: The working point, (3,), panel frame, m (the gate's check point).
+        """
+        cfg = self.config
+        tr = self.tracker
+        if tr is not None and tr.active:
+            frame = self.robot.capture_left()
+            q = self.robot.read_joints()
+            if not self.images_usable(q, frame.image):
+                self.reloc_fails += 1
+                return None, 0.0, False
+            res = tr.track(frame.image, q, current, p_work)
+            if res.ok:
+                if not self.accept(res, current, p_work):
+                    return None, 0.0, True
+                ms = res.timings_ms["total"]
+                if tr.n_points < cfg.track_min_points:
+                    t0 = time.perf_counter()
+                    fresh = self.localiser.left_matches(frame.image, res.panel.T_left_panel)
+                    if len(fresh) > tr.n_points:
+                        tr.start(frame.image, fresh)
+                    ms += 1e3 * (time.perf_counter() - t0)  # the refresh is this fix's work too
+                self.record(res, tracked=True, processing_ms=ms)
+                return res, cfg.track_latency_s, False
+        return self.localise(current, p_work), cfg.localisation_latency_s, False
+
+    def images_usable(
+        self, q: np.ndarray, left: np.ndarray, right: np.ndarray | None = None
+    ) -> bool:
+        """Whether the cameras' frames can be localised from: not black, and not a repeat of
+        the last frame while the arm has moved since (a frozen camera). A bad frame is reported
+        (``on_image_fault``) with what is wrong, once until it changes.
+
+        Args:
+            q: The joints at the capture, (6,), rad.
+            left: The left camera's image.
+            right: The right camera's image, or None for a left-only capture.
+        """
+        moved = self._last_image_q is not None and np.abs(q - self._last_image_q).max() > 1e-3
+        bad = []
+        for name, img in (("left", left), ("right", right)):
+            if img is None:
+                continue
+            health = image_health(img, self._last_images.get(name) if moved else None)
+            self._last_images[name] = img
+            if health.black:
+                bad.append(f"{name} camera black")
+            elif health.frozen:
+                bad.append(f"{name} camera frozen")
+        self._last_image_q = np.array(q, dtype=float)
+        why = ", ".join(bad)
+        if why and why != self._image_fault:
+            self.on_image_fault(why)
+        self._image_fault = why
+        return not bad
+
+    def accept(
+        self,
+        res: Localisation,
+        current: np.ndarray | None,
+        p_work: np.ndarray | None,
+    ) -> bool:
+        """Whether a localisation is usable (a failure is counted). With ``current`` (4, 4),
+        only one consistent with it is: an innovation gate that widens with the time since the
+        last accepted fix, on the base pose, or with ``p_work`` (3,), panel frame, on where the
+        two put that working point in the base frame."""
+        ok = res.ok
+        if ok and current is not None:
+            d = np.linalg.inv(current) @ res.T_panel_base
+            age = self.robot.time_s - self.last_fix_s
+            gate = self.config.gate_m + self.config.gate_growth_m_s * age
+            if p_work is None:
+                angle = math.degrees(Rotation.from_matrix(d[:3, :3]).magnitude())
+                rot_gate = self.config.gate_deg * gate / self.config.gate_m
+                ok = np.linalg.norm(d[:3, 3]) <= gate and angle <= rot_gate
+            else:
+                b_cur = np.linalg.inv(current) @ np.append(p_work, 1.0)
+                b_new = np.linalg.inv(res.T_panel_base) @ np.append(p_work, 1.0)
+                ok = np.linalg.norm(b_cur[:3] - b_new[:3]) <= gate
+        if not ok:
+            self.reloc_fails += 1
+        return ok
+
+    def record(self, res: Localisation, tracked: bool, processing_ms: float) -> None:
+        """Count an accepted fix and keep it with its processing time (ms)."""
+        self.relocs += 1
+        self.tracked += tracked
+        self.last_fix_s = self.robot.time_s
+        self.log.append((self.robot.time_s, res.T_panel_base, tracked, float(processing_ms)))
+        sigma = res.sigma_check_m
+        self.last_sigma_m = float(sigma) if math.isfinite(sigma) else res.sigma_base_pos_m
+
+    # --- the estimate ---------------------------------------------------------------------
+
+    def updated(self, T_prior: np.ndarray, fix: Localisation, p_work: np.ndarray) -> np.ndarray:
+        """The estimate ``T_panel_base`` (4, 4) after an on-the-fly fix: the fix itself when
+        its rotation is well determined, else only its placing of the working point ``p_work``
+        (3,), panel frame (close to the panel the cameras may see too small a patch to fix the
+        rotation)."""
+        rot_cov = fix.covariance_base[:3, :3]
+        sigma_rot = math.degrees(math.sqrt(max(np.linalg.eigvalsh(rot_cov).max(), 0.0)))
+        if sigma_rot <= self.config.full_update_max_deg:
+            return fix.T_panel_base
+        return at_working_point(T_prior, fix.T_panel_base, p_work)
+
+    def extrapolated(self, T_new: np.ndarray, t_capture: float, p_work: np.ndarray) -> np.ndarray:
+        """An updated estimate (4, 4), captured at ``t_capture`` (s), moved along the base's
+        drift to ``drift_lead_s`` after now: the velocity is that of the working point
+        ``p_work`` (3,), panel frame, as seen from the base, between the previous update
+        (``last_update``) and this one, which becomes the previous."""
+        cfg = self.config
+        prev, self.last_update = self.last_update, (t_capture, T_new)
+        if prev is None or cfg.drift_lead_s <= 0:
+            return T_new
+        dt = t_capture - prev[0]
+        if not 0.0 < dt <= cfg.drift_window_s:
+            return T_new
+        p = np.append(p_work, 1.0)
+        v = (np.linalg.inv(T_new) @ p - np.linalg.inv(prev[1]) @ p)[:3] / dt
+        speed = float(np.linalg.norm(v))
+        if speed > cfg.drift_max_m_s:
+            v *= cfg.drift_max_m_s / speed
+        shift = np.eye(4)
+        shift[:3, 3] = -v * (self.robot.time_s - t_capture + cfg.drift_lead_s)
+        return T_new @ shift
+
+    def drift_at(self, p_work: np.ndarray) -> np.ndarray | None:
+        """The working point's drift velocity (3,), m/s, base frame, from this run's fixes
+        (``drift_velocity`` over the supervisor's window); None without a fix."""
+        c = self.config.supervisor
+        if not self.log:
+            return None
+        t = np.array([f[0] for f in self.log])
+        T_base_panel = np.linalg.inv(np.stack([f[1] for f in self.log]))
+        p = T_base_panel[:, :3, :3] @ p_work + T_base_panel[:, :3, 3]
+        return drift_velocity(t, p, self.robot.time_s, c.drift_window_s, c.drift_min_fixes)
+
+
+def at_working_point(T_prior: np.ndarray, T_fix: np.ndarray, p_panel: np.ndarray) -> np.ndarray:
+    """The prior base estimate (4, 4) moved so that the working point ``p_panel`` (3,), panel
+    frame, sits where a fix ``T_fix`` (4, 4) puts it in the base frame (the prior's rotation
+    is kept)."""
+    p_base = np.linalg.inv(T_fix)[:3, :3] @ p_panel + np.linalg.inv(T_fix)[:3, 3]
+    T = T_prior.copy()
+    T[:3, 3] = p_panel - T_prior[:3, :3] @ p_base
+    return T
