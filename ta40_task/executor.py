@@ -376,7 +376,10 @@ class Executor:
                     found = fix.T_panel_base
                     break
             if found is None:
-                return fail(Cause.LOCALISATION, "no survey pose gave a base estimate", 0)
+                # An honest stop: the arm is at a survey pose in free water, nothing moved in.
+                why = "no survey pose gave a base estimate"
+                self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(Decision.ABORT, why))
+                return self._result(Cause.LOCALISATION, why, T_pb, 0, aborted=True)
             T_pb = found
         else:
             T_pb = self._measure(mode, T_pb)
