@@ -55,6 +55,9 @@ from ta40_task.vision.track import PanelTracker
 
 MAX_BACKOFF = 4
 """After failed on-the-fly fixes, the wait before the next grows up to this many periods."""
+TURN_FLOAT_ALLOWANCE_M = 0.018
+"""While turning, the float may take up this much more than its line left before the stall
+rule backs off (so 30 mm of its 40)."""
 RETREAT_FROM_READ_RAD = 0.2
 """A back-off starts from the encoders' reading when it is within this of the command."""
 RETREAT_PRESSED_M = 0.003
@@ -684,6 +687,7 @@ class Executor:
         # Approaching in free water, a fix that jumps is the gate's business, not a reason to
         # back off: only contact is.
         approaching = isinstance(seg, Line) and not _engages(seg, program, self.cad)
+        turning = isinstance(seg, Turn)
         if retreat:
             phase = Phase.RETREAT
         elif isinstance(seg, Turn):
@@ -743,7 +747,9 @@ class Executor:
                         wait_steps = min(MAX_BACKOFF * track_steps, 2 * wait_steps)
                 if pending and step >= pending[0][0] and not ending:
                     _, fix, t_capture = pending.pop(0)
-                    if monitor is not None and not approaching:
+                    # Fixes made while turning are used only at the working point and may be
+                    # 10 mm off at the interface: a jump there is no reason to back off.
+                    if monitor is not None and not approaching and not turning:
                         p_w = np.append(T_panel_goal[:3, 3], 1.0)
                         d = np.linalg.inv(T_pb) @ p_w - np.linalg.inv(fix.T_panel_base) @ p_w
                         jump = np.linalg.norm(d[:3])
@@ -817,7 +823,9 @@ class Executor:
                 paused += hold_path
                 if monitor is not None:
                     att.press_m = press or 0.0
-                    verdict = monitor.update(reading, att.press_m)
+                    # A turn does not advance: the paddle may push the tool back into its float.
+                    allowance = TURN_FLOAT_ALLOWANCE_M if turning else 0.0
+                    verdict = monitor.update(reading, att.press_m + allowance)
                     if verdict.decision is Decision.BACK_OFF:
                         self._sup.note(self.robot.time_s, phase, verdict)
                         return _BackOff(q_prev, T_pb, verdict.reason)
