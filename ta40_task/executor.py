@@ -517,13 +517,7 @@ class Executor:
                     why = f"entering after {now - t0:.1f} s"
                     sup.note(now, Phase.HOLD, Verdict(Decision.GO, why))
                 # The line in starts on the interface axis as the latest estimate puts it.
-                T_goal = np.linalg.inv(T_pb) @ pose_in_panel(ref, self.cad)
-                T_now = fk(q, self.model) @ self.model.tool
-                if np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]) > ALIGN_M:
-                    sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
-                    if sol.ok and self._joint_move(q, sol.q, 0.2, T_pb, -1) is MotionStatus.OK:
-                        q = sol.q
-                return q, T_pb, verdict
+                return self._onto(q, T_pb, ref, ALIGN_M), T_pb, verdict
             if verdict.reason != last_reason or verdict.decision is Decision.ABORT:
                 sup.note(now, Phase.HOLD, verdict)
                 last_reason = verdict.reason
@@ -541,13 +535,19 @@ class Executor:
             T_pb = fs.updated(T_pb, fix, p_work)
             # In free water a few mm off the hold pose cost nothing: the line in is planned
             # from the estimate; a larger drift is followed, so as not to leave the axis.
-            T_goal = np.linalg.inv(T_pb) @ pose_in_panel(ref, self.cad)
-            T_now = fk(q, self.model) @ self.model.tool
-            if np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]) < HOLD_FOLLOW_M:
-                continue
-            sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
-            if sol.ok and self._joint_move(q, sol.q, 0.2, T_pb, -1) is MotionStatus.OK:
-                q = sol.q
+            q = self._onto(q, T_pb, ref, HOLD_FOLLOW_M)
+
+    def _onto(self, q: np.ndarray, T_pb: np.ndarray, ref: PoseRef, tol_m: float) -> np.ndarray:
+        """Move (slowly, checked) onto the pose ``ref`` as the estimate ``T_pb`` puts it, if the
+        tool is further than ``tol_m`` from it; the joints the arm ends at."""
+        T_goal = np.linalg.inv(T_pb) @ pose_in_panel(ref, self.cad)
+        T_now = fk(q, self.model) @ self.model.tool
+        if np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]) <= tol_m:
+            return q
+        sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
+        if sol.ok and self._joint_move(q, sol.q, 0.2, T_pb, -1) is MotionStatus.OK:
+            return sol.q
+        return q
 
     def _watched_hold(self, q: np.ndarray, seconds: float) -> Verdict | None:
         """Hold ``q`` for ``seconds`` in free water, watching the tool: the back-off verdict

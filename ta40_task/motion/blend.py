@@ -88,6 +88,7 @@ def blend_weights(
         float(np.max(np.sqrt(8.0 * delta / (share * np.asarray(m.qdd_max_rad_s2))))),
         float(np.max(np.cbrt(64.0 * delta / (share * np.asarray(m.qddd_max_rad_s3))))),
     )
+    limits = blend_model(model)
     for _ in range(MAX_BLEND_STRETCHES):
         w = blend_profile(duration, dt)
         # Past the path's end the loop holds its last sample while the blend runs on.
@@ -98,7 +99,7 @@ def blend_weights(
         qd = np.diff(q, axis=0) / dt
         qdd = np.diff(qd, axis=0) / dt
         t = np.arange(len(qdd)) * dt
-        if check_limits(JointTrajectory(t, q[2:], qd[1:], qdd), blend_model(model)).ok:
+        if check_limits(JointTrajectory(t, q[2:], qd[1:], qdd), limits).ok:
             return w
         duration *= BLEND_STRETCH
     return None

@@ -849,8 +849,9 @@ class SubseaWorld:
     def touching_site(self) -> bool:
         """Ground truth: the arm or its tool touches the panel, an interface or the sea floor."""
         c = self._check_open()
+        forces = c.contact_forces(self.arm.body)
         return any(
-            c.penetration_m(self.arm.body, b) > 0.0 or bool(c.contact_forces(self.arm.body).get(b))
+            c.penetration_m(self.arm.body, b) > 0.0 or bool(forces.get(b))
             for b in [*self.site_bodies, self.floor_body]
         )
 
