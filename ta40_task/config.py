@@ -25,6 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from ta40_task.assets import envs_dir
 from ta40_task.errors import TA40Error
 from ta40_task.faults import FaultsConfig
+from ta40_task.fileio import read_yaml_mapping
 
 Vec2 = Annotated[tuple[float, float], Field()]
 Vec3 = Annotated[tuple[float, float, float], Field()]
@@ -359,18 +360,7 @@ def resolve_env_path(env: str | Path) -> Path:
 def _read_raw(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     if path.resolve() in seen:
         raise EnvConfigError(f"{path}: base: circular reference")
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise EnvConfigError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise EnvConfigError(f"{path}: not a text file (not UTF-8 at byte {exc.start})") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise EnvConfigError(f"{path}: not valid YAML{where}") from None
-    if not isinstance(raw, dict):
-        raise EnvConfigError(f"{path}: expected a mapping of fields at the top level")
+    raw = read_yaml_mapping(path, EnvConfigError)
     base = raw.pop("base", None)
     if base is None:
         return raw

@@ -11,6 +11,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 
 def write_atomic(path: str | os.PathLike[str], write: Callable[[Path], object]) -> Path:
     """Write a file through a temporary sibling, then rename it into place.
@@ -80,3 +82,25 @@ def dumps_strict(obj: Any, **kwargs: Any) -> str:
     """``json.dumps`` of ``strict_json_value(obj)`` with ``allow_nan=False``: never ``NaN`` or
     ``Infinity``, which are not JSON and which strict parsers reject."""
     return json.dumps(strict_json_value(obj), allow_nan=False, **kwargs)
+
+
+def read_yaml_mapping(path: Path, error: type[Exception]) -> dict[str, Any]:
+    """Read a YAML file whose top level is a mapping (an environment or a task file).
+
+    Raises:
+        error: One line naming the file and why: unreadable, not UTF-8 text, not valid YAML
+            (with the line), or not a mapping at the top level.
+    """
+    try:
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise error(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not a text file (not UTF-8 at byte {exc.start})") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise error(f"{path}: not valid YAML{where}") from None
+    if not isinstance(raw, dict):
+        raise error(f"{path}: expected a mapping of fields at the top level")
+    return raw

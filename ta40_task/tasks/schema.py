@@ -13,11 +13,11 @@ import math
 from pathlib import Path
 from typing import Annotated, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ta40_task.config import Pose
 from ta40_task.errors import TA40Error
+from ta40_task.fileio import read_yaml_mapping
 
 PROGRAMS_DIR = Path(__file__).resolve().parent / "programs"
 
@@ -161,18 +161,7 @@ def load_task(task: str | Path) -> TaskProgram:
                                 f"{available_tasks()}")  # fmt: skip
     if not path.is_file():
         raise TaskFileError(f"{path}: task file not found")
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise TaskFileError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise TaskFileError(f"{path}: not a text file (not UTF-8 at byte {exc.start})") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise TaskFileError(f"{path}: not valid YAML{where}") from None
-    if not isinstance(raw, dict):
-        raise TaskFileError(f"{path}: expected a mapping of fields at the top level")
+    raw = read_yaml_mapping(path, TaskFileError)
     try:
         return TaskProgram.model_validate({**raw, "source": str(path)})
     except ValidationError as exc:
