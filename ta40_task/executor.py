@@ -33,8 +33,8 @@ from ta40_task.kinematics import RobotDescription, fk, ik
 from ta40_task.motion.blend import BLEND_HORIZON_STEPS, blend_weights, held
 from ta40_task.motion.cartesian import ik_path, plan_line
 from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
-from ta40_task.motion.joint import plan_joint_move
-from ta40_task.motion.trajectory import MotionStatus
+from ta40_task.motion.joint import plan_joint_move, plan_stop
+from ta40_task.motion.trajectory import JointTrajectory, MotionStatus
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.plan_check import Collision, PlanChecker
 from ta40_task.robot_interface import RobotInterface
@@ -210,11 +210,15 @@ class ExecutionResult:
 
 @dataclasses.dataclass(frozen=True)
 class _BackOff:
-    """A fine segment stopped by the supervisor: where the arm was, and why."""
+    """A fine segment stopped by the supervisor: the last command (positions (6,) rad, and
+    velocities (6,) rad/s and accelerations (6,) rad/s^2; None at rest), the estimate, and
+    why."""
 
     q: np.ndarray
     T_panel_base: np.ndarray
     reason: str
+    qd: np.ndarray | None = None
+    qdd: np.ndarray | None = None
 
 
 class Executor:
@@ -289,18 +293,40 @@ class Executor:
 
     # --- motion -----------------------------------------------------------------------------
 
-    def _stream(self, q: np.ndarray, qd: np.ndarray) -> Verdict:
-        """Stream a planned move; it stops (holding the last command) as soon as a joint does
-        not follow."""
+    def _stream(self, traj: JointTrajectory) -> Verdict:
+        """Stream a planned move; it stops (``_stop``) as soon as a joint does not follow."""
         dt = self.config.control_dt_s
-        for k in range(len(q)):
-            self.robot.command_joints(q[k], qd[k])
+        for k in range(len(traj.q)):
+            self.robot.command_joints(traj.q[k], traj.qd[k])
             self.robot.advance(dt)
-            verdict = self._sup.tracking(q[k], self.robot.read_joints())
+            verdict = self._sup.tracking(traj.q[k], self.robot.read_joints())
             if verdict.decision is not Decision.GO:
-                self._hold(q[k], 0.0)
+                self._stop(traj.q[k], traj.qd[k], traj.qdd[k])
                 return verdict
         return Verdict(Decision.GO)
+
+    def _stop(self, q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None) -> np.ndarray:
+        """Brake from the last command (positions (6,) rad, velocities (6,) rad/s,
+        accelerations (6,) rad/s^2; None is zero) to rest, jerk-limited with the joints in
+        phase (``plan_stop``); the joints' goal where it ends.
+
+        Not collision-checked: nothing stops sooner, and a servo left to brake joint by joint
+        swings the tool tens of millimetres off its line."""
+        dt = self.config.control_dt_s
+        if qd is None:
+            self._hold(q, 0.0)
+            return q
+        amax = np.asarray(self.model.qdd_max_rad_s2)
+        qdd = np.zeros(6) if qdd is None else np.clip(qdd, -amax, amax)
+        plan = plan_stop(q, qd, qdd, self.model, dt)
+        if not plan.ok:  # a state Ruckig cannot take: leave the braking to the servos
+            self._hold(q, 0.0)
+            return q
+        traj = plan.trajectory
+        for k in range(1, len(traj.q)):
+            self.robot.command_joints(traj.q[k], traj.qd[k])
+            self.robot.advance(dt)
+        return traj.q[-1]
 
     def _hold(self, q: np.ndarray, seconds: float) -> None:
         self.robot.command_joints(q)
@@ -315,7 +341,7 @@ class Executor:
             hit = self._first_hit(plan.trajectory.q, T_pb)
             if hit is not None:
                 return self._refused(hit, T_pb, i)
-            verdict = self._stream(plan.trajectory.q, plan.trajectory.qd)
+            verdict = self._stream(plan.trajectory)
             if verdict.decision is not Decision.GO:
                 self._sup.note(self.robot.time_s, Phase.TRANSIT, verdict)
                 why = f"segment {i}: {verdict.reason}; arm stopped in free water"
@@ -470,7 +496,7 @@ class Executor:
         """Retreat to the stand-off, then retry or abort: ``(q, T_pb)`` re-localised at the
         stand-off for a retry from ``retry_from + 1``, or the aborted result."""
         got = self._retreat(back.q, back.T_panel_base, program, retry_from, mode, i,
-                            keep_rotation=turned)  # fmt: skip
+                            keep_rotation=turned, qd=back.qd, qdd=back.qdd)  # fmt: skip
         if isinstance(got, ExecutionResult):
             return got
         q, T_pb = got
@@ -563,16 +589,18 @@ class Executor:
         return None
 
     def _retreat(self, q, T_pb, program: TaskProgram, retry_from: int | None, mode: Mode,
-                 i: int, keep_rotation: bool = False):  # fmt: skip
-        """Back off along the interface axis to the stand-off (the pose the attempt started
-        from), jerk-limited, following the float: ``(q, T_pb)`` or a failed result."""
+                 i: int, keep_rotation: bool = False, qd=None, qdd=None):  # fmt: skip
+        """Stop (from the last command ``q``, ``qd``, ``qdd``; see ``_stop``), then back off
+        along the interface axis to the stand-off (the pose the attempt started from),
+        jerk-limited, following the float: ``(q, T_pb)`` or a failed result."""
         cfg = self.config
-        # Stop where the arm is, not where it was sent: a lagging joint would otherwise go on
-        # pushing the tool into the interface. Not on encoders that have jumped.
+        q = self._stop(q, qd, qdd)
+        # Leave from where the arm is, not where it was sent: a lagging joint would otherwise
+        # go on pushing the tool into the interface. Not on encoders that have jumped.
         q_read = self.robot.read_joints()
         if self._sup.encoders_trusted and np.abs(q_read - q).max() < RETREAT_FROM_READ_RAD:
             q = q_read
-        self._hold(q, 2 * cfg.control_dt_s)  # stop (within the servos' acceleration)
+        self._hold(q, 2 * cfg.control_dt_s)
         to = program.segments[retry_from].to if retry_from is not None else None
         if to is None:
             return q, T_pb
@@ -699,6 +727,7 @@ class Executor:
         blend_start = 0
         q_prev = q
         history = [q, q, q]  # the last commands: a correction must join them smoothly
+        sent = [q, q, q]  # the last commands sent, the float's shift in them
         pending: list[tuple[int, Localisation, float]] = []  # fixes being processed
         track_steps = max(1, round(track / dt)) if track > 0 else 0
         last_capture = None  # step of the last on-the-fly capture
@@ -756,7 +785,7 @@ class Executor:
                         verdict = monitor.fix(float(jump))
                         if verdict.decision is Decision.BACK_OFF:
                             self._sup.note(self.robot.time_s, phase, verdict)
-                            return _BackOff(q_prev, T_pb, verdict.reason)
+                            return _BackOff(q_prev, T_pb, verdict.reason, *_rates(sent, dt))
                     T_pb = fs.extrapolated(
                         fs.updated(T_pb, fix, T_panel_goal[:3, 3]), t_capture,
                         T_panel_goal[:3, 3],
@@ -828,8 +857,9 @@ class Executor:
                     verdict = monitor.update(reading, att.press_m + allowance)
                     if verdict.decision is Decision.BACK_OFF:
                         self._sup.note(self.robot.time_s, phase, verdict)
-                        return _BackOff(q_prev, T_pb, verdict.reason)
+                        return _BackOff(q_prev, T_pb, verdict.reason, *_rates(sent, dt))
             self.robot.command_joints(q_cmd, (q_cmd - q_prev) / dt)
+            sent = [*sent[1:], q_cmd]
             self.robot.advance(dt)
             q_prev = q_cmd
             q_plan_prev = q_plan_now
@@ -839,11 +869,18 @@ class Executor:
                 if verdict.decision is not Decision.GO:
                     self._sup.note(self.robot.time_s, phase, verdict)
                     if engaged or near:
-                        return _BackOff(q_prev, T_pb, verdict.reason)
-                    self._hold(q_prev, 0.0)
+                        return _BackOff(q_prev, T_pb, verdict.reason, *_rates(sent, dt))
+                    self._stop(q_prev, *_rates(sent, dt))
                     why = f"segment {i}: {verdict.reason}; arm stopped in free water"
                     return self._result(Cause.JOINT_TRACKING, why, T_pb, i, aborted=True)
         return q_prev, T_pb
+
+
+def _rates(sent: list[np.ndarray], dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity (6,) rad/s and acceleration (6,) rad/s^2 of the last of three commands
+    ``dt_s`` apart (backward differences)."""
+    q0, q1, q2 = sent
+    return (q2 - q1) / dt_s, (q2 - 2.0 * q1 + q0) / dt_s**2
 
 
 @dataclasses.dataclass

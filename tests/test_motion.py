@@ -10,7 +10,7 @@ from hypothesis.extra.numpy import arrays
 
 from ta40_task.kinematics import TA40, fk
 from ta40_task.motion.cartesian import plan_line
-from ta40_task.motion.joint import OnlineJointTracker, plan_joint_move
+from ta40_task.motion.joint import OnlineJointTracker, plan_joint_move, plan_stop
 from ta40_task.motion.trajectory import MotionStatus
 from ta40_task.panel.interfaces import ToolKind
 from ta40_task.sim.urdf import robot_with_tool
@@ -50,6 +50,37 @@ def test_joint_moves_respect_all_limits(u0, u1):
     moving = np.abs(q1 - q0) > 1e-3
     if moving.any():
         assert tr.duration_s > 0
+
+
+speed_share = arrays(np.float64, 6, elements=st.floats(-0.9, 0.9))
+
+
+@settings(max_examples=60)
+@given(unit6, speed_share)
+def test_a_stop_is_jerk_limited_and_stays_on_its_line(u0, share):
+    """From cruising speed (no acceleration) the joints brake in phase: every sample lies on
+    the joint-space line the arm was moving along, and the stop ends at rest."""
+    q0, qd0 = in_limits(u0), share * V
+    plan = plan_stop(q0, qd0, np.zeros(6), TA40, DT)
+    assert plan.ok, plan
+    tr = plan.trajectory
+    np.testing.assert_allclose(tr.q[0], q0, atol=1e-12)
+    np.testing.assert_allclose(tr.qd[0], qd0, atol=1e-9)
+    np.testing.assert_allclose(tr.qd[-1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(tr.qdd[-1], 0.0, atol=1e-9)
+    jerk = np.abs(np.diff(tr.qdd, axis=0)) / np.diff(tr.t_s)[:, None]
+    assert np.all(np.abs(tr.qdd) <= A * SLACK) and np.all(jerk <= J * SLACK)
+    if np.abs(qd0).max() > 1e-3:
+        direction = qd0 / np.linalg.norm(qd0)
+        moved = tr.q - q0
+        off_line = moved - (moved @ direction)[:, None] * direction
+        assert np.abs(off_line).max() < 1e-6
+        assert np.all(moved @ direction >= -1e-9)  # never backs up while braking
+
+
+def test_a_stop_refuses_a_bad_state():
+    plan = plan_stop(np.zeros(6), np.full(6, np.nan), np.zeros(6), TA40, DT)
+    assert plan.status is MotionStatus.INVALID_INPUT
 
 
 def test_overshoot_past_a_position_limit_is_caught():

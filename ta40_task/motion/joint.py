@@ -5,7 +5,16 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from ruckig import InputParameter, OutputParameter, Result, Ruckig, RuckigError, Trajectory
+from ruckig import (
+    ControlInterface,
+    InputParameter,
+    OutputParameter,
+    Result,
+    Ruckig,
+    RuckigError,
+    Synchronization,
+    Trajectory,
+)
 
 from ta40_task.kinematics import RobotDescription
 from ta40_task.motion.trajectory import JointTrajectory, LimitReport, MotionStatus, check_limits
@@ -101,6 +110,51 @@ def plan_joint_move(
     if not report.ok:
         return MotionPlan(report.status, None, report, f"joint {report.worst_joint}")
     return MotionPlan(MotionStatus.OK, sampled, report)
+
+
+def plan_stop(
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    robot: RobotDescription,
+    dt_s: float,
+) -> MotionPlan:
+    """The quickest jerk-limited stop from a moving state, the joints braking in phase.
+
+    Braking in phase keeps the joints on the line in joint space they were moving along, so
+    the tool stays close to its path while it stops; joints that brake each at their own
+    limit (what a servo does when its goal is frozen) swing the tool off it.
+
+    Args:
+        q: Positions now, (6,), radians.
+        qd: Velocities now, (6,), rad/s.
+        qdd: Accelerations now, (6,), rad/s^2.
+        robot: The limits.
+        dt_s: Sampling period, seconds.
+
+    Returns:
+        The stop, from the given state to rest (a single sample if already at rest); it fails
+        with ``INVALID_INPUT`` for a state Ruckig cannot take.
+    """
+    state = [np.asarray(x, dtype=float) for x in (q, qd, qdd)]
+    if any(x.shape != (6,) or not np.all(np.isfinite(x)) for x in state):
+        return MotionPlan(MotionStatus.INVALID_INPUT, None, detail="expected 6 finite values each")
+    inp = _input(robot, 1.0)
+    inp.control_interface = ControlInterface.Velocity
+    inp.synchronization = Synchronization.Phase  # Ruckig falls back to time sync if it must
+    inp.current_position, inp.current_velocity, inp.current_acceleration = (
+        x.tolist() for x in state
+    )
+    inp.target_velocity = [0.0] * 6
+    inp.target_acceleration = [0.0] * 6
+    traj = Trajectory(6)
+    try:
+        result = Ruckig(6).calculate(inp, traj)
+    except RuckigError as exc:
+        return MotionPlan(MotionStatus.INVALID_INPUT, None, detail=str(exc))
+    if result not in (Result.Working, Result.Finished):
+        return MotionPlan(MotionStatus.INVALID_INPUT, None, detail=f"Ruckig: {result}")
+    return MotionPlan(MotionStatus.OK, sample(traj, dt_s))
 
 
 class OnlineJointTracker:
