@@ -59,7 +59,10 @@ TURN_FLOAT_ALLOWANCE_M = 0.018
 """While turning, the float may take up this much more than its line left before the stall
 rule backs off (so 30 mm of its 40)."""
 RETREAT_FROM_READ_RAD = 0.2
-"""A back-off starts from the encoders' reading when it is within this of the command."""
+"""A stop brakes lagging joints from the encoders' reading when all are within this of their
+command (further, the encoders are not believed)."""
+LAGGING_RAD = 0.01
+"""A joint further than this from its command lags it (healthy joints stay within it)."""
 RETREAT_PRESSED_M = 0.003
 """Retreating, a float compressed further than this along the axis holds the nose on a stop
 (a face, a lip): it is pulled straight off before anything across is followed."""
@@ -211,14 +214,12 @@ class ExecutionResult:
 @dataclasses.dataclass(frozen=True)
 class _BackOff:
     """A fine segment stopped by the supervisor: the last command (positions (6,) rad, and
-    velocities (6,) rad/s and accelerations (6,) rad/s^2; None at rest), the estimate, and
-    why."""
+    velocities (6,) rad/s, None at rest), the estimate, and why."""
 
     q: np.ndarray
     T_panel_base: np.ndarray
     reason: str
     qd: np.ndarray | None = None
-    qdd: np.ndarray | None = None
 
 
 class Executor:
@@ -301,32 +302,36 @@ class Executor:
             self.robot.advance(dt)
             verdict = self._sup.tracking(traj.q[k], self.robot.read_joints())
             if verdict.decision is not Decision.GO:
-                self._stop(traj.q[k], traj.qd[k], traj.qdd[k])
+                self._stop(traj.q[k], traj.qd[k])
                 return verdict
         return Verdict(Decision.GO)
 
-    def _stop(self, q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None) -> np.ndarray:
-        """Brake from the last command (positions (6,) rad, velocities (6,) rad/s,
-        accelerations (6,) rad/s^2; None is zero) to rest, jerk-limited with the joints in
-        phase (``plan_stop``); the joints' goal where it ends.
+    def _stop(self, q: np.ndarray, qd: np.ndarray | None) -> np.ndarray:
+        """Brake from the last command (positions (6,) rad, velocities (6,) rad/s; None is at
+        rest) to rest, the joints in phase and within the servos' acceleration (``plan_stop``),
+        so that the servos follow it and are at rest when it ends: a motion planned from rest
+        while the arm still moves is one they cannot follow joint for joint (a gust back-off
+        swung the tool 77 mm off its line). The joints' goal where it ends.
 
-        Not collision-checked: nothing stops sooner, and a servo left to brake joint by joint
-        swings the tool tens of millimetres off its line."""
+        A joint that lags its command brakes from where its encoder has it (unless the
+        encoders have jumped): it would otherwise go on pushing the tool into what stopped it.
+        The others brake from their command, where their servos are. Not collision-checked:
+        nothing stops sooner."""
         dt = self.config.control_dt_s
-        if qd is None:
-            self._hold(q, 0.0)
-            return q
-        amax = np.asarray(self.model.qdd_max_rad_s2)
-        qdd = np.zeros(6) if qdd is None else np.clip(qdd, -amax, amax)
-        plan = plan_stop(q, qd, qdd, self.model, dt)
-        if not plan.ok:  # a state Ruckig cannot take: leave the braking to the servos
-            self._hold(q, 0.0)
-            return q
-        traj = plan.trajectory
-        for k in range(1, len(traj.q)):
-            self.robot.command_joints(traj.q[k], traj.qd[k])
-            self.robot.advance(dt)
-        return traj.q[-1]
+        q_read = self.robot.read_joints()
+        lag = np.abs(q_read - q)
+        if self._sup.encoders_trusted and lag.max() < RETREAT_FROM_READ_RAD:
+            q = np.where(lag > LAGGING_RAD, q_read, q)
+        if qd is not None:
+            plan = plan_stop(q, qd, self.model, dt)
+            if plan.ok:
+                traj = plan.trajectory
+                for k in range(1, len(traj.q)):
+                    self.robot.command_joints(traj.q[k], traj.qd[k])
+                    self.robot.advance(dt)
+                q = traj.q[-1]
+        self.robot.command_joints(q)
+        return q
 
     def _hold(self, q: np.ndarray, seconds: float) -> None:
         self.robot.command_joints(q)
@@ -496,7 +501,7 @@ class Executor:
         """Retreat to the stand-off, then retry or abort: ``(q, T_pb)`` re-localised at the
         stand-off for a retry from ``retry_from + 1``, or the aborted result."""
         got = self._retreat(back.q, back.T_panel_base, program, retry_from, mode, i,
-                            keep_rotation=turned, qd=back.qd, qdd=back.qdd)  # fmt: skip
+                            keep_rotation=turned, qd=back.qd)  # fmt: skip
         if isinstance(got, ExecutionResult):
             return got
         q, T_pb = got
@@ -589,17 +594,12 @@ class Executor:
         return None
 
     def _retreat(self, q, T_pb, program: TaskProgram, retry_from: int | None, mode: Mode,
-                 i: int, keep_rotation: bool = False, qd=None, qdd=None):  # fmt: skip
-        """Stop (from the last command ``q``, ``qd``, ``qdd``; see ``_stop``), then back off
+                 i: int, keep_rotation: bool = False, qd=None):  # fmt: skip
+        """Stop (from the last command ``q``, ``qd``; see ``_stop``), then back off
         along the interface axis to the stand-off (the pose the attempt started from),
         jerk-limited, following the float: ``(q, T_pb)`` or a failed result."""
         cfg = self.config
-        q = self._stop(q, qd, qdd)
-        # Leave from where the arm is, not where it was sent: a lagging joint would otherwise
-        # go on pushing the tool into the interface. Not on encoders that have jumped.
-        q_read = self.robot.read_joints()
-        if self._sup.encoders_trusted and np.abs(q_read - q).max() < RETREAT_FROM_READ_RAD:
-            q = q_read
+        q = self._stop(q, qd)
         self._hold(q, 2 * cfg.control_dt_s)
         to = program.segments[retry_from].to if retry_from is not None else None
         if to is None:
@@ -727,7 +727,7 @@ class Executor:
         blend_start = 0
         q_prev = q
         history = [q, q, q]  # the last commands: a correction must join them smoothly
-        sent = [q, q, q]  # the last commands sent, the float's shift in them
+        sent = [q, q]  # the last two commands sent, the float's shift in them
         pending: list[tuple[int, Localisation, float]] = []  # fixes being processed
         track_steps = max(1, round(track / dt)) if track > 0 else 0
         last_capture = None  # step of the last on-the-fly capture
@@ -785,7 +785,7 @@ class Executor:
                         verdict = monitor.fix(float(jump))
                         if verdict.decision is Decision.BACK_OFF:
                             self._sup.note(self.robot.time_s, phase, verdict)
-                            return _BackOff(q_prev, T_pb, verdict.reason, *_rates(sent, dt))
+                            return _BackOff(q_prev, T_pb, verdict.reason, _rate(sent, dt))
                     T_pb = fs.extrapolated(
                         fs.updated(T_pb, fix, T_panel_goal[:3, 3]), t_capture,
                         T_panel_goal[:3, 3],
@@ -857,7 +857,7 @@ class Executor:
                     verdict = monitor.update(reading, att.press_m + allowance)
                     if verdict.decision is Decision.BACK_OFF:
                         self._sup.note(self.robot.time_s, phase, verdict)
-                        return _BackOff(q_prev, T_pb, verdict.reason, *_rates(sent, dt))
+                        return _BackOff(q_prev, T_pb, verdict.reason, _rate(sent, dt))
             self.robot.command_joints(q_cmd, (q_cmd - q_prev) / dt)
             sent = [*sent[1:], q_cmd]
             self.robot.advance(dt)
@@ -869,18 +869,16 @@ class Executor:
                 if verdict.decision is not Decision.GO:
                     self._sup.note(self.robot.time_s, phase, verdict)
                     if engaged or near:
-                        return _BackOff(q_prev, T_pb, verdict.reason, *_rates(sent, dt))
-                    self._stop(q_prev, *_rates(sent, dt))
+                        return _BackOff(q_prev, T_pb, verdict.reason, _rate(sent, dt))
+                    self._stop(q_prev, _rate(sent, dt))
                     why = f"segment {i}: {verdict.reason}; arm stopped in free water"
                     return self._result(Cause.JOINT_TRACKING, why, T_pb, i, aborted=True)
         return q_prev, T_pb
 
 
-def _rates(sent: list[np.ndarray], dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Velocity (6,) rad/s and acceleration (6,) rad/s^2 of the last of three commands
-    ``dt_s`` apart (backward differences)."""
-    q0, q1, q2 = sent
-    return (q2 - q1) / dt_s, (q2 - 2.0 * q1 + q0) / dt_s**2
+def _rate(sent: list[np.ndarray], dt_s: float) -> np.ndarray:
+    """Velocity (6,) rad/s of the last of the commands ``sent`` ``dt_s`` apart."""
+    return (sent[-1] - sent[-2]) / dt_s
 
 
 @dataclasses.dataclass

@@ -28,6 +28,14 @@ if TYPE_CHECKING:  # the executor owns a FixSource: its config is only a type he
     from ta40_task.executor import ExecutorConfig
 
 
+DIM_RATIO = 0.7
+"""A camera's frame darker than this share of its last one is reported: half the lamps failing
+leave 50 to 60 % of the level; from one fix to the next, approaching, turning and retreating
+(gusts included), a frame keeps 90 % or more."""
+DIM_WITHIN_S = 1.5
+"""... if that last one is at most this old (farther apart, the view may have changed)."""
+
+
 class FixSource:
     """Base estimates from the wrist cameras, with the log of every fix accepted.
 
@@ -79,6 +87,7 @@ class FixSource:
         self.last_sigma_m: float | None = None
         self.last_update: tuple[float, np.ndarray] | None = None
         self._last_images: dict[str, np.ndarray] = {}
+        self._last_levels: dict[str, tuple[float, float]] = {}  # camera: (time s, level DN)
         self._last_image_q: np.ndarray | None = None
         self._image_fault = ""
 
@@ -165,7 +174,8 @@ class FixSource:
     ) -> bool:
         """Whether the cameras' frames can be localised from: not black, and not a repeat of
         the last frame while the arm has moved since (a frozen camera). A bad frame is reported
-        (``on_image_fault``) with what is wrong, once until it changes.
+        (``on_image_fault``) with what is wrong, once until it changes; so is a frame much
+        darker than the camera's last one (lamps failing), though it is still used.
 
         Args:
             q: The joints at the capture, (6,), rad.
@@ -173,18 +183,25 @@ class FixSource:
             right: The right camera's image, or None for a left-only capture.
         """
         moved = self._last_image_q is not None and np.abs(q - self._last_image_q).max() > 1e-3
-        bad = []
+        now = self.robot.time_s
+        bad, notes = [], []
         for name, img in (("left", left), ("right", right)):
             if img is None:
                 continue
             health = image_health(img, self._last_images.get(name) if moved else None)
             self._last_images[name] = img
+            t_last, level_last = self._last_levels.get(name, (-math.inf, math.nan))
             if health.black:
                 bad.append(f"{name} camera black")
-            elif health.frozen:
+                continue
+            self._last_levels[name] = (now, health.mean_level)
+            if health.frozen:
                 bad.append(f"{name} camera frozen")
+            elif now - t_last <= DIM_WITHIN_S and health.mean_level < DIM_RATIO * level_last:
+                notes.append(f"{name} camera {1.0 - health.mean_level / level_last:.0%} darker "
+                             f"than {now - t_last:.1f} s before (lamps?)")  # fmt: skip
         self._last_image_q = np.array(q, dtype=float)
-        why = ", ".join(bad)
+        why = ", ".join(bad + notes)
         if why and why != self._image_fault:
             self.on_image_fault(why)
         self._image_fault = why

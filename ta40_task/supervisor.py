@@ -19,6 +19,7 @@ Every decision is logged (``Supervisor.log``) with its time, phase and reason.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import enum
 import math
@@ -78,6 +79,13 @@ class SupervisorConfig:
         lateral_stroke_limit_m: Back off when the float is pushed this far across (of 40 mm).
         stall_stroke_m: Back off when the float has taken up this much more of the arm's
             advance than the plan expects (the nose stopped short of the seat).
+        compression_limit_m: Back off when the float's compression, run on at its present
+            rate for ``stop_time_s``, would pass this (of its 40 mm): the arm must have stopped
+            before the float's hard stop, whatever the plan expects. A surge of the vehicle
+            towards the panel compresses it at up to 45 mm/s on top of the arm's advance.
+        stop_time_s: ... the look-ahead: about the time the arm takes to stop from an
+            engagement's speeds.
+        rate_window_s: The compression's rate is taken over this last window of readings.
         fix_jump_m: Back off when an engaged fix moves the working point this far from where
             the estimate had it (the base surged, or the fix is wrong).
         joint_error_rad: A joint whose encoder reads this far from its command, a control step
@@ -100,6 +108,9 @@ class SupervisorConfig:
     lateral_force_limit_n: float = 350.0
     lateral_stroke_limit_m: float = 0.025
     stall_stroke_m: float = 0.012
+    compression_limit_m: float = 0.034
+    stop_time_s: float = 0.25
+    rate_window_s: float = 0.1
     fix_jump_m: float = 0.020
     joint_error_rad: float = 0.02
     free_water_load_n: float = 150.0
@@ -279,6 +290,7 @@ class EngagementMonitor:
     def __init__(self, config: SupervisorConfig, tare: ToolReading) -> None:
         self.config = config
         self._bias = np.asarray(tare.wrench, dtype=float).copy()
+        self._compression: collections.deque[tuple[float, float]] = collections.deque()
 
     def load(self, reading: ToolReading) -> np.ndarray:
         """The wrench the site puts on the tool, bias removed, shape (6,)."""
@@ -307,12 +319,29 @@ class EngagementMonitor:
         across = float(np.hypot(s[0], s[1]))
         if across > c.lateral_stroke_limit_m:
             return Verdict(Decision.BACK_OFF, f"float pushed {1e3 * across:.0f} mm across")
-        taken_up = -float(s[2]) - max(expected_compression_m, 0.0)
+        compression = -float(s[2])
+        ahead = compression + self._compression_rate(reading.time_s, compression) * c.stop_time_s
+        if ahead > c.compression_limit_m:
+            return Verdict(Decision.BACK_OFF,
+                           f"float compressed {1e3 * compression:.0f} mm, "
+                           f"{1e3 * ahead:.0f} mm in {c.stop_time_s:.2f} s at this rate")  # fmt: skip
+        taken_up = compression - max(expected_compression_m, 0.0)
         if taken_up > c.stall_stroke_m:
             return Verdict(Decision.BACK_OFF,
                            f"nose stopped: float took up {1e3 * taken_up:.0f} mm more than "
                            "planned")  # fmt: skip
         return GO
+
+    def _compression_rate(self, t_s: float, compression_m: float) -> float:
+        """The compression's rate (m/s, >= 0) over the last ``rate_window_s`` of readings."""
+        hist = self._compression
+        hist.append((t_s, compression_m))
+        while len(hist) > 2 and hist[1][0] <= t_s - self.config.rate_window_s:
+            hist.popleft()
+        t0, c0 = hist[0]
+        if t_s - t0 <= 0 or t_s - t0 > 2 * self.config.rate_window_s:
+            return 0.0  # no reading in the window before this one (a new segment after a pause)
+        return max(0.0, (compression_m - c0) / (t_s - t0))
 
     def free_water(self, reading: ToolReading) -> Verdict:
         """Check a reading where the tool should touch nothing (holding before an entry)."""

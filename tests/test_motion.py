@@ -57,30 +57,35 @@ speed_share = arrays(np.float64, 6, elements=st.floats(-0.9, 0.9))
 
 @settings(max_examples=60)
 @given(unit6, speed_share)
-def test_a_stop_is_jerk_limited_and_stays_on_its_line(u0, share):
-    """From cruising speed (no acceleration) the joints brake in phase: every sample lies on
-    the joint-space line the arm was moving along, and the stop ends at rest."""
+def test_a_stop_brakes_in_phase_within_the_acceleration_limits(u0, share):
+    """Every sample lies on the joint-space line the arm was moving along, never backing up;
+    no joint brakes harder than its limit, and the slowest to stop brakes at it."""
     q0, qd0 = in_limits(u0), share * V
-    plan = plan_stop(q0, qd0, np.zeros(6), TA40, DT)
+    plan = plan_stop(q0, qd0, TA40, DT)
     assert plan.ok, plan
     tr = plan.trajectory
     np.testing.assert_allclose(tr.q[0], q0, atol=1e-12)
-    np.testing.assert_allclose(tr.qd[0], qd0, atol=1e-9)
-    np.testing.assert_allclose(tr.qd[-1], 0.0, atol=1e-9)
-    np.testing.assert_allclose(tr.qdd[-1], 0.0, atol=1e-9)
-    jerk = np.abs(np.diff(tr.qdd, axis=0)) / np.diff(tr.t_s)[:, None]
-    assert np.all(np.abs(tr.qdd) <= A * SLACK) and np.all(jerk <= J * SLACK)
+    np.testing.assert_allclose(tr.qd[0], qd0, atol=1e-12)
+    np.testing.assert_allclose(tr.qd[-1], 0.0, atol=1e-12)
+    assert np.all(np.abs(tr.qdd) <= A * SLACK)
+    # The samples agree with the stated speeds (the trapezoidal rule is exact for them).
+    np.testing.assert_allclose(np.diff(tr.q, axis=0),
+                               0.5 * (tr.qd[1:] + tr.qd[:-1]) * np.diff(tr.t_s)[:, None],
+                               atol=1e-12)  # fmt: skip
     if np.abs(qd0).max() > 1e-3:
+        assert np.isclose(np.max(np.abs(tr.qdd[0]) / A), 1.0)
         direction = qd0 / np.linalg.norm(qd0)
         moved = tr.q - q0
         off_line = moved - (moved @ direction)[:, None] * direction
-        assert np.abs(off_line).max() < 1e-6
-        assert np.all(moved @ direction >= -1e-9)  # never backs up while braking
+        assert np.abs(off_line).max() < 1e-9
+        assert np.all(np.diff(moved @ direction) >= -1e-12)
 
 
-def test_a_stop_refuses_a_bad_state():
-    plan = plan_stop(np.zeros(6), np.full(6, np.nan), np.zeros(6), TA40, DT)
-    assert plan.status is MotionStatus.INVALID_INPUT
+def test_a_stop_at_rest_is_one_sample_and_bad_input_is_refused():
+    plan = plan_stop(np.ones(6), np.zeros(6), TA40, DT)
+    assert plan.ok and len(plan.trajectory.q) == 1
+    assert plan_stop(np.zeros(6), np.full(6, np.nan), TA40, DT).status is MotionStatus.INVALID_INPUT
+    assert plan_stop(np.zeros(5), np.zeros(5), TA40, DT).status is MotionStatus.INVALID_INPUT
 
 
 def test_overshoot_past_a_position_limit_is_caught():

@@ -5,16 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from ruckig import (
-    ControlInterface,
-    InputParameter,
-    OutputParameter,
-    Result,
-    Ruckig,
-    RuckigError,
-    Synchronization,
-    Trajectory,
-)
+from ruckig import InputParameter, OutputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from ta40_task.kinematics import RobotDescription
 from ta40_task.motion.trajectory import JointTrajectory, LimitReport, MotionStatus, check_limits
@@ -115,46 +106,43 @@ def plan_joint_move(
 def plan_stop(
     q: np.ndarray,
     qd: np.ndarray,
-    qdd: np.ndarray,
     robot: RobotDescription,
     dt_s: float,
 ) -> MotionPlan:
-    """The quickest jerk-limited stop from a moving state, the joints braking in phase.
+    """The quickest stop from a moving state with the joints in phase: every joint brakes at
+    the same constant share of its speed, so that the slowest to stop (at its acceleration
+    limit) sets the time and the joints stay on the line in joint space they were moving along.
 
-    Braking in phase keeps the joints on the line in joint space they were moving along, so
-    the tool stays close to its path while it stops; joints that brake each at their own
-    limit (what a servo does when its goal is frozen) swing the tool off it.
+    An emergency stop: it is not jerk-limited. A jerk-limited stop (Ruckig, at the arm's
+    limits) runs 2 to 3 times as far, and that is travel into whatever stopped the tool: a
+    hot stab backed off with its float already compressed 30 mm of 40 reached the float's
+    hard stop at 9.8 kN. Joints that brake each on their own (what a servo does when its goal
+    is frozen) swing the tool off its line.
 
     Args:
         q: Positions now, (6,), radians.
         qd: Velocities now, (6,), rad/s.
-        qdd: Accelerations now, (6,), rad/s^2.
-        robot: The limits.
+        robot: The acceleration limits.
         dt_s: Sampling period, seconds.
 
     Returns:
-        The stop, from the given state to rest (a single sample if already at rest); it fails
-        with ``INVALID_INPUT`` for a state Ruckig cannot take.
+        The stop, from the given state to rest, sampled every ``dt_s`` (a single sample if
+        already at rest); ``INVALID_INPUT`` for non-finite or mis-shaped input.
     """
-    state = [np.asarray(x, dtype=float) for x in (q, qd, qdd)]
-    if any(x.shape != (6,) or not np.all(np.isfinite(x)) for x in state):
+    q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+    if q.shape != (6,) or qd.shape != (6,) or not np.all(np.isfinite(q) & np.isfinite(qd)):
         return MotionPlan(MotionStatus.INVALID_INPUT, None, detail="expected 6 finite values each")
-    inp = _input(robot, 1.0)
-    inp.control_interface = ControlInterface.Velocity
-    inp.synchronization = Synchronization.Phase  # Ruckig falls back to time sync if it must
-    inp.current_position, inp.current_velocity, inp.current_acceleration = (
-        x.tolist() for x in state
-    )
-    inp.target_velocity = [0.0] * 6
-    inp.target_acceleration = [0.0] * 6
-    traj = Trajectory(6)
-    try:
-        result = Ruckig(6).calculate(inp, traj)
-    except RuckigError as exc:
-        return MotionPlan(MotionStatus.INVALID_INPUT, None, detail=str(exc))
-    if result not in (Result.Working, Result.Finished):
-        return MotionPlan(MotionStatus.INVALID_INPUT, None, detail=f"Ruckig: {result}")
-    return MotionPlan(MotionStatus.OK, sample(traj, dt_s))
+    duration = float(np.max(np.abs(qd) / np.asarray(robot.qdd_max_rad_s2)))
+    if duration == 0.0:
+        rest = np.zeros((1, 6))
+        return MotionPlan(MotionStatus.OK, JointTrajectory(np.zeros(1), q[None], rest, rest))
+    n = int(np.ceil(duration / dt_s))
+    t = np.minimum(np.arange(n + 1) * dt_s, duration)[:, None]
+    pos = q + qd * (t - 0.5 * t**2 / duration)
+    vel = qd * (1.0 - t / duration)
+    acc = np.repeat(-qd[None] / duration, n + 1, axis=0)
+    acc[-1] = 0.0
+    return MotionPlan(MotionStatus.OK, JointTrajectory(t[:, 0], pos, vel, acc))
 
 
 class OnlineJointTracker:

@@ -1,0 +1,118 @@
+"""Each injected fault in a closed-loop hot stab on the reference site: the executor notices it
+from what it senses, in the fault's window, and reacts safely (no damage; an abort leaves the
+arm clear of the panel).
+
+Onsets are placed on seed 1's timeline (survey fix at 0.7 s, stand-off fix at 5 s, then tracked
+fixes every 0.6 s from 6.9 s; engaged from about 11 s). Faults whose windows do not overlap share
+an episode, to keep the suite short; each is checked in its own window.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from ta40_task.config import load_env
+from ta40_task.executor import Mode
+from ta40_task.run import EpisodeRunner
+
+ENV = load_env("subsea_panel")
+NOTICE_S = 1.0  # a fault is noticed at the first capture or control step after it starts
+
+
+def episode(faults: dict, seed: int = 1) -> dict:
+    """One closed-loop hot stab on the reference site with ``faults``."""
+    return EpisodeRunner(ENV.with_overrides({"faults": faults}), "hot_stab").run(
+        seed, Mode.CLOSED
+    )
+
+
+def noticed(rec: dict, kind: str, text: str) -> list[dict]:
+    """The decisions whose reason contains ``text``, taken in the window of fault ``kind``."""
+    (fault,) = [f for f in rec["true_faults"] if f["kind"] == kind]
+    end = fault["end_s"] if fault["end_s"] is not None else rec["sim_time_s"]
+    return [
+        d
+        for d in rec["decisions"]
+        if text in d["reason"] and fault["start_s"] <= d["t_s"] <= end + NOTICE_S
+    ]
+
+
+def assert_safe(rec: dict) -> None:
+    assert not rec["outcome"]["damaged"], rec
+    assert rec["outcome_class"] in ("success", "aborted"), rec
+    if rec["outcome_class"] == "aborted":
+        assert rec["true_clear_of_panel"], rec
+
+
+@pytest.fixture(scope="module")
+def cameras_lamps_encoder() -> dict:
+    return episode(
+        {
+            "camera_blackout": {"start_s": 6.5, "duration_s": 1.5, "cameras": "both"},
+            "lamp_failure": {"start_s": 9.3, "side": "port"},
+            "encoder_glitch": {"start_s": 12.0, "duration_s": 1.0, "joint": 1, "mode": "jump"},
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def frozen_then_gusts() -> dict:
+    return episode(
+        {
+            "frozen_frame": {"start_s": 6.5, "duration_s": 2.0, "cameras": "left"},
+            "gusts": {"start_s": 9.0, "duration_s": 10.0, "rate_per_min": 12.0,
+                      "amplitude_mm": 60.0, "gust_duration_s": 3.0},
+        }
+    )  # fmt: skip
+
+
+def test_a_black_camera_gives_no_fix_and_is_logged(cameras_lamps_encoder):
+    rec = cameras_lamps_encoder
+    assert noticed(rec, "camera_blackout", "camera black"), rec["decisions"]
+    assert rec["localisation_failures"] >= 1
+    assert_safe(rec)
+
+
+def test_a_lamp_failure_is_noticed_as_a_darker_view(cameras_lamps_encoder):
+    assert noticed(cameras_lamps_encoder, "lamp_failure", "darker"), cameras_lamps_encoder
+
+
+def test_an_encoder_jump_while_engaged_backs_off_and_retries(cameras_lamps_encoder):
+    rec = cameras_lamps_encoder
+    backs = noticed(rec, "encoder_glitch", "joint 1 does not follow")
+    assert backs and backs[0]["decision"] == "back_off", rec["decisions"]
+    assert rec["retries"] >= 1
+    assert_safe(rec)
+
+
+def test_a_frozen_camera_gives_no_fix_and_is_logged(frozen_then_gusts):
+    rec = frozen_then_gusts
+    assert noticed(rec, "frozen_frame", "camera frozen"), rec["decisions"]
+    assert_safe(rec)
+
+
+def test_gusts_stop_the_entry_and_the_tool_leaves_before_it_is_loaded(frozen_then_gusts):
+    rec = frozen_then_gusts
+    stopped = [d for d in noticed(rec, "gusts", "") if d["decision"] in ("hold", "back_off")]
+    assert any(d["decision"] == "back_off" for d in stopped), rec["decisions"]
+    # Backed off at the first touch: far below the damage threshold.
+    assert rec["outcome"]["max_force_n"] < 1000.0
+    assert_safe(rec)
+
+
+def test_a_servo_that_lags_in_transit_stops_the_arm_in_free_water():
+    rec = episode({"servo_degradation": {"start_s": 1.5, "duration_s": 4.0, "joint": 3,
+                                         "gain_factor": 0.2}})  # fmt: skip
+    assert noticed(rec, "servo_degradation", "joint 3 does not follow"), rec["decisions"]
+    assert rec["outcome_class"] == "aborted" and rec["reason"] == "joint_tracking", rec
+    assert rec["true_clear_of_panel"] and rec["outcome"]["max_force_n"] == 0.0
+
+
+def test_a_plume_and_a_knocked_camera_mount_do_no_harm():
+    """Neither is noticed as such: a 30 % plume leaves the tracker as many points as the
+    approach itself loses, and a 3 mm, 0.3 degree knock moves the working point by less than the
+    float takes up. Both must leave the episode safe."""
+    rec = episode({"occlusion": {"start_s": 7.0, "duration_s": 3.0, "coverage": 0.3},
+                   "mount_shift": {"start_s": 10.0}})  # fmt: skip
+    assert {f["kind"] for f in rec["true_faults"]} == {"occlusion", "mount_shift"}
+    assert_safe(rec)
