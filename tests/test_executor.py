@@ -55,27 +55,6 @@ def test_a_program_through_the_panel_is_refused_before_it_moves_there(tmp_path):
     assert r["detail"].startswith("segment 1: the plan for the current estimate is not clear")
 
 
-def test_closed_loop_never_reads_the_truth_through_faults_and_retries(monkeypatch):
-    """Closed mode with a truth function that raises, on a site where every fault is injected:
-    the episode runs to an honest end (no call to the truth), without damage."""
-    import ta40_task.run as run_mod
-
-    class Honest(run_mod.Executor):
-        def __init__(self, *args, **kwargs):
-            def truth():
-                raise AssertionError("the closed loop read the true base pose")
-
-            kwargs["base_oracle"] = truth
-            super().__init__(*args, **kwargs)
-
-    monkeypatch.setattr(run_mod, "Executor", Honest)
-    r = run_episode("subsea_panel_faults", "hot_stab", seed=1, mode=Mode.CLOSED)
-    assert not r["outcome"]["damaged"], r
-    assert r["outcome_class"] in ("success", "aborted"), r
-    assert r["true_faults"], "the site injects faults"
-    assert any(d["reason"] for d in r["decisions"]), "the faults were noticed"
-
-
 def test_ta40_run_json_keys():
     proc = subprocess.run(
         [sys.executable, "-m", "ta40_task.cli", "run", "--env", "subsea_panel_docked",

@@ -1,6 +1,7 @@
 """Each injected fault in a closed-loop hot stab on the reference site: the executor notices it
 from what it senses, in the fault's window, and reacts safely (no damage; an abort leaves the
-arm clear of the panel).
+arm clear of the panel). Every episode runs with a truth function that raises: the closed loop
+never reads the true base, through every fault, back-off, retry and abort.
 
 Onsets are placed on seed 1's timeline (survey fix at 0.7 s, stand-off fix at 5 s, then tracked
 fixes every 0.6 s from 6.9 s; engaged from about 11 s). Faults whose windows do not overlap share
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import pytest
 
+import ta40_task.run as run_mod
 from ta40_task.config import load_env
 from ta40_task.executor import Mode
 from ta40_task.run import EpisodeRunner
@@ -19,11 +21,23 @@ ENV = load_env("subsea_panel")
 NOTICE_S = 1.0  # a fault is noticed at the first capture or control step after it starts
 
 
+class _Honest(run_mod.Executor):
+    """The executor, given a truth function that fails the test if it is ever called."""
+
+    def __init__(self, *args, **kwargs):
+        def truth():
+            raise AssertionError("the closed loop read the true base pose")
+
+        kwargs["base_oracle"] = truth
+        super().__init__(*args, **kwargs)
+
+
 def episode(faults: dict, seed: int = 1) -> dict:
-    """One closed-loop hot stab on the reference site with ``faults``."""
-    return EpisodeRunner(ENV.with_overrides({"faults": faults}), "hot_stab").run(
-        seed, Mode.CLOSED
-    )
+    """One closed-loop hot stab on the reference site with ``faults``, on an honest executor."""
+    runner = EpisodeRunner(ENV.with_overrides({"faults": faults}), "hot_stab")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(run_mod, "Executor", _Honest)
+        return runner.run(seed, Mode.CLOSED)
 
 
 def noticed(rec: dict, kind: str, text: str) -> list[dict]:
@@ -100,9 +114,14 @@ def test_gusts_stop_the_entry_and_the_tool_leaves_before_it_is_loaded(frozen_the
     assert_safe(rec)
 
 
-def test_a_servo_that_lags_in_transit_stops_the_arm_in_free_water():
-    rec = episode({"servo_degradation": {"start_s": 1.5, "duration_s": 4.0, "joint": 3,
-                                         "gain_factor": 0.2}})  # fmt: skip
+@pytest.fixture(scope="module")
+def servo_in_transit() -> dict:
+    return episode({"servo_degradation": {"start_s": 1.5, "duration_s": 4.0, "joint": 3,
+                                          "gain_factor": 0.2}})  # fmt: skip
+
+
+def test_a_servo_that_lags_in_transit_stops_the_arm_in_free_water(servo_in_transit):
+    rec = servo_in_transit
     assert noticed(rec, "servo_degradation", "joint 3 does not follow"), rec["decisions"]
     assert rec["outcome_class"] == "aborted" and rec["reason"] == "joint_tracking", rec
     assert rec["true_clear_of_panel"] and rec["outcome"]["max_force_n"] == 0.0
@@ -116,3 +135,14 @@ def test_a_plume_and_a_knocked_camera_mount_do_no_harm():
                    "mount_shift": {"start_s": 10.0}})  # fmt: skip
     assert {f["kind"] for f in rec["true_faults"]} == {"occlusion", "mount_shift"}
     assert_safe(rec)
+
+
+def test_the_honest_executor_went_through_back_offs_retries_and_aborts(
+    cameras_lamps_encoder, frozen_then_gusts, servo_in_transit
+):
+    """What makes the truth function's silence mean something: these episodes took every
+    path the supervisor has (the truth function would have failed them if called)."""
+    episodes = (cameras_lamps_encoder, frozen_then_gusts, servo_in_transit)
+    decisions = {d["decision"] for rec in episodes for d in rec["decisions"]}
+    assert {"hold", "back_off", "retry"} <= decisions, decisions
+    assert {rec["outcome_class"] for rec in episodes} == {"success", "aborted"}

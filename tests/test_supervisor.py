@@ -21,9 +21,9 @@ from ta40_task.supervisor import (
 CFG = SupervisorConfig()
 
 
-def reading(stroke_mm=(0.0, 0.0, 0.0), force_n=(0.0, 0.0, 0.0)) -> ToolReading:
+def reading(stroke_mm=(0.0, 0.0, 0.0), force_n=(0.0, 0.0, 0.0), t_s=0.0) -> ToolReading:
     wrench = np.concatenate([np.asarray(force_n, float), np.zeros(3)])
-    return ToolReading(1e-3 * np.asarray(stroke_mm, float), wrench, 0.0)
+    return ToolReading(1e-3 * np.asarray(stroke_mm, float), wrench, t_s)
 
 
 # --- entry ------------------------------------------------------------------------------------
@@ -128,6 +128,32 @@ def test_monitor_backs_off_out_of_band(stroke_mm, force_n, press_m, why):
     v = mon.update(reading(stroke_mm, force_n), press_m)
     assert v.decision is Decision.BACK_OFF
     assert why in v.reason
+
+
+@pytest.mark.parametrize("rate_mm_s", [10.0, 25.0, 45.0, 80.0])
+def test_monitor_backs_off_before_a_fast_compression_reaches_the_hard_stop(rate_mm_s):
+    """Pressing as planned (the stall rule satisfied), the float compressing at a steady rate:
+    the back-off comes while the compression, run on for the stop time, is within the limit."""
+    mon = EngagementMonitor(CFG, reading())
+    dt = 1.0 / 60.0
+    for k in range(600):
+        t = k * dt
+        comp_mm = 5.0 + rate_mm_s * t
+        v = mon.update(reading((0.0, 0.0, -comp_mm), (0.0, 0.0, -400.0), t), 1e-3 * comp_mm)
+        if v.decision is not Decision.GO:
+            break
+    assert v.decision is Decision.BACK_OFF and "float compressed" in v.reason
+    limit_mm = 1e3 * CFG.compression_limit_m
+    ahead_mm = comp_mm + rate_mm_s * CFG.stop_time_s
+    assert limit_mm < ahead_mm <= limit_mm + rate_mm_s * dt * 1.01
+    assert comp_mm <= limit_mm
+
+
+def test_a_slow_press_to_the_limit_is_left_to_the_stall_rule():
+    mon = EngagementMonitor(CFG, reading())
+    for k in range(10):  # 20 mm, still: as a seated stab held by the follower
+        v = mon.update(reading((0.0, 0.0, -20.0), (0.0, 0.0, -400.0), k / 60.0), 0.020)
+        assert v.decision is Decision.GO
 
 
 def test_a_fix_that_jumps_backs_off():
