@@ -64,8 +64,9 @@ command (further, the encoders are not believed)."""
 LAGGING_RAD = 0.01
 """A joint further than this from its command lags it (healthy joints stay within it)."""
 RETREAT_PRESSED_M = 0.003
-"""Retreating, a float compressed further than this along the axis holds the nose on a stop
-(a face, a lip): it is pulled straight off before anything across is followed."""
+"""Retreating, a float compressed further than this along the axis holds the nose on a stop;
+on a face or a lip (not behind an interface's mouth), it is pulled straight off before anything
+across is followed."""
 RETREAT_WAIT_STROKE_M = 0.012
 """A retreat stops along its path while the float is pushed this far across ..."""
 RETREAT_WAIT_MAX_S = 5.0
@@ -297,10 +298,12 @@ class Executor:
     def _stream(self, traj: JointTrajectory) -> Verdict:
         """Stream a planned move; it stops (``_stop``) as soon as a joint does not follow."""
         dt = self.config.control_dt_s
+        q_read = None
         for k in range(len(traj.q)):
             self.robot.command_joints(traj.q[k], traj.qd[k])
             self.robot.advance(dt)
-            verdict = self._sup.tracking(traj.q[k], self.robot.read_joints())
+            q_before, q_read = q_read, self.robot.read_joints()
+            verdict = self._sup.tracking(traj.q[k], q_read, q_before)
             if verdict.decision is not Decision.GO:
                 self._stop(traj.q[k], traj.qd[k])
                 return verdict
@@ -704,6 +707,9 @@ class Executor:
                 return _BackOff(q, T_pb, f"segment {i}: touching at its start ({hit})")
             else:
                 return self._refused(hit, T_pb, i)
+        frame = program.poses[seg.to].frame if isinstance(seg, Line) else None
+        iface = self.cad.interfaces.get(frame) if frame is not None else None
+        T_panel_iface = iface.T_panel_iface if iface is not None else None
         att = self._attempt if (engaged or retreat) else None
         monitor = att.monitor if (att is not None and engaged) else None
         follower = att.follower if att is not None else None
@@ -834,9 +840,10 @@ class Executor:
                     realised = p_read - p_plan + offset0
                 stroke = np.array(reading.stroke_m, dtype=float)
                 pressed = abs(stroke[2]) > RETREAT_PRESSED_M
-                if retreat and pressed:
+                if retreat and pressed and not _in_interface(T_pb @ T_bt, T_panel_iface):
                     # Leaving a nose pressed on a face: friction, not a bore, holds it across;
-                    # nothing to follow until it lifts off.
+                    # nothing to follow until it lifts off. In a bore or a funnel, the walls
+                    # hold it: followed, or the vehicle drags the float to its stops.
                     stroke[:2] = 0.0
                 shift = follower.update(stroke, T_bt[:3, :3], press, realised) - offset0
                 if np.linalg.norm(shift) > 1e-6:
@@ -863,9 +870,9 @@ class Executor:
             self.robot.advance(dt)
             q_prev = q_cmd
             q_plan_prev = q_plan_now
-            q_read = self.robot.read_joints()
+            q_before, q_read = q_read, self.robot.read_joints()
             if not retreat:
-                verdict = self._sup.tracking(q_cmd, q_read)
+                verdict = self._sup.tracking(q_cmd, q_read, q_before)
                 if verdict.decision is not Decision.GO:
                     self._sup.note(self.robot.time_s, phase, verdict)
                     if engaged or near:
@@ -889,6 +896,14 @@ class _Attempt:
     monitor: EngagementMonitor
     follower: FloatFollower
     press_m: float = 0.0
+
+
+def _in_interface(T_panel_tool: np.ndarray, T_panel_iface: np.ndarray | None) -> bool:
+    """Whether the tool's TCP (pose (4, 4) in the panel frame) is behind the mouth of the
+    interface at ``T_panel_iface`` (4, 4), as the estimate has them; False without one."""
+    if T_panel_iface is None:
+        return False
+    return bool((np.linalg.inv(T_panel_iface) @ T_panel_tool)[2, 3] < 0.0)
 
 
 def _engages(seg, program: TaskProgram, cad: PanelCAD) -> bool:

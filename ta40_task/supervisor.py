@@ -199,7 +199,6 @@ class Supervisor:
         self.encoders_trusted = True
         """False once an encoder reading has jumped: the arm is then stopped on its last
         command, never on what the encoders say."""
-        self._last_read: np.ndarray | None = None
 
     def note(self, time_s: float, phase: Phase, verdict: Verdict) -> Verdict:
         """Log a decision (every one but a plain ``GO``) and pass it on."""
@@ -246,23 +245,27 @@ class Supervisor:
             return Verdict(Decision.ABORT, f"held {held_s:.0f} s: " + ", ".join(why))
         return Verdict(Decision.HOLD, ", ".join(why))
 
-    def tracking(self, q_cmd: np.ndarray, q_read: np.ndarray) -> Verdict:
-        """Whether the joints follow their commands.
+    def tracking(
+        self, q_cmd: np.ndarray, q_read: np.ndarray, q_read_before: np.ndarray | None
+    ) -> Verdict:
+        """Whether the joints follow their commands; an encoder that moved further in one
+        control step than a joint can leaves the encoders untrusted (``encoders_trusted``).
 
         Args:
             q_cmd: The last command, shape (6,), radians.
             q_read: The encoders a control step after it, shape (6,), radians.
+            q_read_before: The encoders a control step before ``q_read``, shape (6,), radians;
+                None at the start of a motion (readings further apart say nothing of a jump).
 
         Returns:
             ``GO``, or ``BACK_OFF`` naming the worst joint.
         """
         q_read = np.asarray(q_read, dtype=float)
-        jumped = self._last_read is not None and (
-            np.abs(q_read - self._last_read).max() > self.config.encoder_jump_rad
-        )
-        if jumped:
+        if q_read_before is not None and (
+            np.abs(q_read - np.asarray(q_read_before, dtype=float)).max()
+            > self.config.encoder_jump_rad
+        ):
             self.encoders_trusted = False
-        self._last_read = q_read.copy()
         err = np.abs(q_read - np.asarray(q_cmd, dtype=float))
         j = int(np.argmax(err))
         if err[j] > self.config.joint_error_rad:

@@ -156,6 +156,21 @@ def test_a_slow_press_to_the_limit_is_left_to_the_stall_rule():
         assert v.decision is Decision.GO
 
 
+def test_only_consecutive_readings_can_show_an_encoder_jump():
+    sup = Supervisor(CFG, 0)
+    q = np.zeros(6)
+    far = q + 0.5  # where the arm was before a retreat that was not watched
+    assert sup.tracking(q, q, None).decision is Decision.GO and sup.encoders_trusted
+    assert sup.tracking(q, q, far + 0.0).decision is Decision.GO
+    assert not sup.encoders_trusted  # 0.5 rad in one control step: no joint moves so fast
+    sup = Supervisor(CFG, 0)
+    step = q.copy()
+    step[4] = 0.015  # a fast joint, within what it can do in a step
+    assert sup.tracking(step, step, q).decision is Decision.GO and sup.encoders_trusted
+    v = sup.tracking(q, step + 0.02, step)
+    assert v.decision is Decision.BACK_OFF and "joint 5" in v.reason
+
+
 def test_a_fix_that_jumps_backs_off():
     mon = EngagementMonitor(CFG, reading())
     assert mon.fix(0.004).decision is Decision.GO
