@@ -112,7 +112,7 @@ def test_sweep_runs_every_value(tmp_path):
 
 def test_ray_backend_gives_the_local_records(tmp_path):
     pytest.importorskip("ray")
-    local = run_campaign(_spec(tmp_path, out=tmp_path / "local", workers=2), progress=False)
+    local = run_campaign(_spec(tmp_path, out=tmp_path / "local"), progress=False)  # in-process
     ray_summary = run_campaign(_spec(tmp_path, out=tmp_path / "ray", workers=2,
                                      backend=Backend.RAY), progress=False)  # fmt: skip
     assert local["successes"] == ray_summary["successes"]
