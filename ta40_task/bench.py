@@ -10,6 +10,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 import numpy as np
 
+from ta40_task.errors import TA40Error
 from ta40_task.kinematics import TA40, RobotDescription, fk, ik, ik_all, pose_error
 
 SOLVED_POS_M = 1e-4
@@ -178,5 +179,138 @@ def bench_sim(env: str = "subsea_panel", seed: int = 0, steps: int = 2400, pairs
         "stereo_pair_water_ms": 1e3 * pair_water,
         "image_size_px": [cfg.cameras.left.width_px, cfg.cameras.left.height_px],
         "water": cfg.water.type.value,
+        "versions": package_versions("ta40_task", "numpy", "pybullet", "opencv-python-headless"),
+    }
+
+
+# --- the episode's stage budget -----------------------------------------------------------------
+
+STAGES = ("physics", "render", "composite", "water", "sim_other", "controller",
+          "setup_and_scoring")  # fmt: skip
+"""Where an episode's wall time goes (``wall_breakdown_s`` of every episode record)."""
+
+REGRESSION_FLOOR_S = 0.02
+"""A stage is a regression only if it grew by more than this too (seconds per episode): a
+stage that costs a few milliseconds varies by more than any tolerance between runs."""
+
+
+class BenchBaselineError(TA40Error, ValueError):
+    """A baseline file given to ``ta40 bench episode`` is unreadable or not one of its
+    outputs; the message names the file and the field."""
+
+
+def _spread(values) -> dict[str, float | None]:
+    """Median, 95th percentile and maximum of a sample (None for an empty one)."""
+    v = np.asarray(list(values), dtype=float)
+    if v.size == 0:
+        return {"median": None, "p95": None, "max": None}
+    return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)),
+            "max": float(v.max())}  # fmt: skip
+
+
+def episode_budget(records: list[dict], stereo_budget_s: float, tracked_budget_s: float) -> dict:
+    """The stage budget of a set of episode records.
+
+    Args:
+        records: Episode records (``EpisodeRunner.run``).
+        stereo_budget_s: The processing time the executor allows a stereo fix (simulated time
+            from its capture to its use), seconds.
+        tracked_budget_s: The same for a tracked fix, seconds.
+
+    Returns:
+        ``stages_s``: per stage of ``STAGES``, the median, 95th percentile and maximum over the
+        episodes, seconds per episode; ``wall_time_s``, ``sim_time_s`` and
+        ``real_time_factor`` likewise; ``fixes``: per kind (``stereo``, ``tracked``) the number
+        of fixes, their processing time's median, p95, p99 and maximum (ms), the budget (ms),
+        and every fix that overran it (``overruns``: seed, time s, ms).
+    """
+    out: dict = {"episodes": len(records), "successes": int(sum(r["success"] for r in records))}
+    out["stages_s"] = {k: _spread(r["wall_breakdown_s"][k] for r in records) for k in STAGES}
+    for key in ("wall_time_s", "sim_time_s", "real_time_factor"):
+        out[key] = _spread(r[key] for r in records)
+    fixes = {}
+    for kind, tracked, budget in (("stereo", False, stereo_budget_s),
+                                  ("tracked", True, tracked_budget_s)):  # fmt: skip
+        times, overruns = [], []
+        for r in records:
+            for fix, ms in zip(r["fixes"], r["fix_processing_ms"], strict=True):
+                if fix["tracked"] is not tracked:
+                    continue
+                times.append(ms)
+                if ms > 1e3 * budget:
+                    overruns.append({"seed": r["seed"], "t_s": fix["t_s"], "ms": ms})
+        spread = _spread(times)
+        spread["p99"] = float(np.percentile(times, 99)) if times else None
+        fixes[kind] = {"n": len(times), **{f"{k}_ms": v for k, v in spread.items()},
+                       "budget_ms": 1e3 * budget, "overruns": overruns}  # fmt: skip
+    out["fixes"] = fixes
+    return out
+
+
+def baseline_figures(baseline: dict) -> dict[str, tuple[float, float]]:
+    """Each stage's (and the wall time's) median and 95th percentile in a baseline, seconds.
+
+    Raises:
+        BenchBaselineError: If the baseline lacks a stage or a figure, naming it.
+    """
+    out = {}
+    for stage in (*STAGES, "wall_time_s"):
+        where = f"stages_s.{stage}" if stage in STAGES else stage
+        try:
+            spread = baseline["stages_s"][stage] if stage in STAGES else baseline[stage]
+            out[stage] = (float(spread["median"]), float(spread["p95"]))
+        except (KeyError, TypeError, ValueError):
+            raise BenchBaselineError(f"{where}: expected its median and p95") from None
+    return out
+
+
+def compare_budget(result: dict, baseline: dict[str, tuple[float, float]], tolerance: float
+                   ) -> list[dict]:  # fmt: skip
+    """The stages whose median or 95th percentile grew past a baseline's.
+
+    Args:
+        result: ``bench_episode``'s output now.
+        baseline: An earlier output's figures (``baseline_figures``).
+        tolerance: Share a figure may grow by before it is flagged (0.2 is 20 %); it must also
+            grow by ``REGRESSION_FLOOR_S``.
+
+    Returns:
+        One entry per regression: the stage, the figure, the baseline's value and now's.
+    """
+    flagged = []
+    for stage, (median, p95) in baseline.items():
+        now = result["stages_s"][stage] if stage in STAGES else result[stage]
+        for fig, old in (("median", median), ("p95", p95)):
+            new = now[fig]
+            if new > old * (1.0 + tolerance) and new - old > REGRESSION_FLOOR_S:
+                flagged.append({"stage": stage, "figure": fig, "baseline_s": old, "now_s": new})
+    return flagged
+
+
+def bench_episode(env: str, task: str, episodes: int, seed: int, mode: str) -> dict:
+    """Run seeded episodes one after another in this process (the timings then share nothing
+    with other work of the benchmark) and report their stage budget (``episode_budget``).
+
+    Args:
+        env: Environment id, name or YAML path.
+        task: Task name or YAML path.
+        episodes: How many, seeds ``seed`` on.
+        seed: Seed of the first.
+        mode: ``closed``, ``open`` or ``oracle``.
+    """
+    from ta40_task.executor import Mode
+    from ta40_task.run import EpisodeRunner
+
+    runner = EpisodeRunner(env, task)
+    records = [runner.run(s, Mode(mode)) for s in range(seed, seed + episodes)]
+    cfg = runner.executor_config
+    return {
+        "benchmark": "episode",
+        "env": runner.cfg.id,
+        "task": runner.program.name,
+        "mode": mode,
+        "seed": seed,
+        "setup_s": runner.setup_s,
+        **episode_budget(records, cfg.localisation_latency_s, cfg.track_latency_s),
         "versions": package_versions("ta40_task", "numpy", "pybullet", "opencv-python-headless"),
     }

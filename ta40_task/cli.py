@@ -12,6 +12,7 @@ import argparse
 import contextlib
 import ctypes
 import io
+import json
 import os
 import sys
 from collections.abc import Iterator, Sequence
@@ -95,6 +96,20 @@ def build_parser() -> argparse.ArgumentParser:
     b_sim.add_argument("--pairs", type=_positive_int, default=10, help="stereo pairs timed")
     b_sim.add_argument("--json", action="store_true", help="print the summary as JSON")
     b_sim.set_defaults(func=_cmd_bench_sim)
+
+    b_ep = bench_sub.add_parser(
+        "episode", help="an episode's wall time by stage, and fixes against their budgets"
+    )
+    b_ep.add_argument("--env", default="subsea_panel", help="environment id, name or YAML path")
+    b_ep.add_argument("--task", default="hot_stab", help="task name or YAML path")
+    b_ep.add_argument("--episodes", type=_positive_int, default=10)
+    b_ep.add_argument("--seed", type=_non_negative_int, default=0, help="seed of episode 0")
+    b_ep.add_argument("--mode", choices=["closed", "open", "oracle"], default="closed")
+    b_ep.add_argument("--baseline", type=Path, help="an earlier --json output to compare with")
+    b_ep.add_argument("--tolerance", type=_non_negative_float, default=0.2,
+                      help="share a stage may grow by before it is flagged")  # fmt: skip
+    b_ep.add_argument("--json", action="store_true", help="print the summary as JSON")
+    b_ep.set_defaults(func=_cmd_bench_episode)
 
     render = sub.add_parser("render", help="render the wrist cameras of an environment")
     render.add_argument("--env", required=True, help="environment id, name or YAML path")
@@ -425,6 +440,50 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
                     "stereo_pair_water_ms"):  # fmt: skip
             print(f"{key:<22}  {result[key]:.1f}")
     return 0
+
+
+def _cmd_bench_episode(args: argparse.Namespace) -> int:
+    from ta40_task.bench import (
+        BenchBaselineError,
+        baseline_figures,
+        bench_episode,
+        compare_budget,
+    )
+
+    baseline = None
+    if args.baseline is not None:  # read before anything runs: a bad file wastes no episodes
+        try:
+            baseline = json.loads(args.baseline.read_text())
+        except UnicodeDecodeError:
+            raise BenchBaselineError(f"{args.baseline}: not a text file") from None
+        except json.JSONDecodeError as exc:
+            raise BenchBaselineError(f"{args.baseline}: not JSON ({exc.msg}, line {exc.lineno})"
+                                     ) from None  # fmt: skip
+        if not isinstance(baseline, dict) or baseline.get("benchmark") != "episode":
+            raise BenchBaselineError(f"{args.baseline}: not an output of ta40 bench episode --json")
+        try:
+            baseline = baseline_figures(baseline)
+        except BenchBaselineError as exc:
+            raise BenchBaselineError(f"{args.baseline}: {exc}") from None
+    result = bench_episode(args.env, args.task, args.episodes, args.seed, args.mode)
+    if baseline is not None:
+        result["regressions"] = compare_budget(result, baseline, args.tolerance)
+        result["baseline"] = str(args.baseline)
+        result["tolerance"] = args.tolerance
+    if args.json:
+        _print_json(result)
+    else:
+        for stage, spread in result["stages_s"].items():
+            print(f"{stage:<18}  median {spread['median']:.3f} s  p95 {spread['p95']:.3f} s")
+        for kind, f in result["fixes"].items():
+            if f["n"]:
+                print(f"{kind + ' fixes':<18}  median {f['median_ms']:.0f} ms  p99 "
+                      f"{f['p99_ms']:.0f} ms  budget {f['budget_ms']:.0f} ms  "
+                      f"overran {len(f['overruns'])} of {f['n']}")  # fmt: skip
+        for reg in result.get("regressions", []):
+            print(f"REGRESSION {reg['stage']} {reg['figure']}: {reg['baseline_s']:.3f} s -> "
+                  f"{reg['now_s']:.3f} s")  # fmt: skip
+    return 1 if result.get("regressions") else 0
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
