@@ -59,16 +59,6 @@ def _arm_model(edit: Callable[[dict], object] | None = None) -> str:
     return json.dumps(data)
 
 
-def _both(*edits: Callable[[dict], object]) -> Callable[[dict], None]:
-    """An edit that makes each of ``edits`` in turn."""
-
-    def edit(raw: dict) -> None:
-        for e in edits:
-            e(raw)
-
-    return edit
-
-
 def _set(path: str, value: object) -> Callable[[dict], None]:
     """An edit that sets a dotted path (list indices as numbers) to ``value``."""
 
@@ -178,11 +168,8 @@ CASES = [
     # The seated pose 0.5 m deep in HS-1, far behind the panel: only the envelope sweep (IK,
     # planning and collisions on the posed arm) can say so; `ta40 validate` exits 1, with the
     # first failing waypoint or segment on stderr.
-    # (The seated line runs at 0.25 m/s, not 0.025: a tenth of the samples to plan at each of
-    # the 64 corners, the same verdict.)
     Case("task-inside-the-panel",
-         **_validate(_task(_both(_set("poses.seated.xyz_m", [0.0, 0.0, -0.5]),
-                                 _set("segments.2.speed_m_s", 0.25))), "not feasible",
+         **_validate(_task(_set("poses.seated.xyz_m", [0.0, 0.0, -0.5])), "not feasible",
                      "seated"), simulates=True),
     # --- environment files -----------------------------------------------------------------
     # Cut mid-way through the first interface: still YAML, no longer an interface.

@@ -108,11 +108,7 @@ def test_validate_feasible_program():
 
 
 def test_validate_infeasible_program_exits_1(tmp_path):
-    def out_of_reach(raw):  # 1.5 m out from HS-1; its line at 0.25 m/s keeps the sweep short
-        raw["poses"]["seated"].update(xyz_m=[0.0, 0.0, 1.5])
-        raw["segments"][2]["speed_m_s"] = 0.25
-
-    path = _write(tmp_path, out_of_reach)
+    path = _write(tmp_path, lambda r: r["poses"]["seated"].update(xyz_m=[0.0, 0.0, 1.5]))
     proc = run("validate", str(path), "--env", "subsea_panel", "--samples", "0", "--json")
     assert proc.returncode == 1
     r = json.loads(proc.stdout)
