@@ -171,3 +171,35 @@ def test_pure_rotation_about_the_tool_axis(turn):
     tool = fk(plan.trajectory.q, robot) @ robot.tool
     assert np.abs(tool[:, :3, 3] - T0[:3, 3]).max() < 1e-9
     assert_within_limits(plan.trajectory)
+
+
+def _ik_path_one_by_one(T, q_start, robot):
+    """The reference: every sample solved from the one before it."""
+    from ta40_task.kinematics import ik
+
+    q_prev = np.asarray(q_start, float)
+    for k in range(len(T)):
+        one = ik(T[k], q_prev, robot)
+        if not one.ok:
+            return k, one.reason.name.lower()
+        q_prev = one.q
+    return None
+
+
+@settings(max_examples=40)
+@given(unit6, arrays(np.float64, 3, elements=st.floats(-1.0, 1.0)))
+def test_a_path_out_of_reach_fails_where_solving_it_sample_by_sample_does(u0, direction):
+    """The batch answer to a path that leaves the workspace (or the limits) names the same first
+    sample and reason as solving it one sample at a time."""
+    from ta40_task.motion.cartesian import ik_path
+
+    if np.linalg.norm(direction) < 0.1:
+        direction = np.array([1.0, 0.0, 0.0])
+    q0 = in_limits(u0)
+    T0 = fk(q0, TA40)
+    s = np.linspace(0.0, 3.0, 400)  # 3 m along a line: it leaves the arm's reach
+    T = np.repeat(T0[None], len(s), axis=0)
+    T[:, :3, 3] += s[:, None] * direction / np.linalg.norm(direction)
+    _, bad = ik_path(T, q0, TA40)
+    assert bad is not None
+    assert bad == _ik_path_one_by_one(T, q0, TA40)

@@ -8,7 +8,7 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 from scipy.spatial.transform import Rotation
 
-from ta40_task.kinematics import RobotDescription, ik
+from ta40_task.kinematics import IKReason, RobotDescription, ik
 from ta40_task.motion.joint import MotionPlan
 from ta40_task.motion.trajectory import JointTrajectory, MotionStatus, check_limits
 
@@ -49,14 +49,20 @@ def ik_path(
         robot: The arm.
 
     Returns:
-        ``(q, failure)``: joint positions (n, 6), radians, and None, or the first sample that
-        has no solution with the IK reason.
+        ``(q, failure)``: joint positions (n, 6), radians, and None; or, on failure, the first
+        sample that has no solution with the IK reason (``q`` then holds nothing of use).
     """
     q_start = np.asarray(q_start, float)
     sol = ik(T_base_flange, q_start, robot)  # one batch: every sample nearest the start
     q = np.asarray(sol.q)
+    ok = np.asarray(sol.ok)
+    if robot.frame_errors is None and not ok.all():
+        # Whether a sample has a valid branch does not depend on the reference for the nominal
+        # arm: solved one by one from the start, the path fails at this same first sample.
+        k = int(np.argmin(ok))
+        return q, (k, IKReason(int(sol.reason[k])).name.lower())
     steps = np.abs(np.diff(np.vstack([q_start, q]), axis=0))
-    if np.all(sol.ok) and steps.max(initial=0.0) <= MAX_PATH_STEP_RAD:
+    if ok.all() and steps.max(initial=0.0) <= MAX_PATH_STEP_RAD:
         return q, None
     q = np.empty((len(T_base_flange), 6))
     q_prev = q_start
