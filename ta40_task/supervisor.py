@@ -325,9 +325,9 @@ class EngagementMonitor:
         compression = -float(s[2])
         ahead = compression + self._compression_rate(reading.time_s, compression) * c.stop_time_s
         if ahead > c.compression_limit_m:
-            return Verdict(Decision.BACK_OFF,
-                           f"float compressed {1e3 * compression:.0f} mm, "
-                           f"{1e3 * ahead:.0f} mm in {c.stop_time_s:.2f} s at this rate")  # fmt: skip
+            why = (f"float compressed {1e3 * compression:.0f} mm, {1e3 * ahead:.0f} mm in "
+                   f"{c.stop_time_s:.2f} s at this rate")  # fmt: skip
+            return Verdict(Decision.BACK_OFF, why)
         taken_up = compression - max(expected_compression_m, 0.0)
         if taken_up > c.stall_stroke_m:
             return Verdict(Decision.BACK_OFF,

@@ -78,7 +78,7 @@ def test_growth_below_the_floor_is_not_a_regression():
 def test_a_baseline_without_a_stage_is_refused_by_name():
     b = episode_budget(RECORDS, 0.3, 0.1)
     del b["stages_s"]["water"]
-    with pytest.raises(BenchBaselineError, match="stages_s.water"):
+    with pytest.raises(BenchBaselineError, match=r"stages_s\.water"):
         baseline_figures(b)
 
 

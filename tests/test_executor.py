@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 
@@ -53,20 +52,6 @@ def test_a_program_through_the_panel_is_refused_before_it_moves_there(tmp_path):
     assert r["outcome_class"] == "aborted" and r["true_clear_of_panel"]
     assert r["outcome"]["max_force_n"] < 50.0  # it never touched the panel
     assert r["detail"].startswith("segment 1: the plan for the current estimate is not clear")
-
-
-def test_ta40_run_json_keys():
-    proc = subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", "run", "--env", "subsea_panel_docked",
-         "--task", "valve_turn", "--seed", "0", "--json"],
-        capture_output=True, text=True,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    r = json.loads(proc.stdout)
-    for key in ("success", "reason", "base_err_mm", "final_err_mm", "sim_time_s", "wall_time_s",
-                "relocalisations"):  # fmt: skip
-        assert key in r
-    assert isinstance(r["success"], bool) and (r["reason"] == "none") == r["success"]
 
 
 @pytest.mark.parametrize("task", ["hot_stab", "valve_turn"])

@@ -90,3 +90,7 @@ def test_run_json_is_strict():
     record = _strict_loads(proc.stdout)
     assert record["final_err_mm"] is None
     assert "true_docking_offset" in record and "docking_offset" not in record
+    for key in ("success", "reason", "base_err_mm", "sim_time_s", "wall_time_s",
+                "relocalisations", "outcome_class", "decisions"):  # fmt: skip
+        assert key in record
+    assert isinstance(record["success"], bool) and (record["reason"] == "none") == record["success"]
