@@ -709,7 +709,7 @@ class Executor:
                 return self._refused(hit, T_pb, i)
         frame = program.poses[seg.to].frame if isinstance(seg, Line) else None
         iface = self.cad.interfaces.get(frame) if frame is not None else None
-        T_panel_iface = iface.T_panel_iface if iface is not None else None
+        T_iface_panel = np.linalg.inv(iface.T_panel_iface) if iface is not None else None
         att = self._attempt if (engaged or retreat) else None
         monitor = att.monitor if (att is not None and engaged) else None
         follower = att.follower if att is not None else None
@@ -733,7 +733,7 @@ class Executor:
         blend_start = 0
         q_prev = q
         history = [q, q, q]  # the last commands: a correction must join them smoothly
-        sent = [q, q]  # the last two commands sent, the float's shift in them
+        qd_sent = np.zeros(6)  # the velocity sent with the last command
         pending: list[tuple[int, Localisation, float]] = []  # fixes being processed
         track_steps = max(1, round(track / dt)) if track > 0 else 0
         last_capture = None  # step of the last on-the-fly capture
@@ -791,7 +791,7 @@ class Executor:
                         verdict = monitor.fix(float(jump))
                         if verdict.decision is Decision.BACK_OFF:
                             self._sup.note(self.robot.time_s, phase, verdict)
-                            return _BackOff(q_prev, T_pb, verdict.reason, _rate(sent, dt))
+                            return _BackOff(q_prev, T_pb, verdict.reason, qd_sent)
                     T_pb = fs.extrapolated(
                         fs.updated(T_pb, fix, T_panel_goal[:3, 3]), t_capture,
                         T_panel_goal[:3, 3],
@@ -840,7 +840,7 @@ class Executor:
                     realised = p_read - p_plan + offset0
                 stroke = np.array(reading.stroke_m, dtype=float)
                 pressed = abs(stroke[2]) > RETREAT_PRESSED_M
-                if retreat and pressed and not _in_interface(T_pb @ T_bt, T_panel_iface):
+                if retreat and pressed and not _in_interface(T_pb @ T_bt, T_iface_panel):
                     # Leaving a nose pressed on a face: friction, not a bore, holds it across;
                     # nothing to follow until it lifts off. In a bore or a funnel, the walls
                     # hold it: followed, or the vehicle drags the float to its stops.
@@ -864,9 +864,9 @@ class Executor:
                     verdict = monitor.update(reading, att.press_m + allowance)
                     if verdict.decision is Decision.BACK_OFF:
                         self._sup.note(self.robot.time_s, phase, verdict)
-                        return _BackOff(q_prev, T_pb, verdict.reason, _rate(sent, dt))
-            self.robot.command_joints(q_cmd, (q_cmd - q_prev) / dt)
-            sent = [*sent[1:], q_cmd]
+                        return _BackOff(q_prev, T_pb, verdict.reason, qd_sent)
+            qd_sent = (q_cmd - q_prev) / dt
+            self.robot.command_joints(q_cmd, qd_sent)
             self.robot.advance(dt)
             q_prev = q_cmd
             q_plan_prev = q_plan_now
@@ -876,16 +876,11 @@ class Executor:
                 if verdict.decision is not Decision.GO:
                     self._sup.note(self.robot.time_s, phase, verdict)
                     if engaged or near:
-                        return _BackOff(q_prev, T_pb, verdict.reason, _rate(sent, dt))
-                    self._stop(q_prev, _rate(sent, dt))
+                        return _BackOff(q_prev, T_pb, verdict.reason, qd_sent)
+                    self._stop(q_prev, qd_sent)
                     why = f"segment {i}: {verdict.reason}; arm stopped in free water"
                     return self._result(Cause.JOINT_TRACKING, why, T_pb, i, aborted=True)
         return q_prev, T_pb
-
-
-def _rate(sent: list[np.ndarray], dt_s: float) -> np.ndarray:
-    """Velocity (6,) rad/s of the last of the commands ``sent`` ``dt_s`` apart."""
-    return (sent[-1] - sent[-2]) / dt_s
 
 
 @dataclasses.dataclass
@@ -898,12 +893,13 @@ class _Attempt:
     press_m: float = 0.0
 
 
-def _in_interface(T_panel_tool: np.ndarray, T_panel_iface: np.ndarray | None) -> bool:
+def _in_interface(T_panel_tool: np.ndarray, T_iface_panel: np.ndarray | None) -> bool:
     """Whether the tool's TCP (pose (4, 4) in the panel frame) is behind the mouth of the
-    interface at ``T_panel_iface`` (4, 4), as the estimate has them; False without one."""
-    if T_panel_iface is None:
+    interface whose inverse pose is ``T_iface_panel`` (4, 4), as the estimate has them; False
+    without one."""
+    if T_iface_panel is None:
         return False
-    return bool((np.linalg.inv(T_panel_iface) @ T_panel_tool)[2, 3] < 0.0)
+    return bool((T_iface_panel @ T_panel_tool)[2, 3] < 0.0)
 
 
 def _engages(seg, program: TaskProgram, cad: PanelCAD) -> bool:
