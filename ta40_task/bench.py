@@ -199,15 +199,6 @@ class BenchBaselineError(TA40Error, ValueError):
     outputs; the message names the file and the field."""
 
 
-def _spread(values) -> dict[str, float | None]:
-    """Median, 95th percentile and maximum of a sample (None for an empty one)."""
-    v = np.asarray(list(values), dtype=float)
-    if v.size == 0:
-        return {"median": None, "p95": None, "max": None}
-    return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)),
-            "max": float(v.max())}  # fmt: skip
-
-
 def episode_budget(records: list[dict], stereo_budget_s: float, tracked_budget_s: float) -> dict:
     """The stage budget of a set of episode records.
 
@@ -224,10 +215,13 @@ def episode_budget(records: list[dict], stereo_budget_s: float, tracked_budget_s
         of fixes, their processing time's median, p95, p99 and maximum (ms), the budget (ms),
         and every fix that overran it (``overruns``: seed, time s, ms).
     """
+    from ta40_task.campaign import summary_stats
+
     out: dict = {"episodes": len(records), "successes": int(sum(r["success"] for r in records))}
-    out["stages_s"] = {k: _spread(r["wall_breakdown_s"][k] for r in records) for k in STAGES}
+    out["stages_s"] = {k: summary_stats([r["wall_breakdown_s"][k] for r in records])
+                       for k in STAGES}  # fmt: skip
     for key in ("wall_time_s", "sim_time_s", "real_time_factor"):
-        out[key] = _spread(r[key] for r in records)
+        out[key] = summary_stats([r[key] for r in records])
     fixes = {}
     for kind, tracked, budget in (("stereo", False, stereo_budget_s),
                                   ("tracked", True, tracked_budget_s)):  # fmt: skip
@@ -239,9 +233,9 @@ def episode_budget(records: list[dict], stereo_budget_s: float, tracked_budget_s
                 times.append(ms)
                 if ms > 1e3 * budget:
                     overruns.append({"seed": r["seed"], "t_s": fix["t_s"], "ms": ms})
-        spread = _spread(times)
+        spread = summary_stats(times)
         spread["p99"] = float(np.percentile(times, 99)) if times else None
-        fixes[kind] = {"n": len(times), **{f"{k}_ms": v for k, v in spread.items()},
+        fixes[kind] = {"n": spread.pop("n"), **{f"{k}_ms": v for k, v in spread.items()},
                        "budget_ms": 1e3 * budget, "overruns": overruns}  # fmt: skip
     out["fixes"] = fixes
     return out

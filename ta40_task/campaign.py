@@ -414,7 +414,8 @@ def wilson95(successes: int, n: int) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def _stats(values: list[float]) -> dict:
+def summary_stats(values: list[float]) -> dict:
+    """``n``, median, 95th percentile and maximum of the finite values (None for none)."""
     a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
     if a.size == 0:
         return {"n": 0, "median": None, "p95": None, "max": None}
@@ -444,15 +445,15 @@ def _block(records: list[dict]) -> dict:
             Counter(r["reason"] for r in records if r.get("outcome_class") == "aborted")
         ),
         "retries": sum(int(r.get("retries", 0)) for r in records),
-        "retry_time_s": _stats([r["retry_time_s"] for r in records if r.get("retries")]),
+        "retry_time_s": summary_stats([r["retry_time_s"] for r in records if r.get("retries")]),
         "base_err_mm": {
-            "survey_fix": _stats(first_fix),
-            "final_estimate": _stats([r["base_err_mm"] for r in records]),
+            "survey_fix": summary_stats(first_fix),
+            "final_estimate": summary_stats([r["base_err_mm"] for r in records]),
         },
-        "iface_err_mm_all_fixes": _stats(iface),
+        "iface_err_mm_all_fixes": summary_stats(iface),
         "fix_processing_ms": {
-            "stereo": _stats(_fix_ms(records, tracked=False)),
-            "tracked": _stats(_fix_ms(records, tracked=True)),
+            "stereo": summary_stats(_fix_ms(records, tracked=False)),
+            "tracked": summary_stats(_fix_ms(records, tracked=True)),
         },
     }
 
@@ -489,7 +490,7 @@ def summarise(records: list[dict], spec: CampaignSpec, elapsed_s: float, ran: in
         "elapsed_s": elapsed_s,
         "episodes_per_min": 60.0 * ran / elapsed_s if ran and elapsed_s > 0 else None,
         "real_time_factor": sim / elapsed_s if ran and elapsed_s > 0 else None,
-        "episode_real_time_factor": _stats([r["real_time_factor"] for r in new]),
+        "episode_real_time_factor": summary_stats([r["real_time_factor"] for r in new]),
         "versions": package_versions(
             "ta40_task", "numpy", "pybullet", "opencv-python-headless", "ruckig", "gymnasium"
         ),
