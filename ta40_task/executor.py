@@ -47,8 +47,15 @@ from ta40_task.supervisor import (
     SupervisorConfig,
     Verdict,
 )
-from ta40_task.tasks.plan import pose_in_panel, survey_joints
+from ta40_task.tasks.plan import pose_in_panel
 from ta40_task.tasks.schema import JointMove, Line, PoseRef, TaskProgram, Turn
+from ta40_task.tasks.survey_plan import (
+    Q_REF,
+    SurveyOrder,
+    SurveyRig,
+    SurveySearch,
+    survey_planner,
+)
 from ta40_task.vision.localise import Localisation, Localiser
 from ta40_task.vision.rig import StereoCalibration
 from ta40_task.vision.track import PanelTracker
@@ -124,8 +131,9 @@ class ExecutorConfig:
             simulation does not run while the executor computes, so this is where the time
             goes). At rest the arm waits; on the fly it goes on along the old path meanwhile,
             and the estimate, of the base at the capture, arrives late.
-        survey_shifts_m: Alternative survey aims (panel x, y offsets) tried when localisation
-            fails at the first one.
+        survey_search: The survey views searched when the site's square-on view is not
+            feasible or gives no estimate (``tasks.survey_plan``).
+        survey_attempts: Most survey views localised from before the run aborts.
         gate_m: A re-localisation further than this from the current estimate is rejected (the
             base cannot have moved that far; close to the panel, few features can give a
             confident but wrong pose).
@@ -157,7 +165,8 @@ class ExecutorConfig:
     correction_time_s: float = 0.3
     full_update_max_deg: float = 0.1
     localisation_latency_s: float = 0.3
-    survey_shifts_m: tuple[tuple[float, float], ...] = ((0.0, 0.0), (0.15, 0.0), (-0.15, 0.0))
+    survey_search: SurveySearch = dataclasses.field(default_factory=SurveySearch)
+    survey_attempts: int = 3
     gate_m: float = 0.010
     gate_deg: float = 0.5
     gate_growth_m_s: float = 0.020
@@ -356,6 +365,54 @@ class Executor:
                 return self._result(Cause.JOINT_TRACKING, why, T_pb, max(i, 0), aborted=True)
         return plan.status
 
+    # --- the survey -----------------------------------------------------------------------
+
+    def _survey(
+        self, q: np.ndarray, q_ref: np.ndarray
+    ) -> tuple[np.ndarray | None, np.ndarray] | ExecutionResult:
+        """Localise from the survey views, in ``SurveyOrder``; a view whose path is blocked is
+        skipped, and logged.
+
+        Returns:
+            ``(T_panel_base or None, the joints the arm is at)``, or the result of a motion
+            that failed on the way.
+        """
+        cfg = self.config
+        c, m = self.calib, self.localiser.map
+        planner = survey_planner(
+            self.T_panel_dock, self.model,
+            SurveyRig.from_cameras(c.T_flange_left, c.T_left_right, c.left, c.right),
+            self.cad.size_m, m.points_panel, m.scale_px_per_mm, q_ref, cfg.survey_search,
+            self.survey_distance_m,
+        )  # fmt: skip
+        order = SurveyOrder(planner, cfg.survey_attempts)
+        while (view := order.next()) is not None:
+            move = plan_joint_move(q, view.q, self.model, cfg.control_dt_s, speed_scale=0.5)
+            hit = self._first_hit(move.trajectory.q, self.T_panel_dock) if move.ok else None
+            if not move.ok or hit is not None:
+                why = f"survey view {view.describe()}: path {hit or move.status.value}; skipped"
+                self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, why))
+                continue
+            moved = self._joint_move(q, view.q, 0.5, self.T_panel_dock, 0)
+            if isinstance(moved, ExecutionResult):
+                return moved
+            if moved is not MotionStatus.OK:
+                continue
+            q = view.q
+            self._hold(q, cfg.settle_s)
+            fix = self.fix_source.localise()
+            self._hold(q, cfg.localisation_latency_s)  # processing the pair
+            nearer = order.localised(view, fix is not None)
+            if fix is not None:
+                return fix.T_panel_base, q
+            self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(
+                Decision.HOLD, f"survey view {view.describe()} gave no estimate; "
+                f"{'nearer views next' if nearer else 'the next view by score'}"))  # fmt: skip
+        if not order.plan.ok:
+            self._sup.note(self.robot.time_s, Phase.SURVEY,
+                           Verdict(Decision.HOLD, order.plan.why_none()))  # fmt: skip
+        return None, q
+
     # --- the program ----------------------------------------------------------------------
 
     def run(self, program: TaskProgram, mode: Mode) -> ExecutionResult:
@@ -374,7 +431,7 @@ class Executor:
         cfg = self.config
         q = self.robot.read_joints()
         T_pb = self.T_panel_dock.copy()
-        q_ref = np.radians([40.0, 40.0, 0.0, 0.0, 60.0, 0.0])
+        q_ref = Q_REF
 
         def fail(cause: Cause, detail: str, done: int) -> ExecutionResult:
             return self._result(cause, detail, T_pb, done)
@@ -390,28 +447,10 @@ class Executor:
 
         # 1. Find the base.
         if mode is Mode.CLOSED:
-            found = None
-            for dx, dy in cfg.survey_shifts_m:
-                T_aim = self.T_panel_dock.copy()
-                T_aim[:3, 3] -= (dx, dy, 0.0)  # aim elsewhere on the panel
-                c = self.calib
-                q_s = survey_joints(
-                    T_aim, self.model, c.T_flange_left, c.baseline_m, self.survey_distance_m, q_ref
-                )
-                if q_s is None:
-                    continue
-                moved = self._joint_move(q, q_s, 0.5, self.T_panel_dock, 0)
-                if isinstance(moved, ExecutionResult):
-                    return moved
-                if moved is not MotionStatus.OK:
-                    continue
-                q = q_s
-                self._hold(q, cfg.settle_s)
-                fix = self.fix_source.localise()
-                self._hold(q, cfg.localisation_latency_s)  # processing the pair
-                if fix is not None:
-                    found = fix.T_panel_base
-                    break
+            surveyed = self._survey(q, q_ref)
+            if isinstance(surveyed, ExecutionResult):
+                return surveyed
+            found, q = surveyed
             if found is None:
                 # An honest stop: the arm is at a survey pose in free water, nothing moved in.
                 why = "no survey pose gave a base estimate"
@@ -929,3 +968,4 @@ def _pose_before(program: TaskProgram, seg) -> PoseRef:
         if getattr(prev, "to", None) is not None:
             return program.poses[prev.to]
     raise ValueError(f"segments.{i}: no pose before it")
+

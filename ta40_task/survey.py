@@ -14,9 +14,13 @@ import numpy as np
 
 from ta40_task.bench import package_versions
 from ta40_task.config import EnvConfig, TaskName, load_env
+from ta40_task.executor import ExecutorConfig
 from ta40_task.kinematics import RobotDescription
+from ta40_task.motion.joint import plan_joint_move
+from ta40_task.motion.trajectory import JointTrajectory
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
+from ta40_task.tasks.survey_plan import Q_REF, SurveyOrder, SurveyRig, survey_planner
 from ta40_task.vision.localise import Localiser, LocaliserConfig
 from ta40_task.vision.panel_map import PanelMapSpec, load_or_build_panel_map
 from ta40_task.vision.rig import StereoCalibration
@@ -25,6 +29,7 @@ SILENT_WRONG_M = 0.020
 """An accepted estimate this far off is a silent wrong pose."""
 SETTLE_S = 0.5
 """Time the arm holds the survey pose before the capture."""
+
 
 
 def build_localiser(
@@ -63,6 +68,14 @@ def _stats(values: list[float], keys=("median", "p95", "max")) -> dict[str, floa
     return {k: out[k] for k in keys}
 
 
+def _stream(world, traj: JointTrajectory, control_dt_s: float) -> None:
+    """Stream a joint trajectory to the simulated arm at the control rate."""
+    steps = max(1, round(control_dt_s / world.dt_s))
+    for k in range(len(traj.q)):
+        world.command_joints(traj.q[k], traj.qd[k])
+        world.step(steps)
+
+
 def run_localise(
     env: str | EnvConfig,
     episodes: int,
@@ -84,6 +97,7 @@ def run_localise(
     Returns:
         The JSON-ready summary (keys in the README).
     """
+    from ta40_task.sim.plan_check import CadPlanChecker
     from ta40_task.sim.urdf import robot_with_tool
     from ta40_task.sim.world import SubseaWorld, default_cache_dir
 
@@ -104,33 +118,59 @@ def run_localise(
     iface_rot: dict[str, list[float]] = {n: [] for n in cad.interfaces}
     failures: dict[str, int] = {}
     silent = 0
-    for i in range(episodes):
-        with SubseaWorld(cfg, seed + i, tool=tool, cache_dir=cache) as world:
-            world.step(max(1, round(SETTLE_S / world.dt_s)))
-            frame = world.capture_stereo()
-            q = world.read_joints()
-            res = loc.localise(frame.left.rgb, frame.right.rgb, q)
-            lat.append(res.timings_ms["total"])
-            for k in split:
-                split[k].append(res.timings_ms[k])
-            if not res.ok:
-                failures[res.reason] = failures.get(res.reason, 0) + 1
-                continue
-            # Truth, for scoring only.
-            T_world_base = world.true_T_world_base()
-            T_est = world.T_world_panel @ res.T_panel_base
-            e = float(np.linalg.norm(T_est[:3, 3] - T_world_base[:3, 3]))
-            pos.append(1e3 * e)
-            rot.append(_rot_deg(T_est, T_world_base))
-            inliers.append(res.panel.inliers_left + res.panel.inliers_right)
-            silent += e > SILENT_WRONG_M
-            for name, iface in cad.interfaces.items():
-                T_base_iface_est = np.linalg.inv(res.T_panel_base) @ iface.T_panel_iface
-                T_base_iface = np.linalg.inv(T_world_base) @ world.T_world_interface(name)
-                iface_pos[name].append(
-                    1e3 * float(np.linalg.norm(T_base_iface_est[:3, 3] - T_base_iface[:3, 3]))
-                )
-                iface_rot[name].append(_rot_deg(T_base_iface_est, T_base_iface))
+    ex_cfg = ExecutorConfig()
+    rig = SurveyRig.from_cameras(calibration.T_flange_left, calibration.T_left_right,
+                                 calibration.left, calibration.right)  # fmt: skip
+    T_panel_dock = np.linalg.inv(cfg.site.panel.T_world_panel.T) @ cfg.rov.T_world_dock.T
+    planner = survey_planner(
+        T_panel_dock, robot, rig, cad.size_m, loc.map.points_panel, loc.map.scale_px_per_mm,
+        Q_REF, ex_cfg.survey_search, cfg.cameras.survey_distance_m,
+    )  # fmt: skip
+    views_used, distances = [], []
+    with CadPlanChecker(cfg, tool, cache) as checker:
+        for i in range(episodes):
+            with SubseaWorld(cfg, seed + i, tool=tool, cache_dir=cache) as world:
+                # The executor's survey order: the same views, the same fall-backs.
+                order = SurveyOrder(planner, ex_cfg.survey_attempts)
+                q = world.read_joints()
+                res = None
+                while (view := order.next()) is not None:
+                    move = plan_joint_move(q, view.q, robot, ex_cfg.control_dt_s, speed_scale=0.5)
+                    if not move.ok or checker.first_collision(move.trajectory.q,
+                                                              T_panel_dock) is not None:
+                        continue  # fmt: skip
+                    _stream(world, move.trajectory, ex_cfg.control_dt_s)
+                    q = view.q
+                    world.step(max(1, round(SETTLE_S / world.dt_s)))
+                    frame = world.capture_stereo()
+                    res = loc.localise(frame.left.rgb, frame.right.rgb, world.read_joints())
+                    lat.append(res.timings_ms["total"])
+                    for k in split:
+                        split[k].append(res.timings_ms[k])
+                    order.localised(view, res.ok)
+                    if res.ok:
+                        distances.append(view.distance_m)
+                        break
+                views_used.append(order.localised_from)
+                if res is None or not res.ok:
+                    why = "no feasible survey view" if res is None else res.reason
+                    failures[why] = failures.get(why, 0) + 1
+                    continue
+                # Truth, for scoring only.
+                T_world_base = world.true_T_world_base()
+                T_est = world.T_world_panel @ res.T_panel_base
+                e = float(np.linalg.norm(T_est[:3, 3] - T_world_base[:3, 3]))
+                pos.append(1e3 * e)
+                rot.append(_rot_deg(T_est, T_world_base))
+                inliers.append(res.panel.inliers_left + res.panel.inliers_right)
+                silent += e > SILENT_WRONG_M
+                for name, iface in cad.interfaces.items():
+                    T_base_iface_est = np.linalg.inv(res.T_panel_base) @ iface.T_panel_iface
+                    T_base_iface = np.linalg.inv(T_world_base) @ world.T_world_interface(name)
+                    iface_pos[name].append(
+                        1e3 * float(np.linalg.norm(T_base_iface_est[:3, 3] - T_base_iface[:3, 3]))
+                    )
+                    iface_rot[name].append(_rot_deg(T_base_iface_est, T_base_iface))
     n_fail = sum(failures.values())
     return {
         "command": "localise",
@@ -153,6 +193,11 @@ def run_localise(
             k: float(np.median(v)) if v else None for k, v in split.items()
         },
         "inliers": {"median": float(np.median(inliers)) if inliers else None},
+        "survey_views": {
+            "localised_from_per_episode": _stats([float(v) for v in views_used]),
+            "distance_m_of_the_fix": _stats(distances, ("median", "max")) | {
+                "min": float(min(distances)) if distances else None},
+        },
         "calibration": calibration_source or calibration.source,
         "versions": package_versions("ta40_task", "numpy", "opencv-python-headless", "pybullet"),
     }

@@ -18,9 +18,10 @@ import numpy as np
 from ta40_task.bench import package_versions
 from ta40_task.config import load_env
 from ta40_task.panel.cad import PanelCAD
-from ta40_task.panel.interfaces import ToolKind
-from ta40_task.tasks.plan import check_frames, check_waypoints, plan_program, survey_joints
+from ta40_task.panel.interfaces import ToolKind, translate
+from ta40_task.tasks.plan import check_frames, check_waypoints, plan_program
 from ta40_task.tasks.schema import load_task
+from ta40_task.tasks.survey_plan import Q_REF, SurveyRig, survey_start
 
 CONTROL_DT_S = 1 / 60
 
@@ -52,11 +53,12 @@ def validate_program(
     T_world_panel = cfg.site.panel.T_world_panel.T
     T_world_dock = cfg.rov.T_world_dock.T
     T_panel_dock = np.linalg.inv(T_world_panel) @ T_world_dock
-    q_ref = np.radians([40.0, 40.0, 0.0, 0.0, 60.0, 0.0])
+    q_ref = Q_REF
     cams = cfg.cameras
-    survey_q = survey_joints(
-        T_panel_dock, robot, cams.T_flange_left.T, cams.baseline_m, cams.survey_distance_m, q_ref
-    )
+    rig = SurveyRig.from_cameras(cams.T_flange_left.T, translate(x=cams.baseline_m), cams.left,
+                                 cams.right)  # fmt: skip
+    survey_q = survey_start(T_panel_dock, robot, rig, tuple(cfg.site.panel.size_m),
+                            cams.survey_distance_m, q_ref)  # fmt: skip
     margin, singular = math.radians(margin_deg), math.radians(singular_deg)
     names = list(program.poses)
     passes = {n: 0 for n in names}

@@ -14,10 +14,11 @@ from ta40_task.config import load_env
 from ta40_task.kinematics import fk
 from ta40_task.motion.trajectory import check_limits
 from ta40_task.panel.cad import PanelCAD
-from ta40_task.panel.interfaces import ToolKind
+from ta40_task.panel.interfaces import ToolKind, translate
 from ta40_task.sim.urdf import robot_with_tool
-from ta40_task.tasks.plan import plan_program, pose_in_panel, survey_joints
+from ta40_task.tasks.plan import plan_program, pose_in_panel
 from ta40_task.tasks.schema import PROGRAMS_DIR, TaskFileError, available_tasks, load_task
+from ta40_task.tasks.survey_plan import SurveyRig, survey_start
 
 CFG = load_env("subsea_panel")
 CAD = PanelCAD.from_config(CFG)
@@ -72,8 +73,11 @@ def test_unknown_program_and_bad_yaml(tmp_path):
 def test_programs_plan_within_limits_and_end_on_their_poses(name, tool):
     program = load_task(name)
     robot = robot_with_tool(tool)
-    q0 = survey_joints(T_PANEL_DOCK, robot, CFG.cameras.T_flange_left.T, 0.05, 1.0,
-                       np.radians([40, 40, 0, 0, 60, 0]))  # fmt: skip
+    cams = CFG.cameras
+    rig = SurveyRig.from_cameras(cams.T_flange_left.T, translate(x=cams.baseline_m), cams.left,
+                                 cams.right)  # fmt: skip
+    q0 = survey_start(T_PANEL_DOCK, robot, rig, tuple(CFG.site.panel.size_m), 1.0,
+                      np.radians([40, 40, 0, 0, 60, 0]))  # fmt: skip
     plans = plan_program(program, CAD, robot, T_PANEL_DOCK, q0, 1 / 60)
     assert [p.status.value for p in plans] == ["ok"] * len(program.segments)
     for p in plans:

@@ -62,7 +62,7 @@ from ta40_task.sim.cameras import (
 )
 from ta40_task.sim.faults import FaultSchedule
 from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool, tool_spec
-from ta40_task.tasks.plan import survey_joints
+from ta40_task.tasks.survey_plan import Q_REF, SurveyPlanError, SurveyRig, survey_start
 from ta40_task.vision.camera import PinholeCamera
 from ta40_task.vision.underwater import WaterModel, WaterType, degrade
 
@@ -768,20 +768,26 @@ class SubseaWorld:
 
     def survey_configuration(self) -> np.ndarray:
         """Joint positions that put the stereo rig square in front of the panel centre, at the
-        configured survey distance, when the ROV sits at its nominal dock (nominal model).
+        configured survey distance, when the ROV sits at its nominal dock (nominal model); if
+        the arm cannot reach that view, the best-ranked survey view (``survey_start``).
 
         Returns:
             Joint positions, shape (6,), radians.
+
+        Raises:
+            SimulationError: If no survey view is feasible, saying what ruled them out.
         """
         cams = self.config.cameras
-        q = survey_joints(
-            np.linalg.inv(self.T_world_panel) @ self.T_world_dock, self.robot,
-            self.rig.T_flange_left, self.rig.baseline_m, cams.survey_distance_m,
-            np.radians([40.0, 40.0, 0.0, 0.0, 60.0, 0.0]),
-        )  # fmt: skip
-        if q is None:
-            raise SimulationError(f"{self.config.source}: the survey pose is out of reach")
-        return q
+        rig = SurveyRig.from_cameras(self.rig.T_flange_left, self.rig.T_left_right,
+                                     self.rig.left, self.rig.right)  # fmt: skip
+        try:
+            return survey_start(
+                np.linalg.inv(self.T_world_panel) @ self.T_world_dock, self.robot, rig,
+                tuple(self.config.site.panel.size_m), cams.survey_distance_m,
+                Q_REF,
+            )  # fmt: skip
+        except SurveyPlanError as e:
+            raise SimulationError(f"{self.config.source}: {e}") from None
 
     # --- ground truth (scoring and diagnostics only) ------------------------------------------
 

@@ -50,35 +50,6 @@ def check_frames(program: TaskProgram, cad: PanelCAD) -> None:
                             f"expected one of {sorted(cad.interfaces)}")  # fmt: skip
 
 
-def survey_joints(
-    T_panel_base: np.ndarray,
-    robot: RobotDescription,
-    T_flange_left: np.ndarray,
-    baseline_m: float,
-    distance_m: float,
-    q_ref: np.ndarray,
-) -> np.ndarray | None:
-    """Joints that put the stereo rig square in front of the panel centre at ``distance_m``.
-
-    Args:
-        T_panel_base: Where the base is believed to be, (4, 4), panel frame.
-        robot: The arm model.
-        T_flange_left: The left camera on the flange (calibrated or design value), (4, 4).
-        baseline_m: Stereo baseline (the rig's midpoint is centred).
-        distance_m: Camera-to-panel distance.
-        q_ref: Reference configuration for the IK branch, (6,).
-
-    Returns:
-        Joint positions (6,), radians, or None if unreachable.
-    """
-    T_panel_left = np.eye(4)
-    T_panel_left[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking at the face
-    T_panel_left[:3, 3] = (-baseline_m / 2, 0.0, distance_m)
-    T_base_flange = np.linalg.inv(T_panel_base) @ T_panel_left @ np.linalg.inv(T_flange_left)
-    sol = ik(T_base_flange, q_ref, robot)
-    return sol.q if sol.ok else None
-
-
 @dataclasses.dataclass(frozen=True)
 class SegmentPlan:
     """One planned segment.
