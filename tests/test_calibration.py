@@ -325,7 +325,7 @@ def sim_calibration():
 
 REPORT_KEYS = {
     "reprojection_rms_px", "fx_err_px", "cx_err_px", "baseline_err_mm", "stereo_yaw_err_deg",
-    "handeye_err_mm", "handeye_err_deg", "n_views", "n_views_used", "seed",
+    "handeye_err_mm", "handeye_err_deg", "n_views", "n_views_planned", "n_views_used", "seed",
     "handeye_method_errors", "water",
 }  # fmt: skip
 
@@ -335,7 +335,8 @@ def test_run_calibration_meets_loose_tolerances(sim_calibration):
     assert isinstance(calib, StereoCalibration)
     assert set(report) == REPORT_KEYS
     json.dumps(report)
-    assert report["n_views"] == 12 and report["seed"] == 3 and report["water"] is True
+    assert report["n_views"] == report["n_views_planned"] == 12
+    assert report["seed"] == 3 and report["water"] is True
     assert report["n_views_used"] >= 10
     assert report["reprojection_rms_px"] < 0.5
     assert report["fx_err_px"] < 1.0
@@ -399,6 +400,57 @@ def test_view_plan_is_seeded_and_reachable():
     again = plan_views(config, robot, q0, 10, np.random.default_rng(1))
     np.testing.assert_array_equal(qs, again)
     assert qs.shape == (10, 6) and np.all(robot.within_limits(qs))
+
+
+OTHER_RIG = {"cameras": {
+    "baseline_m": 0.08,
+    "T_flange_left": {"xyz_m": [-0.04, -0.155, 0.115], "rpy_deg": [-22.0, 0.0, 0.0]},
+    "left": {"fx": 540.0, "fy": 540.0, "cx": 322.0, "cy": 236.0, "width_px": 640, "height_px": 480},
+    "right": {"fx": 541.0, "fy": 540.5, "cx": 318.0, "cy": 243.0, "width_px": 640,
+              "height_px": 480},
+}}  # fmt: skip
+"""A rig unlike the reference: the mount 15 mm further out, an 80 mm baseline, wider lenses. The
+first 60 candidates chain into only 16 views for it."""
+
+
+def _views_and_chain(config, n: int):
+    from ta40_task.kinematics import TA40, fk
+    from ta40_task.panel.interfaces import ToolKind
+    from ta40_task.sim.calibration_site import BoardMount, plan_views
+    from ta40_task.sim.urdf import robot_with_tool
+
+    robot = robot_with_tool(ToolKind.HOT_STAB, TA40)
+    q0 = np.radians([40.0, 62.0, -72.0, 0.0, 122.0, 90.0])
+    qs = plan_views(config, robot, q0, n, np.random.default_rng(0))
+    T_face_base = np.linalg.inv(BoardMount().T_base_face(config))
+    cams = T_face_base @ fk(qs, robot) @ config.cameras.T_flange_left.T
+    return qs, robot, cams
+
+
+def test_another_rig_gets_its_calibration_views_planned():
+    config = load_env("subsea_panel").with_overrides(OTHER_RIG)
+    qs, robot, cams = _views_and_chain(config, 30)
+    assert qs.shape == (30, 6) and np.all(robot.within_limits(qs))
+    # Every camera is above the board, looking down at it, within the planned range.
+    assert np.all(cams[:, 2, 3] > 0.3) and np.all(cams[:, 2, 2] < 0.0)
+    assert len({tuple(np.round(q, 6)) for q in qs}) == 30
+
+
+def test_too_few_views_is_refused_with_what_ruled_them_out():
+    from ta40_task.sim.calibration_site import CalibrationSiteError
+
+    # A board mount too low for the arm: its views are out of reach.
+    config = load_env("subsea_panel").with_overrides(OTHER_RIG)
+    from ta40_task.panel.interfaces import ToolKind
+    from ta40_task.sim.calibration_site import BoardMount, ViewPlanParams, plan_views
+    from ta40_task.sim.urdf import robot_with_tool
+
+    robot = robot_with_tool(ToolKind.HOT_STAB)
+    q0 = np.radians([40.0, 62.0, -72.0, 0.0, 122.0, 90.0])
+    with pytest.raises(CalibrationSiteError, match=r"only 0 calibration views \(15 at least\)"
+                       r".* are out of the arm's reach"):  # fmt: skip
+        plan_views(config, robot, q0, 30, np.random.default_rng(0),
+                   mount=BoardMount(down_m=2.5), params=ViewPlanParams(max_tries=3000))  # fmt: skip
 
 
 def test_board_is_detected_in_a_render_and_not_without_it():

@@ -207,7 +207,7 @@ def test_the_square_on_view_first_then_nearer_views_after_a_failure():
     assert order.localised(second, ok=False) == bool(nearer)
     third = order.next()
     offered = {first.key, second.key}
-    expected = [v for v in (*nearer, *order.plan.viewpoints) if v.key not in offered][0]
+    expected = next(v for v in (*nearer, *order.plan.viewpoints) if v.key not in offered)
     assert third.key == expected.key
     order.localised(third, ok=False)
     assert order.next() is None  # three localised from: the attempts are used up

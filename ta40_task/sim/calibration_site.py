@@ -160,6 +160,11 @@ class ViewPlanParams:
         min_abs_sin_q5: Distance from the wrist singularity.
         clearance_m: Least height of the arm, tool and cameras above the board plane, metres.
         max_tries: Candidate poses drawn before giving up.
+        extra_candidates: When the first ``2 * n_views`` candidates cannot be chained into
+            ``n_views``, up to this many times ``n_views`` more are drawn, aimed with the rig's
+            own lenses and baseline, and the chain goes on from them.
+        min_views: The session runs with fewer views than asked down to this many (or
+            ``n_views``, if fewer are asked), and refuses below it.
     """
 
     distance_m: tuple[float, float] = (0.4, 0.9)
@@ -170,6 +175,8 @@ class ViewPlanParams:
     min_abs_sin_q5: float = 0.2
     clearance_m: float = 0.12
     max_tries: int = 20000
+    extra_candidates: int = 8
+    min_views: int = 15
 
 
 # --- planning (design values only) ------------------------------------------------------------
@@ -290,14 +297,17 @@ def _camera_targets(
     spec: CharucoBoardSpec,
     T_base_face: np.ndarray,
     params: ViewPlanParams,
-) -> np.ndarray:
+    aiming: tuple[PinholeCamera, PinholeCamera] = (DATASHEET_CAMERA, DATASHEET_CAMERA),
+) -> tuple[np.ndarray, dict[str, int]]:
     """Up to ``n`` flange targets ``T_base_flange`` (k, 4, 4) that show the board to both cameras
-    and are reachable from ``q_start``'s branch."""
+    (as the ``aiming`` pinholes, left and right, see it) and are reachable from ``q_start``'s
+    branch; with how many draws were turned down, per reason."""
     X_inv = np.linalg.inv(config.cameras.T_flange_left.T)
     T_right_left_design = np.eye(4)
     T_right_left_design[0, 3] = -config.cameras.baseline_m
     lo, hi = params.distance_m
     out: list[np.ndarray] = []
+    unseen = unreachable = 0
     for _ in range(params.max_tries):
         if len(out) == n:
             break
@@ -312,15 +322,19 @@ def _camera_targets(
         T_face_left = _look_at(aim + d * direction, aim, np.array([0.0, 1.0, 0.0]), roll)
         T_left_face = np.linalg.inv(T_face_left)
         seen = min(
-            _visible_fraction(DATASHEET_CAMERA, T_left_face, spec),
-            _visible_fraction(DATASHEET_CAMERA, T_right_left_design @ T_left_face, spec),
+            _visible_fraction(aiming[0], T_left_face, spec),
+            _visible_fraction(aiming[1], T_right_left_design @ T_left_face, spec),
         )
         if seen < params.min_visible_fraction:
+            unseen += 1
             continue
         T_base_flange = T_base_face @ T_face_left @ X_inv
         if ik(T_base_flange, q_start, robot).ok:
             out.append(T_base_flange)
-    return np.array(out).reshape(-1, 4, 4)
+        else:
+            unreachable += 1
+    turned_down = {REASON_UNSEEN: unseen, REASON_UNREACHABLE: unreachable}
+    return np.array(out).reshape(-1, 4, 4), turned_down
 
 
 def plan_views(
@@ -356,10 +370,16 @@ def plan_views(
         params: Sampling and acceptance (default ``ViewPlanParams()``).
 
     Returns:
-        Joint positions, shape (n_views, 6), radians.
+        Joint positions, shape (k, 6), radians, ``min_views <= k <= n_views``.
+
+    When fewer than ``n_views`` can be chained from the first ``2 * n_views`` candidates,
+    ``extra_candidates * n_views`` more are drawn, aimed with the rig's own lenses (a rig unlike
+    the datasheet's), and the chain goes on. Fewer than ``n_views`` are returned only down to
+    ``params.min_views``.
 
     Raises:
-        CalibrationSiteError: If fewer than ``n_views`` poses can be chained.
+        CalibrationSiteError: If fewer than ``min(params.min_views, n_views)`` poses can be
+            chained; the message says what ruled out the rest.
     """
     spec = spec or CharucoBoardSpec()
     mount = mount or BoardMount()
@@ -368,16 +388,66 @@ def plan_views(
     X_design = config.cameras.T_flange_left.T
     obstacles = _Obstacles.from_config(config, T_base_face, spec, params.clearance_m)
     q_now = np.asarray(q_start, dtype=float)
-    targets = _camera_targets(config, robot, q_now, 2 * n_views, rng, spec, T_base_face, params)
+    targets, drawn = _camera_targets(config, robot, q_now, 2 * n_views, rng, spec, T_base_face,
+                                     params)  # fmt: skip
+    order, tally = _chain(targets, q_now, n_views, robot, obstacles, params, X_design)
+    kept = len(targets)
+    if len(order) < n_views:
+        # Another rig: aim with its own lenses, and draw more, chaining on from the last view.
+        c = config.cameras
+        aiming = (PinholeCamera(**c.left.model_dump()), PinholeCamera(**c.right.model_dump()))
+        q_last = order[-1] if order else q_now
+        more, drawn_more = _camera_targets(config, robot, q_last, params.extra_candidates * n_views,
+                                           rng, spec, T_base_face, params, aiming)  # fmt: skip
+        kept += len(more)
+        drawn = {k: drawn[k] + drawn_more[k] for k in drawn}
+        extra, tally = _chain(more, q_last, n_views - len(order), robot, obstacles, params,
+                              X_design)  # fmt: skip
+        order += extra
+    least = min(params.min_views, n_views)
+    if len(order) < least:
+        def counts(d: dict[str, int]) -> str:
+            return ", ".join(f"{k} {r}" for r, k in sorted(d.items(), key=lambda t: -t[1]) if k)
+
+        raise CalibrationSiteError(
+            f"n_views: only {len(order)} calibration views ({least} at least) are reachable "
+            f"along clear paths. Of {kept + sum(drawn.values())} views drawn, "
+            f"{counts(drawn) or 'none turned down'}; of the {kept} kept, {len(order)} chained, "
+            f"and of the rest {counts(tally) or 'none are left'}"
+        )
+    return np.array(order)
+
+
+REASON_UNSEEN = "do not show enough of the board to both cameras"
+REASON_UNREACHABLE = "are out of the arm's reach"
+REASON_LIMITS = "have no IK branch inside the joint limits' margin"
+REASON_WRIST = "are too near the wrist singularity"
+REASON_BLOCKED = "are blocked by the vehicle, the panel or the board"
+
+
+def _chain(
+    targets: np.ndarray,
+    q_now: np.ndarray,
+    want: int,
+    robot: RobotDescription,
+    obstacles: _Obstacles,
+    params: ViewPlanParams,
+    X_design: np.ndarray,
+) -> tuple[list[np.ndarray], dict[str, int]]:
+    """Chain up to ``want`` of ``targets`` (k, 4, 4) nearest first from ``q_now`` (see
+    ``plan_views``): ``(joint positions in visiting order, why the targets left unused were
+    ruled out at the last step, per reason)``."""
     order: list[np.ndarray] = []
     left = np.ones(len(targets), dtype=bool)
-    while len(order) < n_views and left.any():
+    blocked = 0
+    tally: dict[str, int] = {}
+    while len(order) < want and left.any():
         idx = np.flatnonzero(left)
         sol = ik(targets[idx], q_now, robot)
         q = np.asarray(sol.q).reshape(-1, 6)
-        ok = np.asarray(sol.ok).reshape(-1)
-        ok &= robot.within_limits(q, params.joint_margin_rad)
-        ok &= np.abs(np.sin(q[:, 4])) >= params.min_abs_sin_q5
+        in_limits = np.asarray(sol.ok).reshape(-1) & robot.within_limits(q, params.joint_margin_rad)
+        wrist_ok = np.abs(np.sin(q[:, 4])) >= params.min_abs_sin_q5
+        ok = in_limits & wrist_ok
         dist = np.where(ok, np.abs(q - q_now).max(axis=1), np.inf)
         chosen = None
         for j in np.argsort(dist):
@@ -389,17 +459,16 @@ def plan_views(
                 chosen = j
                 break
             left[idx[j]] = False  # blocked from here: do not try it again
+            blocked += 1
         if chosen is None:
+            tally = {REASON_LIMITS: int((~in_limits).sum()),
+                     REASON_WRIST: int((in_limits & ~wrist_ok).sum())}  # fmt: skip
             break
         left[idx[chosen]] = False
         order.append(q[chosen])
         q_now = q[chosen]
-    if len(order) < n_views:
-        raise CalibrationSiteError(
-            f"n_views: only {len(order)} of {n_views} calibration views are reachable along "
-            "clear paths"
-        )
-    return np.array(order)
+    tally[REASON_BLOCKED] = blocked
+    return order, {k: v for k, v in tally.items() if v}
 
 
 # --- driving the arm (encoders only) ----------------------------------------------------------
@@ -707,7 +776,8 @@ def run_calibration(
         ``reprojection_rms_px`` (stereo solution, pixels), ``fx_err_px`` and ``cx_err_px`` (max
         over both cameras), ``baseline_err_mm``, ``stereo_yaw_err_deg`` (rotation of the right
         camera about the left camera's y axis, estimate vs truth), ``handeye_err_mm`` and
-        ``handeye_err_deg`` (``T_flange_left``), ``n_views``, ``n_views_used``, ``seed``,
+        ``handeye_err_deg`` (``T_flange_left``), ``n_views`` (asked), ``n_views_planned`` (reachable
+        along clear paths, ``ViewPlanParams.min_views`` or more), ``n_views_used``, ``seed``,
         ``handeye_method_errors`` (``{"mm", "deg"}`` per closed-form method and ``refined``)
         and ``water``.
 
@@ -748,6 +818,7 @@ def run_calibration(
         "handeye_err_mm": scores["handeye_err_mm"],
         "handeye_err_deg": scores["handeye_err_deg"],
         "n_views": int(n_views),
+        "n_views_planned": len(qs),
         "n_views_used": outcome.n_views_used,
         "seed": int(seed),
         "handeye_method_errors": scores["handeye_method_errors"],
