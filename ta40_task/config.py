@@ -106,12 +106,21 @@ class InterfaceConfig(_Model):
         return self
 
 
+class TextureStyleName(str, enum.Enum):
+    """How a generated face is finished (``ta40_task.panel.texture.TextureStyle``)."""
+
+    RICH = "rich"
+    PLAIN = "plain"
+    FOULED = "fouled"
+
+
 class TextureConfig(_Model):
     """The panel face texture: generated from a seed, or an image file."""
 
     seed: int = Field(default=0, ge=0)
     px_per_mm: float = Field(default=2.0, ge=2.0, le=6.0)
     grime: float = Field(default=0.7, ge=0.0, le=1.0)
+    style: TextureStyleName = TextureStyleName.RICH
     file: str | None = None
 
 
@@ -315,6 +324,9 @@ class EnvConfig(_Model):
         content = self.model_dump(mode="json")
         if not self.faults.any_configured:  # hashes of files without faults stay as they were
             del content["faults"]
+        texture = content["site"]["panel"]["texture"]
+        if texture["style"] == TextureStyleName.RICH.value:  # likewise before texture styles
+            del texture["style"]
         text = json.dumps(content, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 

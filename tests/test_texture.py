@@ -361,3 +361,28 @@ def test_cache_path_depends_on_every_field(tmp_path: Path):
 def test_module_imports_without_pybullet():
     code = "import sys; sys.modules['pybullet'] = None; import ta40_task.panel.texture"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_styles_are_seeded_and_a_plain_face_has_less_texture_than_a_rich_one():
+    import cv2
+
+    from ta40_task.panel.texture import TextureStyle
+
+    def energy(img):  # keypoints at about a camera's resolution 1 m off (0.5 px/mm)
+        g = cv2.resize(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY), None, fx=0.25, fy=0.25,
+                       interpolation=cv2.INTER_AREA)  # fmt: skip
+        return len(cv2.SIFT_create().detect(g, None))
+
+    imgs = {}
+    for style in TextureStyle:
+        spec = PanelTextureSpec(width_m=0.6, height_m=0.4, seed=4, grime=0.5, style=style)
+        imgs[style] = make_panel_texture(spec)
+        np.testing.assert_array_equal(imgs[style], make_panel_texture(spec))
+    assert energy(imgs[TextureStyle.PLAIN]) < 0.6 * energy(imgs[TextureStyle.RICH])
+    assert not np.array_equal(imgs[TextureStyle.FOULED], imgs[TextureStyle.RICH])
+    # A rich spec keeps the cache name it had before styles existed.
+    rich = PanelTextureSpec(seed=4, style="rich")
+    assert texture_cache_path(rich, Path("c")) != texture_cache_path(
+        PanelTextureSpec(seed=4, style="plain"), Path("c"))
+    with pytest.raises(TextureError, match="style must be one of"):
+        PanelTextureSpec(style="glossy")

@@ -14,6 +14,7 @@ from ta40_task.panel.texture import (
     MarkKind,
     PanelMark,
     PanelTextureSpec,
+    TextureStyle,
     ensure_texture_png,
     make_panel_texture,
 )
@@ -92,6 +93,7 @@ class PanelCAD:
             tex_spec = PanelTextureSpec(
                 width_m=p.size_m[0], height_m=p.size_m[1], px_per_mm=p.texture.px_per_mm,
                 seed=p.texture.seed, marks=tuple(marks), grime=p.texture.grime,
+                style=TextureStyle(p.texture.style.value),
             )  # fmt: skip
         return cls(p.size_m, p.thickness_m, tex_spec, tex_file, interfaces)
 

@@ -82,6 +82,18 @@ class MarkKind(enum.Enum):
     """ROV-operated valve: OPEN/CLOSE arrows on a 90 degree arc above the ring."""
 
 
+class TextureStyle(enum.Enum):
+    """How the face is finished."""
+
+    RICH = "rich"
+    """Plates of several paints with gauges, labels, lamps, flow lines (the reference)."""
+    PLAIN = "plain"
+    """One flat coat of yellow paint, the frame's bolts, a few stencilled labels: little
+    texture away from the interfaces."""
+    FOULED = "fouled"
+    """The rich face under years of marine growth: speckle and colonies over much of it."""
+
+
 MARK_RING_RGB: dict[MarkKind, tuple[int, int, int]] = {
     MarkKind.HOT_STAB: (200, 32, 28),
     MarkKind.VALVE: (26, 146, 64),
@@ -168,6 +180,7 @@ class PanelTextureSpec:
         marks: Interfaces to decorate; each centre must lie on the panel. Coerced to a tuple.
         grime: Amount of weathering in [0, 1]: 0 is a clean new panel, 1 a panel after years
             subsea (dirt, rust streaks, scratches, marine growth).
+        style: How the face is finished.
     """
 
     width_m: float = 1.2
@@ -176,6 +189,7 @@ class PanelTextureSpec:
     seed: int = 0
     marks: tuple[PanelMark, ...] = ()
     grime: float = 1.0
+    style: TextureStyle = TextureStyle.RICH
 
     def __post_init__(self) -> None:
         for field in ("width_m", "height_m"):
@@ -221,6 +235,13 @@ class PanelTextureSpec:
         if not 0.0 <= grime <= 1.0:
             raise TextureError(f"grime must be in [0, 1], got {grime!r}")
         object.__setattr__(self, "grime", grime)
+        if not isinstance(self.style, TextureStyle):
+            try:
+                object.__setattr__(self, "style", TextureStyle(self.style))
+            except ValueError:
+                raise TextureError(
+                    f"style must be one of {[t.value for t in TextureStyle]}, got {self.style!r}"
+                ) from None
 
     @property
     def shape_px(self) -> tuple[int, int]:
@@ -1600,6 +1621,8 @@ def make_panel_texture(spec: PanelTextureSpec) -> np.ndarray:
     layout_rng = np.random.default_rng([spec.seed, 1])
     ctx = _Ctx(s=s, rng=layout_rng, rust_sources=[])
     base = _BASE_PAINTS[layout_rng.integers(len(_BASE_PAINTS))]
+    if spec.style is TextureStyle.PLAIN:
+        return _plain_face(spec, s, ctx)
     img = np.empty((h, w, 3), np.uint8)
     img[:] = base
     band = 40 * s
@@ -1647,11 +1670,52 @@ def make_panel_texture(spec: PanelTextureSpec) -> np.ndarray:
     for mark in spec.marks:
         _draw_mark(img, mark, spec, ctx)
 
+    return _wear(img, spec, s, ctx)
+
+
+FOULING_FACTOR = 4.0
+"""Marine growth on a fouled face, as a multiple of a rich face's at the same grime."""
+
+
+def _wear(img: np.ndarray, spec: PanelTextureSpec, s: float, ctx: _Ctx) -> np.ndarray:
+    """Scratches, weathering and marine growth (heavier on a fouled face)."""
     wear_rng = np.random.default_rng([spec.seed, 2])
     _scratches(img, wear_rng, s, spec.grime)
     img = _weather(img, wear_rng, s, spec.grime, ctx.rust_sources)
-    _marine_growth(img, np.random.default_rng([spec.seed, 3]), s, spec.grime)
+    growth = spec.grime * (FOULING_FACTOR if spec.style is TextureStyle.FOULED else 1.0)
+    _marine_growth(img, np.random.default_rng([spec.seed, 3]), s, growth)
     return img
+
+
+PLAIN_YELLOW: Color = (214, 170, 40)
+"""The flat coat of a plain face."""
+
+
+def _plain_face(spec: PanelTextureSpec, s: float, ctx: _Ctx) -> np.ndarray:
+    """A plain painted face: yellow, its frame and bolts, a few stencilled labels, the marks."""
+    h, w = spec.shape_px
+    rng = ctx.rng
+    img = np.empty((h, w, 3), np.uint8)
+    img[:] = _shade(PLAIN_YELLOW, rng.uniform(0.9, 1.05))
+    band = 40 * s
+    _draw_frame(img, PLAIN_YELLOW, band, ctx)
+    keepout: list[Box] = []
+    for mark in spec.marks:
+        keepout.extend(_mark_boxes(mark, _mark_geometry(mark, spec, s), h, s).values())
+    placed: list[Box] = []
+    for _ in range(int(rng.integers(3, 7))):
+        for _try in range(30):
+            bw, bh = rng.uniform(120, 260) * s, rng.uniform(28, 50) * s
+            u, v = rng.uniform(band + 20 * s, w - band - 20 * s - bw), rng.uniform(
+                band + 20 * s, h - band - 20 * s - bh)  # fmt: skip
+            box = (u, v, u + bw, v + bh)
+            if not _overlaps(box, keepout + placed, 15 * s):
+                _ITEM_DRAW["stencil"](img, box, PLAIN_YELLOW, ctx)
+                placed.append(box)
+                break
+    for mark in spec.marks:
+        _draw_mark(img, mark, spec, ctx)
+    return _wear(img, spec, s, ctx)
 
 
 def texture_cache_path(spec: PanelTextureSpec, cache_dir: Path) -> Path:
@@ -1669,6 +1733,8 @@ def texture_cache_path(spec: PanelTextureSpec, cache_dir: Path) -> Path:
     if not isinstance(spec, PanelTextureSpec):
         raise TextureError(f"spec must be a PanelTextureSpec, got {type(spec).__name__}")
     fields = dataclasses.asdict(spec)
+    if spec.style is TextureStyle.RICH:  # names of the textures before styles stay as they were
+        del fields["style"]
     payload = json.dumps(
         {"version": TEXTURE_VERSION, "spec": fields},
         sort_keys=True,
