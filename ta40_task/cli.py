@@ -205,7 +205,39 @@ def build_parser() -> argparse.ArgumentParser:
     camp.add_argument("--robot-model", type=Path, metavar="FILE", help=model_help)
     camp.add_argument("--json", action="store_true", help="print the summary as JSON")
     camp.set_defaults(func=_cmd_campaign)
+
+    sites = sub.add_parser("sites", help="judge the setup and the loop on seeded random sites")
+    sites.add_argument("--count", type=_positive_int, default=100, help="sites")
+    sites.add_argument("--seed", type=_non_negative_int, default=0, help="seeds the sites")
+    sites.add_argument("--task", choices=["hot_stab", "valve_turn"], default="hot_stab")
+    sites.add_argument("--closed", type=_positive_int, default=1, help="closed-loop episodes each")
+    sites.add_argument("--open", type=_non_negative_int, default=1, help="open-loop episodes each")
+    sites.add_argument("--workers", type=_positive_int, default=2)
+    sites.add_argument("--out", type=Path, required=True,
+                       help="output directory (sites already recorded there are kept)")  # fmt: skip
+    sites.add_argument("--json", action="store_true", help="print the summary as JSON")
+    sites.set_defaults(func=_cmd_sites)
     return parser
+
+
+def _cmd_sites(args: argparse.Namespace) -> int:
+    from ta40_task.config import TaskName
+    from ta40_task.sites import SiteTrial, run_trial
+
+    trial = SiteTrial(count=args.count, seed=args.seed, task=TaskName(args.task),
+                      closed=args.closed, open=args.open, workers=args.workers)  # fmt: skip
+    summary = run_trial(trial, args.out)
+    if args.json:
+        _print_json(summary)
+    else:
+        a = summary["all"]
+        rate = a["closed_success_on_feasible"]
+        print(f"{a['sites']} sites: {a['feasible']} feasible ({a['feasible_fraction']:.0%}); "
+              f"closed-loop success on them "
+              f"{'n/a' if rate is None else f'{rate:.0%}'}; {a['damaged_closed']} damaged "
+              f"closed-loop; "
+              f"summary in {args.out / 'summary.json'}")  # fmt: skip
+    return 0
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:

@@ -1,0 +1,326 @@
+"""Seeded random work sites, and the trial that judges the tool on them (``ta40 sites``).
+
+Sites the team has never seen judge the setup: the survey, the calibration, ``ta40 validate``'s
+verdict and the closed loop. ``generate_site`` draws one from a ``numpy.random.Generator``
+around a base environment, varying what differs from site to site and rig to rig:
+
+| drawn | range |
+|---|---|
+| panel position (world, face centre) | x 1.75 to 2.0 m (reference 1.9), y ±0.2, z 1.05 to 1.35 |
+| panel orientation | turned ±10 deg about the vertical, tipped ±5 deg |
+| panel size | 1.0 to 1.5 m by 0.7 to 1.0 m |
+| interfaces | 1 to 6 hot stabs and class-4 valves, 0.3 m apart; always the program's |
+| face texture | style rich, plain or fouled (a third each), any seed, grime 0.3 to 0.9 |
+| stereo baseline | 40 to 120 mm |
+| camera mount | the reference's offsets ±15 mm, its tilt ±5 deg |
+| intrinsics | fx 540 to 720 px, principal point ±8 px; the right within 1 % and 4 px |
+| water | clear oceanic, coastal 1C or turbid 5C (a third each) |
+
+A site is an environment file (YAML) like any other: ``ta40 campaign --env site.yaml`` runs it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ta40_task.config import EnvConfig, TaskName, load_env
+from ta40_task.errors import TA40Error
+from ta40_task.fileio import write_atomic
+
+TEXTURE_STYLES = ("rich", "plain", "fouled")
+WATERS = ("clear_oceanic", "coastal_1c", "turbid_5c")
+INTERFACE_SPACING_M = 0.3
+"""Least distance between two interfaces' centres on a generated face."""
+EDGE_M = 0.12
+"""Least distance of an interface's centre from the face's edge (the schema asks 0.1)."""
+
+
+class SiteTrialError(TA40Error, ValueError):
+    """A site trial's arguments are invalid; the message names the argument."""
+
+
+def _interfaces(g: np.random.Generator, size_m: tuple[float, float], task: TaskName) -> list[dict]:
+    """1 to 6 interfaces spread over the face, the program's own first."""
+    w, h = size_m
+    n = int(g.integers(1, 7))
+    needed = "hot_stab" if task is TaskName.HOT_STAB else "valve_class4"
+    kinds = [needed] + [str(g.choice(["hot_stab", "valve_class4"])) for _ in range(n - 1)]
+    centres: list[np.ndarray] = []
+    out: list[dict] = []
+    counts = {"hot_stab": 0, "valve_class4": 0}
+    for kind in kinds:
+        for _ in range(200):
+            c = g.uniform([-w / 2 + EDGE_M, -h / 2 + EDGE_M], [w / 2 - EDGE_M, h / 2 - EDGE_M])
+            if all(np.linalg.norm(c - o) >= INTERFACE_SPACING_M for o in centres):
+                break
+        else:
+            continue  # the face is full
+        centres.append(c)
+        counts[kind] += 1
+        k = counts[kind]
+        # The shipped programs name HS-1 and V-101: the first of each kind carries that name.
+        name = f"HS-{k}" if kind == "hot_stab" else f"V-{100 + k}"
+        item = {"name": name, "kind": kind, "center_m": [round(float(c[0]), 4),
+                                                          round(float(c[1]), 4)]}  # fmt: skip
+        if kind == "valve_class4":
+            item |= {"breakout_torque_nm": round(float(g.uniform(100.0, 180.0)), 1),
+                     "running_torque_nm": round(float(g.uniform(50.0, 90.0)), 1)}  # fmt: skip
+        out.append(item)
+    return out
+
+
+def generate_site(g: np.random.Generator, task: TaskName, index: int, base: EnvConfig) -> dict:
+    """Draw one site: the overrides of ``base`` that make it (see the module's table).
+
+    Args:
+        g: The only source of randomness.
+        task: The program the site must serve (its interface is always on the face).
+        index: The site's number, for its id.
+        base: The environment the site varies.
+
+    Returns:
+        The environment file's content: ``base``, ``id``, ``description`` and the overrides,
+        JSON- and YAML-ready, plus ``site_params``: what was drawn, for the trial's records
+        (not part of the environment file).
+    """
+    p = base.site.panel.T_world_panel
+    xyz = [float(g.uniform(1.75, 2.0)), float(g.uniform(-0.2, 0.2)), float(g.uniform(1.05, 1.35))]
+    rpy = [p.rpy_deg[0] + float(g.uniform(-5.0, 5.0)), p.rpy_deg[1],
+           p.rpy_deg[2] + float(g.uniform(-10.0, 10.0))]  # fmt: skip
+    size = (round(float(g.uniform(1.0, 1.5)), 3), round(float(g.uniform(0.7, 1.0)), 3))
+    style = str(g.choice(TEXTURE_STYLES))
+    texture = {"seed": int(g.integers(0, 2**31 - 1)), "px_per_mm": 2.0,
+               "grime": round(float(g.uniform(0.3, 0.9)), 3), "style": style}  # fmt: skip
+    cams = base.cameras
+    m = cams.T_flange_left
+    mount_xyz = [float(v + g.uniform(-0.015, 0.015)) for v in m.xyz_m]
+    mount_rpy = [m.rpy_deg[0] + float(g.uniform(-5.0, 5.0)), m.rpy_deg[1], m.rpy_deg[2]]
+    baseline = round(float(g.uniform(0.04, 0.12)), 4)
+    fx = float(g.uniform(540.0, 720.0))
+    left = {"fx": round(fx, 2), "fy": round(fx * float(g.uniform(0.998, 1.002)), 2),
+            "cx": round(319.5 + float(g.uniform(-8, 8)), 2),
+            "cy": round(239.5 + float(g.uniform(-8, 8)), 2), "width_px": 640, "height_px": 480}
+    right = dict(left)
+    right.update(fx=round(fx * float(g.uniform(0.99, 1.01)), 2),
+                 cx=round(left["cx"] + float(g.uniform(-4, 4)), 2),
+                 cy=round(left["cy"] + float(g.uniform(-4, 4)), 2))  # fmt: skip
+    right["fy"] = right["fx"]
+    water = str(g.choice(WATERS))
+    interfaces = _interfaces(g, size, task)
+    site_id = f"Site{index:04d}-v0"
+    description = (f"generated site {index}: {style} face, {len(interfaces)} interfaces, "
+                   f"{1e3 * baseline:.0f} mm baseline, {water} water")  # fmt: skip
+    panel = {
+        "T_world_panel": {"xyz_m": [round(v, 4) for v in xyz],
+                          "rpy_deg": [round(v, 3) for v in rpy]},
+        "size_m": list(size), "texture": texture, "interfaces": interfaces,
+    }  # fmt: skip
+    cameras = {
+        "baseline_m": baseline,
+        "T_flange_left": {"xyz_m": [round(v, 4) for v in mount_xyz],
+                          "rpy_deg": [round(v, 3) for v in mount_rpy]},
+        "left": left, "right": right,
+    }  # fmt: skip
+    params = {
+        "style": style, "baseline_mm": 1e3 * baseline, "water": water,
+        "interfaces": len(interfaces), "fx_px": left["fx"], "panel_xyz_m": xyz,
+        "panel_yaw_deg": rpy[2] - p.rpy_deg[2],
+    }  # fmt: skip
+    return {
+        "base": Path(base.source).stem if base.source else "subsea_panel",
+        "id": site_id,
+        "description": description,
+        "site": {"panel": panel},
+        "cameras": cameras,
+        "water": {"type": water},
+        "site_params": params,
+    }
+
+
+def write_site(site: dict, directory: Path) -> Path:
+    """Write a generated site's environment file (without its ``site_params``)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"{site['id'].split('-')[0].lower()}.yaml"
+    content = {k: v for k, v in site.items() if k != "site_params"}
+    text = yaml.safe_dump(content, sort_keys=False)
+    write_atomic(path, lambda tmp: Path(tmp).write_text(text))
+    return path
+
+
+def rig_label(params: dict) -> str:
+    """A coarse rig class for the summary: the baseline's band."""
+    b = params["baseline_mm"]
+    if b < 70:
+        return "baseline < 70 mm"
+    return "baseline 70-95 mm" if b < 95 else "baseline >= 95 mm"
+
+
+def trial_site(path: Path, params: dict, task: str, seed: int, closed: int, open_: int) -> dict:
+    """Judge one site: ``validate``'s verdict, then seeded closed- and open-loop episodes.
+
+    Episodes run whatever the verdict says, so the verdict itself is judged: success on sites it
+    calls feasible, and whether it refused the others with a reason before the arm moved.
+    A site whose setup refuses (the survey or the calibration) is recorded with the reason.
+    """
+    from ta40_task.executor import Mode
+    from ta40_task.run import EpisodeRunner
+    from ta40_task.validate import validate_program
+
+    t0 = time.perf_counter()
+    rec: dict = {"site": str(path.name), **params, "task": task}
+    try:
+        report = validate_program(task, str(path), samples=0, seed=seed)
+        rec["feasible"] = bool(report["feasible"])
+        rec["validate_reasons"] = sorted({r for f in report.get("failures", [])
+                                          for r in f.get("reasons", [])})[:5]  # fmt: skip
+    except TA40Error as e:
+        rec["feasible"] = False
+        rec["validate_reasons"] = [str(e)]
+    episodes = []
+    try:
+        runner = EpisodeRunner(str(path), task)
+        for k in range(closed):
+            r = runner.run(seed + k, Mode.CLOSED)
+            episodes.append({"mode": "closed", "seed": seed + k, "outcome": r["outcome_class"],
+                             "reason": r["reason"]})  # fmt: skip
+        for k in range(open_):
+            r = runner.run(seed + k, Mode.OPEN)
+            episodes.append({"mode": "open", "seed": seed + k, "outcome": r["outcome_class"],
+                             "reason": r["reason"]})  # fmt: skip
+        rec["setup"] = "ok"
+    except TA40Error as e:
+        rec["setup"] = str(e)
+    rec["episodes"] = episodes
+    rec["wall_s"] = time.perf_counter() - t0
+    return rec
+
+
+def _trial(args: tuple) -> dict:
+    return trial_site(*args)
+
+
+def summarise(records: list[dict]) -> dict:
+    """The trial's figures: verdicts, success on feasible sites, damage, refusals, per class."""
+
+    def rate(eps: list[dict], cls: str) -> float | None:
+        return sum(e["outcome"] == cls for e in eps) / len(eps) if eps else None
+
+    def block(recs: list[dict]) -> dict:
+        feas = [r for r in recs if r["feasible"]]
+        closed_f = [e for r in feas for e in r["episodes"] if e["mode"] == "closed"]
+        closed_all = [e for r in recs for e in r["episodes"] if e["mode"] == "closed"]
+        open_all = [e for r in recs for e in r["episodes"] if e["mode"] == "open"]
+        return {
+            "sites": len(recs),
+            "feasible": len(feas),
+            "feasible_fraction": len(feas) / len(recs) if recs else None,
+            "closed_success_on_feasible": rate(closed_f, "success"),
+            "closed_episodes_on_feasible": len(closed_f),
+            "closed_success_all": rate(closed_all, "success"),
+            "open_success_all": rate(open_all, "success"),
+            "damaged_closed": sum(e["outcome"] == "damaged" for e in closed_all),
+            "damaged_open": sum(e["outcome"] == "damaged" for e in open_all),
+            "setup_refused": sum(r["setup"] != "ok" for r in recs),
+            "infeasible_without_reason": sum(not r["feasible"] and not r["validate_reasons"]
+                                             for r in recs),  # fmt: skip
+        }
+
+    out = {"all": block(records)}
+    for key, label in (("style", lambda r: r["style"]), ("water", lambda r: r["water"]),
+                       ("rig", rig_label)):  # fmt: skip
+        groups: dict[str, list[dict]] = {}
+        for r in records:
+            groups.setdefault(label(r), []).append(r)
+        out[f"by_{key}"] = {k: block(v) for k, v in sorted(groups.items())}
+    out["infeasible_reasons"] = sorted({x for r in records if not r["feasible"]
+                                        for x in r["validate_reasons"]})[:20]  # fmt: skip
+    out["setup_refusals"] = sorted({r["setup"] for r in records if r["setup"] != "ok"})
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class SiteTrial:
+    """A trial over generated sites.
+
+    Attributes:
+        count: Sites.
+        seed: Seeds the sites (site ``i`` from ``[seed, i]``) and their episodes.
+        task: The program every site serves.
+        closed: Closed-loop episodes per site.
+        open: Open-loop episodes per site.
+        workers: Processes.
+        base: The environment the sites vary.
+    """
+
+    count: int
+    seed: int
+    task: TaskName
+    closed: int = 1
+    open: int = 1
+    workers: int = 1
+    base: str = "subsea_panel"
+
+    def __post_init__(self) -> None:
+        for name in ("count", "closed", "workers"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise SiteTrialError(f"--{name}: expected a whole number >= 1, got {v!r}")
+        if isinstance(self.open, bool) or not isinstance(self.open, int) or self.open < 0:
+            raise SiteTrialError(f"--open: expected a whole number >= 0, got {self.open!r}")
+
+
+def run_trial(trial: SiteTrial, out: Path) -> dict:
+    """Generate the sites into ``out/sites/``, judge each, append its record to
+    ``out/sites.jsonl`` (sites already recorded there are kept, not re-run) and write
+    ``out/summary.json``.
+
+    Returns:
+        The summary (``summarise``), with the trial's settings.
+    """
+    base = load_env(trial.base)
+    out.mkdir(parents=True, exist_ok=True)
+    log = out / "sites.jsonl"
+    done = {}
+    if log.exists():
+        for line in log.read_text().splitlines():
+            try:
+                r = json.loads(line)
+                done[r["site"]] = r
+            except (json.JSONDecodeError, KeyError):
+                continue  # a line cut short by a kill: that site runs again
+    jobs = []
+    for i in range(trial.count):
+        site = generate_site(np.random.default_rng([trial.seed, i]), trial.task, i, base)
+        path = write_site(site, out / "sites")
+        if path.name not in done:
+            jobs.append((path, site["site_params"], trial.task.value, trial.seed * 1000 + i,
+                         trial.closed, trial.open))  # fmt: skip
+    records = list(done.values())
+    with log.open("a") as f:
+        if trial.workers == 1:
+            results = map(_trial, jobs)
+        else:
+            import multiprocessing as mp
+
+            pool = mp.get_context("spawn").Pool(trial.workers)
+            results = pool.imap_unordered(_trial, jobs)
+        for rec in results:
+            f.write(json.dumps(rec) + "\n")
+            f.flush()
+            records.append(rec)
+        if trial.workers != 1:
+            pool.close()
+            pool.join()
+    summary = {"command": "sites", "count": trial.count, "seed": trial.seed,
+               "task": trial.task.value, "closed_per_site": trial.closed,
+               "open_per_site": trial.open, **summarise(records)}  # fmt: skip
+    text = json.dumps(summary, indent=2)
+    write_atomic(out / "summary.json", lambda tmp: Path(tmp).write_text(text))
+    return summary
+

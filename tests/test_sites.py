@@ -1,0 +1,81 @@
+"""The seeded site generator: sites are reproducible, valid, in their ranges, and serve their
+program; the trial's summary counts what it should."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ta40_task.config import TaskName, load_env
+from ta40_task.sites import (
+    EDGE_M,
+    INTERFACE_SPACING_M,
+    SiteTrial,
+    SiteTrialError,
+    generate_site,
+    summarise,
+    write_site,
+)
+
+BASE = load_env("subsea_panel")
+
+
+@pytest.mark.parametrize("task", list(TaskName))
+def test_sites_are_seeded_valid_and_in_their_ranges(tmp_path, task):
+    styles, waters = set(), set()
+    for i in range(40):
+        site = generate_site(np.random.default_rng([3, i]), task, i, BASE)
+        again = generate_site(np.random.default_rng([3, i]), task, i, BASE)
+        assert site == again
+        cfg = load_env(write_site(site, tmp_path))  # a valid environment file
+        p = cfg.site.panel
+        x, y, z = p.T_world_panel.xyz_m
+        assert 1.75 <= x <= 2.0 and abs(y) <= 0.2 and 1.05 <= z <= 1.35
+        assert 0.04 <= cfg.cameras.baseline_m <= 0.12
+        assert 540 <= cfg.cameras.left.fx <= 720
+        names = [f.name for f in p.interfaces]
+        assert 1 <= len(names) <= 6 and len(set(names)) == len(names)
+        assert ("HS-1" if task is TaskName.HOT_STAB else "V-101") in names
+        c = np.array([f.center_m for f in p.interfaces])
+        w, h = p.size_m
+        assert np.all(np.abs(c[:, 0]) <= w / 2 - EDGE_M + 1e-9)
+        assert np.all(np.abs(c[:, 1]) <= h / 2 - EDGE_M + 1e-9)
+        d = np.linalg.norm(c[:, None] - c[None], axis=-1)[np.triu_indices(len(c), 1)]
+        assert np.all(d >= INTERFACE_SPACING_M - 1e-3)  # centres are rounded to 0.1 mm
+        styles.add(p.texture.style.value)
+        waters.add(cfg.water.type.value)
+        assert site["site_params"]["style"] == p.texture.style.value
+    assert styles == {"rich", "plain", "fouled"}
+    assert waters == {"clear_oceanic", "coastal_1c", "turbid_5c"}
+
+
+def _rec(style, feasible, closed, open_="failed", baseline=50.0, setup="ok"):
+    return {"site": f"s{np.random.default_rng().integers(1e9)}", "style": style,
+            "water": "clear_oceanic", "baseline_mm": baseline, "feasible": feasible,
+            "validate_reasons": [] if feasible else ["waypoint seated: unreachable"],
+            "setup": setup,
+            "episodes": [{"mode": "closed", "outcome": closed}, {"mode": "open", "outcome": open_}]}
+
+
+def test_the_summary_judges_the_verdict_on_feasible_sites_only():
+    recs = [_rec("rich", True, "success"), _rec("rich", True, "aborted"),
+            _rec("plain", False, "damaged", open_="damaged", baseline=100.0),
+            _rec("plain", True, "success", open_="success", setup="ok")]  # fmt: skip
+    s = summarise(recs)
+    a = s["all"]
+    assert a["sites"] == 4 and a["feasible"] == 3 and a["feasible_fraction"] == 0.75
+    assert a["closed_success_on_feasible"] == pytest.approx(2 / 3)
+    assert a["closed_success_all"] == 0.5 and a["open_success_all"] == 0.25
+    assert a["damaged_closed"] == 1 and a["damaged_open"] == 1
+    assert a["infeasible_without_reason"] == 0
+    assert s["by_style"]["plain"]["feasible"] == 1
+    assert set(s["by_rig"]) == {"baseline < 70 mm", "baseline >= 95 mm"}
+    assert s["infeasible_reasons"] == ["waypoint seated: unreachable"]
+
+
+@pytest.mark.parametrize("field, value", [("count", 0), ("closed", 0), ("open", -1),
+                                          ("workers", True)])  # fmt: skip
+def test_bad_trials_name_the_argument(field, value):
+    kwargs = {"count": 2, "seed": 0, "task": TaskName.HOT_STAB} | {field: value}
+    with pytest.raises(SiteTrialError, match=f"--{field}"):
+        SiteTrial(**kwargs)
