@@ -227,8 +227,9 @@ def summarise(records: list[dict]) -> dict:
             "damaged_closed": sum(e["outcome"] == "damaged" for e in closed_all),
             "damaged_open": sum(e["outcome"] == "damaged" for e in open_all),
             "setup_refused": sum(r["setup"] != "ok" for r in recs),
-            "infeasible_without_reason": sum(not r["feasible"] and not r["validate_reasons"]
-                                             for r in recs),  # fmt: skip
+            "infeasible_without_reason": sum(
+                not r["feasible"] and not r["validate_reasons"] for r in recs
+            ),
         }
 
     out = {"all": block(records)}

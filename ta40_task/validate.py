@@ -1,22 +1,30 @@
 """``ta40 validate``: is an offline program feasible everywhere the ROV may dock?
 
-The docking envelope's 64 corners plus N seeded samples. For each docking the program is planned
-from the survey pose (as the executor would, with the design camera mount), and checked:
+The docking envelope's 64 corners, the nominal dock and N seeded samples. For each docking the
+program is planned from the survey pose (as the executor would, with the design camera mount),
+and checked:
 - every waypoint reachable, with a joint-limit margin and a singularity margin;
 - every segment planned (Ruckig durations, the sampled trajectory within all limits);
 - no collision of the arm or tool with the panel, the receptacles, the ROV or the sea floor
   (``CadPlanChecker``, the check the executor makes before every motion), except the tool on
   the valve's bucket and paddle while turning, which the task expects.
+
+The safe envelope reported is the largest scaled copy of the envelope in which every docking
+tried passed (up to the farthest passing one nearer than the nearest that failed).
 """
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 
 from ta40_task.bench import package_versions
 from ta40_task.config import load_env
+from ta40_task.errors import TA40Error
+from ta40_task.fileio import write_atomic
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind, translate
 from ta40_task.tasks.plan import check_frames, check_waypoints, plan_program
@@ -24,13 +32,60 @@ from ta40_task.tasks.schema import load_task
 from ta40_task.tasks.survey_plan import Q_REF, SurveyRig, survey_start
 
 CONTROL_DT_S = 1 / 60
+NOMINAL_INDEX = 64
+"""The nominal dock's place among the dockings tried (after the 64 corners)."""
+
+
+def write_trajectory(plans: list, path: Path) -> Path:
+    """Write the planned joint trajectory for replay by an arm controller: one row per control
+    sample, time running on from segment to segment.
+
+    ``.csv``: columns ``segment, kind, t_s, q1..q6`` (rad) and ``qd1..qd6`` (rad/s). ``.json``:
+    ``{"control_dt_s", "segments": [{"index", "kind", "status", "t_s", "q", "qd"}]}``. A
+    segment that could not be planned is a row-less (``csv``) or sample-less (``json``) entry.
+
+    Raises:
+        ValidateError: For another file extension.
+    """
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".json"):
+        raise ValidateError(f"--trajectory {path}: expected a .csv or .json file name")
+    t0 = 0.0
+    segments = []
+    for p in plans:
+        tr = p.trajectory
+        t = [] if tr is None else (t0 + tr.t_s).tolist()
+        segments.append({"index": p.index, "kind": p.kind, "status": p.status.value, "t_s": t,
+                         "q": [] if tr is None else tr.q.tolist(),
+                         "qd": [] if tr is None else tr.qd.tolist()})  # fmt: skip
+        if tr is not None:
+            t0 += tr.duration_s
+    if suffix == ".json":
+        text = json.dumps({"control_dt_s": CONTROL_DT_S, "segments": segments})
+    else:
+        head = ["segment", "kind", "t_s", *(f"q{j}" for j in range(1, 7)),
+                *(f"qd{j}" for j in range(1, 7))]  # fmt: skip
+        rows = [",".join(head)]
+        for seg in segments:
+            for t, q, qd in zip(seg["t_s"], seg["q"], seg["qd"], strict=True):
+                rows.append(",".join([str(seg["index"]), seg["kind"], f"{t:.6f}",
+                                      *(f"{v:.9f}" for v in (*q, *qd))]))  # fmt: skip
+        text = "\n".join(rows) + "\n"
+    return write_atomic(path, lambda tmp: Path(tmp).write_text(text))
+
+
+class ValidateError(TA40Error, ValueError):
+    """An argument of ``ta40 validate`` is invalid; the message names it."""
 
 
 def validate_program(
     task: str, env: str, samples: int = 50, seed: int = 0, margin_deg: float = 5.0,
-    singular_deg: float = 5.0,
+    singular_deg: float = 5.0, trajectory_out: Path | None = None,
 ) -> dict:  # fmt: skip
     """Sweep the docking envelope and report per-waypoint pass rates and the safe envelope.
+
+    With ``trajectory_out`` (``.csv`` or ``.json``), the plan for the nominal dock is written
+    there (``write_trajectory``), whether or not the program is feasible.
 
     Returns:
         The JSON-ready report; ``feasible`` is True only if every docking passes.
@@ -39,6 +94,8 @@ def validate_program(
     from ta40_task.sim.plan_check import CadPlanChecker
     from ta40_task.sim.urdf import robot_with_tool, tool_spec
 
+    if trajectory_out is not None and Path(trajectory_out).suffix.lower() not in (".csv", ".json"):
+        raise ValidateError(f"--trajectory {trajectory_out}: expected a .csv or .json file name")
     program = load_task(task)
     cfg = load_env(env)
     cad = PanelCAD.from_config(cfg)
@@ -49,7 +106,10 @@ def validate_program(
     envelope = DockingEnvelope(pos_mm=d.pos_mm, roll_deg=d.roll_deg, pitch_deg=d.pitch_deg,
                                yaw_deg=d.yaw_deg)  # fmt: skip
     rng = np.random.default_rng(seed)
-    offsets = np.vstack([envelope.corners(), *([envelope.sample(rng)] for _ in range(samples))])
+    # The corners, the nominal dock, then the random dockings.
+    nominal_plans: list = []
+    offsets = np.vstack([envelope.corners(), np.zeros((1, 6)),
+                         *([envelope.sample(rng)] for _ in range(samples))])  # fmt: skip
     T_world_panel = cfg.site.panel.T_world_panel.T
     T_world_dock = cfg.rov.T_world_dock.T
     T_panel_dock = np.linalg.inv(T_world_panel) @ T_world_dock
@@ -83,6 +143,8 @@ def validate_program(
                     why = "unreachable" if not w.reachable else "limit or singularity margin"
                     reasons.append(f"waypoint {w.name}: {why}")
             plans = plan_program(program, cad, robot, T_panel_base, survey_q, CONTROL_DT_S)
+            if k == NOMINAL_INDEX:
+                nominal_plans = plans
             duration = sum(p.trajectory.duration_s for p in plans if p.trajectory is not None)
             for p in plans:
                 if p.status.value != "ok":
@@ -100,9 +162,20 @@ def validate_program(
                     break
             results.append({"offset": off.tolist(), "corner": k < 64, "ok": not reasons,
                             "duration_s": duration, "reasons": reasons})  # fmt: skip
+    if trajectory_out is not None:
+        write_trajectory(nominal_plans, Path(trajectory_out))
     ok = np.array([r["ok"] for r in results])
-    good = offsets[ok]
     n = len(results)
+    # The largest scaled copy of the envelope in which every docking tried passed: a bounding
+    # box of the passing dockings would still span the whole envelope with corners failing.
+    half = envelope.half_widths
+    with np.errstate(divide="ignore", invalid="ignore"):
+        norm = np.where(half > 0, np.abs(offsets) / half, 0.0).max(axis=1)
+    first_fail = float(norm[~ok].min()) if (~ok).any() else math.inf
+    passed_below = norm[ok & (norm < first_fail)]
+    # Up to the largest docking tried that passed, nearer than the nearest that failed.
+    scale = 1.0 if not (~ok).any() else (float(passed_below.max()) if len(passed_below) else 0.0)
+    inside = (norm <= scale) & ok
     return {
         "command": "validate",
         "task": program.name,
@@ -119,8 +192,10 @@ def validate_program(
             "max": float(max(r["duration_s"] for r in results)),
         },
         "safe_envelope": {
-            "min_offset": good.min(axis=0).tolist() if len(good) else None,
-            "max_offset": good.max(axis=0).tolist() if len(good) else None,
+            "whole": bool(ok.all()),
+            "scale": scale,
+            "half_widths": (scale * half).tolist(),
+            "dockings_passed_inside": int(inside.sum()),
             "units": "x, y, z m; roll, pitch, yaw rad (docked base frame)",
         },
         "failures": [r for r in results if not r["ok"]][:20],

@@ -106,7 +106,9 @@ def test_validate_feasible_program():
     proc = run("validate", "hot_stab", "--env", "subsea_panel", "--samples", "0", "--json")
     assert proc.returncode == 0, proc.stderr
     r = json.loads(proc.stdout)
-    assert r["feasible"] and r["n"] == 64
+    assert r["feasible"] and r["n"] == 65  # the corners and the nominal dock
+    env = r["safe_envelope"]
+    assert env["whole"] and env["scale"] == 1.0 and env["dockings_passed_inside"] == 65
     assert r["waypoint_pass_rate"] == {"standoff": 1.0, "mouth": 1.0, "seated": 1.0}
     assert r["duration_s"]["max"] > 5.0
 
@@ -117,7 +119,28 @@ def test_validate_infeasible_program_exits_1(tmp_path):
     assert proc.returncode == 1
     r = json.loads(proc.stdout)
     assert not r["feasible"] and r["waypoint_pass_rate"]["seated"] == 0.0
+    env = r["safe_envelope"]
+    assert not env["whole"] and env["scale"] == 0.0 and env["dockings_passed_inside"] == 0
     assert any("seated" in why or "segment 1" in why for why in r["failures"][0]["reasons"])
+
+
+def test_the_safe_envelope_stops_short_of_the_nearest_docking_that_fails(tmp_path):
+    """A docking envelope too wide for the arm: the corners fail, the nominal dock passes. The
+    safe envelope is no wider than the nearest failing docking (a bounding box of the passing
+    ones would still have spanned all of it)."""
+    env = tmp_path / "wide.yaml"
+    env.write_text("base: subsea_panel\nid: Wide-v0\ndescription: a wide envelope\n"
+                   "drift: {envelope: {pos_mm: [600.0, 600.0, 600.0], roll_deg: 2.0, "
+                   "pitch_deg: 2.0, yaw_deg: 5.0}}\n")  # fmt: skip
+    proc = run("validate", "hot_stab", "--env", str(env), "--samples", "12", "--json")
+    r = json.loads(proc.stdout)
+    assert proc.returncode == 1 and not r["feasible"]
+    safe = r["safe_envelope"]
+    assert not safe["whole"] and 0.0 <= safe["scale"] < 1.0
+    half = np.array([0.6, 0.6, 0.6, *np.radians([2.0, 2.0, 5.0])])
+    for f in r["failures"]:
+        assert np.max(np.abs(f["offset"]) / half) > safe["scale"]
+    np.testing.assert_allclose(safe["half_widths"], safe["scale"] * half)
 
 
 def test_validate_bad_task_is_one_line(tmp_path):
@@ -126,3 +149,34 @@ def test_validate_bad_task_is_one_line(tmp_path):
     assert proc.returncode == 1
     lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("pybullet build")]
     assert len(lines) == 1 and "segments.1.speed_m_s" in lines[0] and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".json"])
+def test_validate_writes_the_nominal_plan_for_replay(tmp_path, suffix):
+    out = tmp_path / f"plan{suffix}"
+    proc = run("validate", "hot_stab", "--env", "subsea_panel", "--samples", "0",
+               "--trajectory", str(out))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    robot = robot_with_tool(ToolKind.HOT_STAB)
+    if suffix == ".json":
+        segs = json.loads(out.read_text())["segments"]
+        t = np.concatenate([s["t_s"] for s in segs])
+        q = np.concatenate([s["q"] for s in segs])
+        assert [s["status"] for s in segs] == ["ok"] * len(load_task("hot_stab").segments)
+    else:
+        rows = np.genfromtxt(out, delimiter=",", skip_header=1, dtype=float)
+        t, q = rows[:, 2], rows[:, 3:9]
+        assert out.read_text().splitlines()[0].startswith("segment,kind,t_s,q1")
+    assert np.all(np.diff(t) >= -1e-12)  # time runs on across segments
+    assert np.all(robot.within_limits(q))
+    # It ends on the seated pose, for the nominal dock.
+    T_goal = np.linalg.inv(T_PANEL_DOCK) @ pose_in_panel(load_task("hot_stab").poses["seated"],
+                                                         CAD)  # fmt: skip
+    np.testing.assert_allclose(fk(q[-1], robot) @ robot.tool, T_goal, atol=1e-6)
+
+
+def test_validate_refuses_another_trajectory_file_type(tmp_path):
+    proc = run("validate", "hot_stab", "--env", "subsea_panel", "--trajectory",
+               str(tmp_path / "plan.txt"))  # fmt: skip
+    assert proc.returncode != 0 and "--trajectory" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "plan.txt").exists()
