@@ -283,9 +283,17 @@ class _Obstacles:
     def path_clear(
         self, q_a: np.ndarray, q_b: np.ndarray, robot: RobotDescription, X: np.ndarray
     ) -> bool:
-        """Whether the joint-space straight line from ``q_a`` to ``q_b`` is clear (sampled)."""
+        """Whether the joint-space straight line from ``q_a`` to ``q_b`` is clear (sampled).
+
+        A start inside the inflated boxes (the arm is where it is: a survey pose near a panel
+        that stands closer than the reference's) may be left: the line is clear if, once out,
+        it stays out."""
         n = max(2, int(np.ceil(np.abs(q_b - q_a).max() / math.radians(2.0))) + 1)
-        return all(self.clear(q_a + s * (q_b - q_a), robot, X) for s in np.linspace(0, 1, n))
+        clear = [self.clear(q_a + s * (q_b - q_a), robot, X) for s in np.linspace(0, 1, n)]
+        if not clear[0]:
+            first_out = clear.index(True) if True in clear else n
+            clear = clear[first_out:] or [False]
+        return all(clear)
 
 
 def _camera_targets(
