@@ -21,7 +21,6 @@ import sys
 
 import numpy as np
 
-from ta40_task.bench import package_versions
 from ta40_task.kinematics import TA40, fk
 from ta40_task.kinematics.calibration import (
     ERROR_LABELS,
@@ -31,6 +30,7 @@ from ta40_task.kinematics.calibration import (
     identify,
     select_poses,
 )
+from ta40_task.versions import package_versions
 
 
 def main(argv: list[str] | None = None) -> int:

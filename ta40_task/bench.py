@@ -3,31 +3,19 @@
 from __future__ import annotations
 
 import dataclasses
-import platform
 import time
 from collections.abc import Callable
-from importlib.metadata import PackageNotFoundError, version
 
 import numpy as np
 
 from ta40_task.errors import TA40Error
 from ta40_task.kinematics import TA40, RobotDescription, fk, ik, ik_all, pose_error
+from ta40_task.versions import package_versions
 
 SOLVED_POS_M = 1e-4
 """A numerical IK answer counts as solved within 0.1 mm ..."""
 SOLVED_ROT_RAD = 1e-3
 """... and 1 mrad of the target."""
-
-
-def package_versions(*names: str) -> dict[str, str]:
-    """Installed versions of the named distributions, plus Python's."""
-    out = {"python": platform.python_version()}
-    for name in names:
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = "not installed"
-    return out
 
 
 def _median_time(fn: Callable[[], object], repeats: int) -> float:

@@ -473,7 +473,7 @@ def summarise(records: list[dict], spec: CampaignSpec, elapsed_s: float, ran: in
     """The campaign summary: success with its Wilson interval, failures by cause, errors,
     throughput. ``episodes_per_min`` and ``real_time_factor`` are over the episodes this run
     carried out (``ran``), the factor as simulated time over elapsed wall time."""
-    from ta40_task.bench import package_versions
+    from ta40_task.versions import package_versions
 
     new = records[-ran:] if ran else []
     sim = sum(r["sim_time_s"] for r in new)

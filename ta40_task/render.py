@@ -9,10 +9,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ta40_task.bench import package_versions
 from ta40_task.config import load_env
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
+from ta40_task.versions import package_versions
 
 
 class OutputError(TA40Error, OSError):

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ta40_task.bench import package_versions
 from ta40_task.config import EnvConfig, TaskName, load_env
 from ta40_task.executor import ExecutorConfig
 from ta40_task.kinematics import RobotDescription
@@ -21,6 +20,7 @@ from ta40_task.motion.trajectory import JointTrajectory
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
 from ta40_task.tasks.survey_plan import Q_REF, SurveyOrder, SurveyRig, survey_planner
+from ta40_task.versions import package_versions
 from ta40_task.vision.localise import Localiser, LocaliserConfig
 from ta40_task.vision.panel_map import PanelMapSpec, load_or_build_panel_map
 from ta40_task.vision.rig import StereoCalibration

@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ta40_task.bench import package_versions
 from ta40_task.config import load_env
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
@@ -30,6 +29,7 @@ from ta40_task.panel.interfaces import ToolKind, translate
 from ta40_task.tasks.plan import check_frames, check_waypoints, plan_program
 from ta40_task.tasks.schema import load_task
 from ta40_task.tasks.survey_plan import Q_REF, SurveyRig, survey_start
+from ta40_task.versions import package_versions
 
 CONTROL_DT_S = 1 / 60
 NOMINAL_INDEX = 64

@@ -181,3 +181,48 @@ def test_rule_checker_catches_a_violation(tmp_path):
     bad = tmp_path / "bad.py"
     bad.write_text("import pybullet\nfrom cv2 import imread\n")
     assert imports_of(bad) == {"pybullet", "cv2"}
+
+
+def _runtime_imports(path: Path) -> set[str]:
+    """The ta40_task modules a file imports, at module level or in functions, leaving out the
+    imports only type checkers see (``if TYPE_CHECKING:``)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    skip: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            skip.update(id(n) for n in ast.walk(node))
+    return {
+        node.module
+        for node in ast.walk(tree)
+        if isinstance(node, ast.ImportFrom) and id(node) not in skip
+        and node.module and node.module.startswith("ta40_task")
+    }  # fmt: skip
+
+
+def test_no_import_circles():
+    graph: dict[str, set[str]] = {}
+    for path in package_files():
+        parts = path.relative_to(PKG.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        graph[name] = _runtime_imports(path)
+    # Depth-first search for a path back to where it started.
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m: str) -> None:
+        state[m] = 1
+        stack.append(m)
+        for d in sorted(graph.get(m, ())):
+            if d not in graph:
+                continue
+            if state.get(d) == 1:
+                cycle = stack[stack.index(d):] + [d]
+                raise AssertionError("import circle: " + " -> ".join(cycle))
+            if d not in state:
+                visit(d)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ta40_task.kinematics._arrays import SoAFrame, as_joints, snap
+from ta40_task.kinematics.error_chain import fk_with_errors
 from ta40_task.kinematics.robot import TA40, RobotDescription
 
 
@@ -60,8 +61,6 @@ def fk(q: np.ndarray, robot: RobotDescription = TA40) -> np.ndarray:
     """
     q = as_joints(q)
     if robot.frame_errors is not None:
-        from ta40_task.kinematics.calibration import fk_with_errors
-
         return fk_with_errors(q, robot.errors, robot)
     c, s = _theta_cs(q, robot)
     return dh_chain(c, s, robot).to_matrix(q.shape[:-1])

@@ -30,6 +30,7 @@ import numpy as np
 
 from ta40_task.errors import KinematicsInputError, UnsupportedRobotError
 from ta40_task.kinematics._arrays import as_joints, as_poses_t, snap
+from ta40_task.kinematics.error_chain import refine_on_errors
 from ta40_task.kinematics.robot import LIMIT_TOL_RAD, TA40, RobotDescription
 
 EXACT_POS_TOL_M = 1e-9
@@ -407,8 +408,6 @@ def ik(
     ).astype(np.int8)
     q_out = np.where(ok[..., None], q_best, ref)
     if robot.frame_errors is not None:
-        from ta40_task.kinematics.calibration import refine_on_errors
-
         # Where the nominal arm has no branch, Newton may still reach it from the reference.
         q_out, converged = refine_on_errors(T, q_out, robot)
         converged &= robot.within_limits(q_out)

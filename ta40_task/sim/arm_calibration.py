@@ -27,27 +27,12 @@ from ta40_task.kinematics.calibration import (
     select_poses,
 )
 from ta40_task.kinematics.gec import N_FRAMES
+from ta40_task.sim.arm_errors import true_error_set
 
 ENCODER_SAMPLES = 16
 """Encoder readings averaged at each still pose."""
 CANDIDATES = 2000
 HELD_OUT = 100
-
-
-def true_error_set(
-    rng: np.random.Generator,
-    translation_mm: tuple[float, float] = (1.0, 3.0),
-    rotation_mrad: tuple[float, float] = (1.0, 3.0),
-) -> np.ndarray:
-    """Generalized errors of a large hydraulic arm: each translation 1-3 mm and each rotation
-    1-3 mrad in size, random sign, for frames 0..6.
-
-    Returns:
-        ``eps``, (7, 6), metres and radians.
-    """
-    size = np.hstack([rng.uniform(*translation_mm, (N_FRAMES, 3)) * 1e-3,
-                      rng.uniform(*rotation_mrad, (N_FRAMES, 3)) * 1e-3])  # fmt: skip
-    return size * rng.choice([-1.0, 1.0], size.shape)
 
 
 def _session_errors(cfg: EnvConfig, rng: np.random.Generator) -> np.ndarray:

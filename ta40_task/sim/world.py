@@ -46,6 +46,7 @@ from ta40_task.panel.interfaces import (
 from ta40_task.panel.texture import ensure_texture_png
 from ta40_task.robot_interface import ToolReading
 from ta40_task.sim import drift as drift_mod
+from ta40_task.sim.arm_errors import true_error_set
 from ta40_task.sim.bullet import (
     AMBIENT_LIGHT,
     BASE_LINK_INDEX,
@@ -309,8 +310,6 @@ class SubseaWorld:
         """The arm model a controller knows (nominal DH, this tool)."""
         self.rig = StereoRig.from_config(config)
         if true_frame_errors is None and config.arm.true_errors_seed is not None:
-            from ta40_task.sim.arm_calibration import true_error_set
-
             true_frame_errors = true_error_set(np.random.default_rng(config.arm.true_errors_seed))
         self.true_frame_errors = (
             None if true_frame_errors is None else np.array(true_frame_errors, dtype=float)
