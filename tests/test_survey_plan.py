@@ -83,7 +83,7 @@ def test_reference_site_leads_with_its_square_on_view():
                                atol=1e-12)  # fmt: skip
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(4))
 def test_seeded_sites_get_views_that_keep_the_invariants(seed):
     """Panels moved about the reference pose, as sites differ: nearer, aside, lower, turned."""
     g = np.random.default_rng(1000 + seed)

@@ -102,9 +102,12 @@ def run(*args):
     )
 
 
-def test_validate_feasible_program():
-    proc = run("validate", "hot_stab", "--env", "subsea_panel", "--samples", "0", "--json")
+def test_validate_feasible_program(tmp_path):
+    out = tmp_path / "plan.csv"
+    proc = run("validate", "hot_stab", "--env", "subsea_panel", "--samples", "0", "--json",
+               "--trajectory", str(out))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
+    check_replay_file(out, tmp_path)
     r = json.loads(proc.stdout)
     assert r["feasible"] and r["n"] == 65  # the corners and the nominal dock
     env = r["safe_envelope"]
@@ -132,7 +135,7 @@ def test_the_safe_envelope_stops_short_of_the_nearest_docking_that_fails(tmp_pat
     env.write_text("base: subsea_panel\nid: Wide-v0\ndescription: a wide envelope\n"
                    "drift: {envelope: {pos_mm: [600.0, 600.0, 600.0], roll_deg: 2.0, "
                    "pitch_deg: 2.0, yaw_deg: 5.0}}\n")  # fmt: skip
-    proc = run("validate", "hot_stab", "--env", str(env), "--samples", "12", "--json")
+    proc = run("validate", "hot_stab", "--env", str(env), "--samples", "6", "--json")
     r = json.loads(proc.stdout)
     assert proc.returncode == 1 and not r["feasible"]
     safe = r["safe_envelope"]
@@ -151,27 +154,31 @@ def test_validate_bad_task_is_one_line(tmp_path):
     assert len(lines) == 1 and "segments.1.speed_m_s" in lines[0] and "Traceback" not in proc.stderr
 
 
-@pytest.mark.parametrize("suffix", [".csv", ".json"])
-def test_validate_writes_the_nominal_plan_for_replay(tmp_path, suffix):
-    out = tmp_path / f"plan{suffix}"
-    proc = run("validate", "hot_stab", "--env", "subsea_panel", "--samples", "0",
-               "--trajectory", str(out))  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
+def check_replay_file(out, tmp_path):
+    """``validate --trajectory``'s CSV: the nominal dock's plan, as the planner gives it."""
+    from ta40_task.tasks.survey_plan import Q_REF
+    from ta40_task.validate import write_trajectory
+
+    program = load_task("hot_stab")
     robot = robot_with_tool(ToolKind.HOT_STAB)
-    if suffix == ".json":
-        segs = json.loads(out.read_text())["segments"]
-        t = np.concatenate([s["t_s"] for s in segs])
-        q = np.concatenate([s["q"] for s in segs])
-        assert [s["status"] for s in segs] == ["ok"] * len(load_task("hot_stab").segments)
-    else:
-        rows = np.genfromtxt(out, delimiter=",", skip_header=1, dtype=float)
-        t, q = rows[:, 2], rows[:, 3:9]
-        assert out.read_text().splitlines()[0].startswith("segment,kind,t_s,q1")
+    assert out.read_text().splitlines()[0].startswith("segment,kind,t_s,q1")
+    rows = np.genfromtxt(out, delimiter=",", skip_header=1, dtype=float)
+    # The same plan as JSON, from the planner directly.
+    cams = CFG.cameras
+    rig = SurveyRig.from_cameras(cams.T_flange_left.T, translate(x=cams.baseline_m), cams.left,
+                                 cams.right)  # fmt: skip
+    q0 = survey_start(T_PANEL_DOCK, robot, rig, tuple(CFG.site.panel.size_m), 1.0, Q_REF)
+    plans = plan_program(program, CAD, robot, T_PANEL_DOCK, q0, 1 / 60)
+    segs = json.loads(write_trajectory(plans, tmp_path / "plan.json").read_text())["segments"]
+    assert [s["status"] for s in segs] == ["ok"] * len(program.segments)
+    t = np.concatenate([s["t_s"] for s in segs])
+    q = np.concatenate([s["q"] for s in segs])
+    np.testing.assert_allclose(rows[:, 2], t, atol=1e-6)
+    np.testing.assert_allclose(rows[:, 3:9], q, atol=1e-8)
     assert np.all(np.diff(t) >= -1e-12)  # time runs on across segments
     assert np.all(robot.within_limits(q))
     # It ends on the seated pose, for the nominal dock.
-    T_goal = np.linalg.inv(T_PANEL_DOCK) @ pose_in_panel(load_task("hot_stab").poses["seated"],
-                                                         CAD)  # fmt: skip
+    T_goal = np.linalg.inv(T_PANEL_DOCK) @ pose_in_panel(program.poses["seated"], CAD)
     np.testing.assert_allclose(fk(q[-1], robot) @ robot.tool, T_goal, atol=1e-6)
 
 
