@@ -219,7 +219,32 @@ def build_parser() -> argparse.ArgumentParser:
                        help="output directory (sites already recorded there are kept)")  # fmt: skip
     sites.add_argument("--json", action="store_true", help="print the summary as JSON")
     sites.set_defaults(func=_cmd_sites)
+
+    site = sub.add_parser("site", help="what a site offers before anything moves, and warnings")
+    site.add_argument("env", help="environment id, name or YAML path")
+    site.add_argument("--out", type=Path, required=True, help="directory for site.json and PNGs")
+    site.add_argument("--json", action="store_true", help="print the report as JSON")
+    site.set_defaults(func=_cmd_site)
     return parser
+
+
+def _cmd_site(args: argparse.Namespace) -> int:
+    from ta40_task.site_report import site_report
+
+    report = site_report(args.env, args.out)
+    if args.json:
+        _print_json(report)
+    else:
+        s, c = report["survey_views"], report["calibration_views"]
+        print(f"{report['env']}: {s['feasible']} of {s['searched']} survey views feasible; "
+              f"{c['views_planned']} of {c['asked']} calibration views planned")  # fmt: skip
+        for name, r in report["interfaces"].items():
+            print(f"  {name:<8} {r['program']:<10} reached from {r['reachable_fraction']:.0%} "
+                  f"of the envelope; {r['features_around']:.0f} features per cell around it")
+        for w in report["warnings"]:
+            print(f"  warning: {w}")
+        print(f"  report in {args.out / 'site.json'}")
+    return 0
 
 
 def _cmd_sites(args: argparse.Namespace) -> int:

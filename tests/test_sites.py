@@ -79,3 +79,28 @@ def test_bad_trials_name_the_argument(field, value):
     kwargs = {"count": 2, "seed": 0, "task": TaskName.HOT_STAB} | {field: value}
     with pytest.raises(SiteTrialError, match=f"--{field}"):
         SiteTrial(**kwargs)
+
+
+def test_the_site_report_warns_of_what_is_out_of_reach_and_draws_it(tmp_path):
+    import json
+
+    from ta40_task.site_report import site_report
+
+    site = generate_site(np.random.default_rng([2026, 20]), TaskName.HOT_STAB, 20, BASE)
+    report = site_report(str(write_site(site, tmp_path / "sites")), tmp_path / "report")
+    assert json.loads((tmp_path / "report" / "site.json").read_text()) == json.loads(
+        json.dumps(report))
+    for name in ("reach_map.png", "feature_density.png"):
+        assert (tmp_path / "report" / name).stat().st_size > 10_000
+    assert report["survey_views"]["feasible"] > 0
+    assert report["calibration_views"]["views_planned"] >= 15
+    reach = report["interfaces"]
+    assert set(reach) == {f["name"] for f in site["site"]["panel"]["interfaces"]}
+    partly = [n for n, r in reach.items() if r["reachable_fraction"] < 1.0]
+    assert partly  # this site has interfaces the arm misses from part of the envelope
+    for n in partly:
+        assert any(w.startswith(f"{n}: the ") and "out of reach" in w
+                   for w in report["warnings"])  # fmt: skip
+    grid = np.array(report["feature_density"]["per_cell"])
+    assert grid.shape == (round(site["site"]["panel"]["size_m"][1] / 0.1),
+                          round(site["site"]["panel"]["size_m"][0] / 0.1))  # fmt: skip
