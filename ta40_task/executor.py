@@ -166,7 +166,7 @@ class ExecutorConfig:
     full_update_max_deg: float = 0.1
     localisation_latency_s: float = 0.3
     survey_search: SurveySearch = dataclasses.field(default_factory=SurveySearch)
-    survey_attempts: int = 3
+    survey_attempts: int = 4
     gate_m: float = 0.010
     gate_deg: float = 0.5
     gate_growth_m_s: float = 0.020
@@ -371,7 +371,8 @@ class Executor:
         self, q: np.ndarray, q_ref: np.ndarray
     ) -> tuple[np.ndarray | None, np.ndarray] | ExecutionResult:
         """Localise from the survey views, in ``SurveyOrder``; a view whose path is blocked is
-        skipped, and logged.
+        skipped, and logged. Once two views have given no estimate, they are fused
+        (``FixSource.localise_views``) after each further failure.
 
         Returns:
             ``(T_panel_base or None, the joints the arm is at)``, or the result of a motion
@@ -386,6 +387,7 @@ class Executor:
             self.survey_distance_m,
         )  # fmt: skip
         order = SurveyOrder(planner, cfg.survey_attempts)
+        weak: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # views that gave no fix
         while (view := order.next()) is not None:
             move = plan_joint_move(q, view.q, self.model, cfg.control_dt_s, speed_scale=0.5)
             hit = self._first_hit(move.trajectory.q, self.T_panel_dock) if move.ok else None
@@ -400,14 +402,25 @@ class Executor:
                 continue
             q = view.q
             self._hold(q, cfg.settle_s)
-            fix = self.fix_source.localise()
+            fs = self.fix_source
+            fs.last_pair = None
+            fix = fs.localise()
             self._hold(q, cfg.localisation_latency_s)  # processing the pair
             nearer = order.localised(view, fix is not None)
             if fix is not None:
                 return fix.T_panel_base, q
-            self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(
-                Decision.HOLD, f"survey view {view.describe()} gave no estimate; "
-                f"{'nearer views next' if nearer else 'the next view by score'}"))  # fmt: skip
+            if fs.last_pair is not None:
+                weak.append(fs.last_pair)
+            then = "views as near or nearer next" if nearer else "the next view by score"
+            why = f"survey view {view.describe()} gave no estimate; {then}"
+            self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, why))
+            if len(weak) >= 2:
+                fused = fs.localise_views(weak)
+                self._hold(q, cfg.localisation_latency_s * len(weak))  # processing them all
+                if fused is not None:
+                    why = f"{len(weak)} weak survey views fused: the base from the last"
+                    self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(Decision.GO, why))
+                    return fused.T_panel_base, q
         if not order.plan.ok:
             self._sup.note(self.robot.time_s, Phase.SURVEY,
                            Verdict(Decision.HOLD, order.plan.why_none()))  # fmt: skip

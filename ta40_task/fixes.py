@@ -64,6 +64,8 @@ class FixSource:
             (or of the base, without one), m; None before any.
         last_update: ``(capture time s, T_panel_base (4, 4))`` of the last on-the-fly update,
             the start of the next drift velocity; None before any.
+        last_pair: ``(left, right, q)`` of the last usable stereo capture, for
+            ``localise_views``.
     """
 
     def __init__(
@@ -90,6 +92,7 @@ class FixSource:
         self._last_levels: dict[str, tuple[float, float]] = {}  # camera: (time s, level DN)
         self._last_image_q: np.ndarray | None = None
         self._image_fault = ""
+        self.last_pair: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def new_run(self) -> None:
         """Clear the counters and the fix log for a new program run."""
@@ -117,6 +120,7 @@ class FixSource:
         if not self.images_usable(q, pair.left, pair.right):
             self.reloc_fails += 1
             return None
+        self.last_pair = (pair.left, pair.right, q)
         res = self.localiser.localise(
             pair.left, pair.right, q, p_check_panel=p_work, prior_T_panel_base=current
         )
@@ -125,6 +129,26 @@ class FixSource:
         self.record(res, tracked=False, processing_ms=res.timings_ms["total"])
         if self.tracker is not None:
             self.tracker.start(pair.left, res.track)
+        return res
+
+    def localise_views(
+        self, views: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    ) -> Localisation | None:
+        """Several weak survey views fused (``Localiser.localise_views``); counted, recorded and
+        followed by the tracker like ``localise``.
+
+        Args:
+            views: ``(left, right, q)`` of each view, oldest first (``last_pair`` of each).
+
+        Returns:
+            The accepted localisation, or None (counted as a failure).
+        """
+        res = self.localiser.localise_views(views)
+        if not self.accept(res, None, None):
+            return None
+        self.record(res, tracked=False, processing_ms=res.timings_ms["total"])
+        if self.tracker is not None:
+            self.tracker.start(views[-1][0], res.track)
         return res
 
     def on_the_fly(

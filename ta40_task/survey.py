@@ -127,6 +127,7 @@ def run_localise(
         Q_REF, ex_cfg.survey_search, cfg.cameras.survey_distance_m,
     )  # fmt: skip
     views_used, distances = [], []
+    fused = 0
     with CadPlanChecker(cfg, tool, cache) as checker:
         for i in range(episodes):
             with SubseaWorld(cfg, seed + i, tool=tool, cache_dir=cache) as world:
@@ -134,6 +135,7 @@ def run_localise(
                 order = SurveyOrder(planner, ex_cfg.survey_attempts)
                 q = world.read_joints()
                 res = None
+                weak: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
                 while (view := order.next()) is not None:
                     move = plan_joint_move(q, view.q, robot, ex_cfg.control_dt_s, speed_scale=0.5)
                     if not move.ok or checker.first_collision(move.trajectory.q,
@@ -143,11 +145,18 @@ def run_localise(
                     q = view.q
                     world.step(max(1, round(SETTLE_S / world.dt_s)))
                     frame = world.capture_stereo()
-                    res = loc.localise(frame.left.rgb, frame.right.rgb, world.read_joints())
+                    q_read = world.read_joints()
+                    res = loc.localise(frame.left.rgb, frame.right.rgb, q_read)
                     lat.append(res.timings_ms["total"])
                     for k in split:
                         split[k].append(res.timings_ms[k])
                     order.localised(view, res.ok)
+                    if not res.ok:
+                        # The executor's fall-back: weak views fused, once there are two.
+                        weak.append((frame.left.rgb, frame.right.rgb, q_read))
+                        if len(weak) >= 2:
+                            res = loc.localise_views(weak)
+                            fused += res.ok
                     if res.ok:
                         distances.append(view.distance_m)
                         break
@@ -195,6 +204,7 @@ def run_localise(
         "inliers": {"median": float(np.median(inliers)) if inliers else None},
         "survey_views": {
             "localised_from_per_episode": _stats([float(v) for v in views_used]),
+            "fused": fused,
             "distance_m_of_the_fix": _stats(distances, ("median", "max")) | {
                 "min": float(min(distances)) if distances else None},
         },

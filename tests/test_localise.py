@@ -273,3 +273,47 @@ def test_detect_pair_equals_two_detections(survey, one_thread):
         one = detect(img, FeatureParams())
         np.testing.assert_array_equal(f.uv_px, one.uv_px)
         np.testing.assert_array_equal(f.descriptors, one.descriptors)
+
+
+# --- weak survey views, fused --------------------------------------------------------------
+
+
+def _weaken(img: np.ndarray, contrast: float, seed: int, noise_dn: float) -> np.ndarray:
+    """The image's contrast cut to ``contrast`` about its mean, plus read noise: turbid water."""
+    f = img.astype(np.float32)
+    out = f.mean() + contrast * (f - f.mean())
+    out += np.random.default_rng(seed).normal(0.0, noise_dn, f.shape)
+    return np.clip(out, 0, 255).astype(np.uint8)
+
+
+@pytest.fixture(scope="module")
+def two_views():
+    from conftest import docked_localiser
+
+    with docked_localiser() as (w, loc):
+        frames = [(w.capture_stereo(), w.read_joints())]
+        w.command_joints(w.read_joints() + np.radians([1.0, -1.0, 0.0, 0.0, 1.0, 0.0]))
+        w.step(240)
+        frames.append((w.capture_stereo(), w.read_joints()))
+        yield loc, frames, np.linalg.inv(w.T_world_panel) @ w.true_T_world_base()
+
+
+def test_weak_views_that_fail_alone_localise_fused(two_views):
+    loc, frames, T_true = two_views
+    # 6.5 % of the contrast: alone, 11 of 12 such views fail; fused, 6 pairs of 6 localise.
+    weak = [(_weaken(f.left.rgb, 0.065, 2 * k, 2.5), _weaken(f.right.rgb, 0.065, 2 * k + 1, 2.5),
+             q) for k, (f, q) in enumerate(frames)]  # fmt: skip
+    for view in weak:
+        assert not loc.localise(*view).ok
+    fused = loc.localise_views(weak)
+    assert fused.ok, fused.reason
+    assert np.linalg.norm(fused.T_panel_base[:3, 3] - T_true[:3, 3]) < 0.005
+    assert fused.panel.inliers_left >= 25  # the usual thresholds, from a fused seed
+
+
+def test_views_too_weak_to_agree_fail_without_a_pose(two_views):
+    loc, frames, _ = two_views
+    weak = [(_weaken(f.left.rgb, 0.05, 2 * k, 2.0), _weaken(f.right.rgb, 0.05, 2 * k + 1, 2.0), q)
+            for k, (f, q) in enumerate(frames)]  # fmt: skip
+    fused = loc.localise_views(weak)
+    assert not fused.ok and np.all(np.isnan(fused.T_panel_base))

@@ -203,7 +203,7 @@ def test_the_square_on_view_first_then_nearer_views_after_a_failure():
     assert order.localised(first, ok=False)  # nearer views exist
     second = order.next()
     assert second.distance_m == min(v.distance_m for v in order.plan.viewpoints)
-    nearer = order.plan.closer_than(second.distance_m)
+    nearer = order.plan.closer_than(second.distance_m + 1e-6)  # as near, or nearer
     assert order.localised(second, ok=False) == bool(nearer)
     third = order.next()
     offered = {first.key, second.key}

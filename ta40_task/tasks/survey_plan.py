@@ -478,9 +478,10 @@ class SurveyOrder:
 
     The site's square-on view comes first when it is feasible (a single cheap check); the whole
     search is planned only when it is needed. After a view whose images gave no estimate, the
-    nearer views come next, nearest first (turbid water or a plain face: the texture must be
-    seen larger); then the rest by score. Each view is offered once, and at most ``attempts``
-    are localised from. The executor and ``ta40 localise`` both survey in this order.
+    views as near or nearer come next, nearest first (turbid water or a plain face: the texture
+    must be seen larger); then the rest by score. Each view is offered once, and at most
+    ``attempts`` are localised from. The executor and ``ta40 localise`` both survey in this
+    order.
 
     Args:
         planner: Plans the views: ``planner(True)`` the square-on view alone, ``planner(False)``
@@ -523,12 +524,14 @@ class SurveyOrder:
         """Record a localisation from ``view``; after a failure, nearer views go first.
 
         Returns:
-            Whether nearer views were queued.
+            Whether views as near or nearer were queued.
         """
         self.localised_from += 1
         if ok:
             return False
-        nearer = self.plan.closer_than(view.distance_m)
+        # Views as near as this one count too: when the nearest views are where the features
+        # are, the next try stays there.
+        nearer = self.plan.closer_than(view.distance_m + 1e-6)
         self._queue = [v for v in (*nearer, *self.plan.viewpoints) if v.key not in self._offered]
         return bool(nearer)
 

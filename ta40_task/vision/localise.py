@@ -19,7 +19,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Sequence
 
+import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -172,6 +174,15 @@ class Localisation:
         )
 
 
+FUSED_MIN_INLIERS = 8
+"""Least PnP inliers of one view's hypothesis when several weak views are fused."""
+FUSED_RANSAC_PX = 4.0
+"""That PnP's inlier threshold, pixels."""
+FUSED_AGREE_PX = 12.0
+"""A view's match agrees with a hypothesis within this, pixels: wider than a fix's own
+threshold, as the base drifts a few millimetres between survey views."""
+FUSED_MIN_VIEW_INLIERS = 5
+"""A view agrees with a hypothesis when this many of its matches do."""
 GUIDED_NEIGHBOURS = 8
 """Projected map points compared with each keypoint in guided matching."""
 GUIDED_NEIGHBOURS_WIDE = 48
@@ -337,6 +348,87 @@ class Localiser:
             status, T_panel_base, cov_base, panel, (len(fl), len(fr)), counts, n_stereo,
             stage_timings((t0, t1, t2, t4)), track, sigma,
         )  # fmt: skip
+
+    def localise_views(
+        self,
+        views: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
+        p_check_panel: np.ndarray | None = None,
+    ) -> Localisation:
+        """Localise from several weak views of one survey, none of which localised alone.
+
+        In turbid water or on a plain face a view may hold too few distinctive features for a
+        search of the whole map, though a pose known to a few centimetres would let guided
+        matching find a hundred. So the views are fused: each view's left-image matches to
+        the map (ratio test) give a base hypothesis by PnP RANSAC with relaxed thresholds
+        (``FUSED_MIN_INLIERS``); the encoders put every view's matches in the base frame, so
+        each hypothesis is scored by the matches of all views it reprojects within
+        ``FUSED_AGREE_PX``. The best one, if at least two views agree with it, seeds a
+        localisation of each view around it (``prior_T_panel_base``), newest first, with the
+        usual thresholds: a fused hypothesis is never returned as a fix on its own.
+
+        Args:
+            views: ``(left, right, q)`` of each view: images (H, W, 3) uint8 RGB and the
+                encoder readings (6,), radians, at the capture; oldest first.
+            p_check_panel: As for ``localise``.
+
+        Returns:
+            The first view's localisation that passes, or a failure (``TOO_FEW_MATCHES`` when
+            no hypothesis has the views' agreement).
+        """
+        t0 = time.perf_counter()
+        K = self.calib.left.K
+        obs = []
+        for left, _right, q in views:
+            left = check_image(left, "left", (self.calib.left.width_px, self.calib.left.height_px))
+            fl = detect(left, self.config.features)
+            il, ml = self._index.match(fl.descriptors, self.config.features.ratio)
+            uv = undistort_px(fl.uv_px[il], self.calib, "left")
+            T_base_left = fk(as_joints(q, "q"), self.robot) @ self.calib.T_flange_left
+            obs.append((uv, self.map.points_panel[ml], T_base_left))
+        hypotheses = []
+        for uv, P, T_base_left in obs:
+            if len(uv) < FUSED_MIN_INLIERS:
+                continue
+            ok, rvec, tvec, inl = cv2.solvePnPRansac(
+                P.astype(np.float64), uv.astype(np.float64), K, None, iterationsCount=1000,
+                reprojectionError=FUSED_RANSAC_PX, flags=cv2.SOLVEPNP_EPNP,
+            )  # fmt: skip
+            if not ok or inl is None or len(inl) < FUSED_MIN_INLIERS:
+                continue
+            T_left_panel = np.eye(4)
+            T_left_panel[:3, :3] = cv2.Rodrigues(rvec)[0]
+            T_left_panel[:3, 3] = tvec.ravel()
+            hypotheses.append(np.linalg.inv(T_left_panel) @ np.linalg.inv(T_base_left))
+        best, best_votes = None, (0, 0)
+        for T_panel_base in hypotheses:
+            views_agreeing, inliers = 0, 0
+            for uv, P, T_base_left in obs:
+                if len(uv) == 0:
+                    continue
+                T_lp = np.linalg.inv(T_base_left) @ np.linalg.inv(T_panel_base)
+                X = P @ T_lp[:3, :3].T + T_lp[:3, 3]
+                front = X[:, 2] > 0.05
+                err = np.full(len(uv), np.inf)
+                err[front] = np.linalg.norm(self.calib.left.project(X[front]) - uv[front], axis=1)
+                n = int(np.sum(err < FUSED_AGREE_PX))
+                inliers += n
+                views_agreeing += n >= FUSED_MIN_VIEW_INLIERS
+            if (views_agreeing, inliers) > best_votes:
+                best, best_votes = T_panel_base, (views_agreeing, inliers)
+        if best is None or best_votes[0] < 2:
+            t1 = time.perf_counter()
+            empty = Features(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 128), np.float32))
+            n = sum(len(o[0]) for o in obs)
+            return self._fail(PoseStatus.TOO_FEW_MATCHES, empty, empty, (n, 0), 0,
+                              (t0, t1, t1, t1))  # fmt: skip
+        res = None
+        for left, right, q in reversed(views):
+            res = self.localise(left, right, q, p_check_panel=p_check_panel,
+                                prior_T_panel_base=best)  # fmt: skip
+            if res.ok:
+                break
+        assert res is not None
+        return res
 
     def left_matches(self, left: np.ndarray, T_left_panel: np.ndarray) -> TrackPoints:
         """The left image's features matched to the map around where a known panel pose
