@@ -454,9 +454,10 @@ class Executor:
             T_goal = np.linalg.inv(self.T_panel_dock) @ pose_in_panel(ref, self.cad)
             sol = ik(T_goal @ np.linalg.inv(self.model.tool), q_ref, self.model)
             if not sol.ok:
-                return fail(Cause.UNREACHABLE,
-                            f"pose {name!r} {sol.reason} from the nominal dock (arm not moved)",
-                            0)  # fmt: skip
+                # A refusal, not a failure: nothing has moved.
+                why = f"pose {name!r} {sol.reason} from the nominal dock (arm not moved)"
+                self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(Decision.ABORT, why))
+                return self._result(Cause.UNREACHABLE, why, T_pb, 0, aborted=True)
 
         # 1. Find the base.
         if mode is Mode.CLOSED:

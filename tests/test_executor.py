@@ -123,6 +123,7 @@ def test_unreachable_waypoint_stops_before_the_arm_moves(tmp_path):
 
     r = EpisodeRunner("subsea_panel_docked", path).run(seed=0, mode=Mode.CLOSED, wrap=wrap)
     assert not r["success"] and r["reason"] == "unreachable"
+    assert r["outcome_class"] == "aborted"  # a refusal before anything moved, not a failure
     assert "'seated'" in r["detail"] and "arm not moved" in r["detail"]
     t, _ = recorders[0].commanded(1 / 60)
     assert len(t) == 0  # not one joint command was sent
