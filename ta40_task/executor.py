@@ -54,6 +54,7 @@ from ta40_task.tasks.survey_plan import (
     SurveyOrder,
     SurveyRig,
     SurveySearch,
+    SurveySite,
     survey_planner,
 )
 from ta40_task.vision.localise import Localisation, Localiser
@@ -380,12 +381,12 @@ class Executor:
         """
         cfg = self.config
         c, m = self.calib, self.localiser.map
-        planner = survey_planner(
+        site = SurveySite(
             self.T_panel_dock, self.model,
             SurveyRig.from_cameras(c.T_flange_left, c.T_left_right, c.left, c.right),
-            self.cad.size_m, m.points_panel, m.scale_px_per_mm, q_ref, cfg.survey_search,
-            self.survey_distance_m,
+            self.cad.size_m, m.points_panel, m.scale_px_per_mm, q_ref,
         )  # fmt: skip
+        planner = survey_planner(site, cfg.survey_search, self.survey_distance_m)
         order = SurveyOrder(planner, cfg.survey_attempts)
         weak: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # views that gave no fix
         while (view := order.next()) is not None:

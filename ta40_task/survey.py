@@ -19,7 +19,13 @@ from ta40_task.motion.joint import plan_joint_move
 from ta40_task.motion.trajectory import JointTrajectory
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
-from ta40_task.tasks.survey_plan import Q_REF, SurveyOrder, SurveyRig, survey_planner
+from ta40_task.tasks.survey_plan import (
+    Q_REF,
+    SurveyOrder,
+    SurveyRig,
+    SurveySite,
+    survey_planner,
+)
 from ta40_task.versions import package_versions
 from ta40_task.vision.localise import Localiser, LocaliserConfig
 from ta40_task.vision.panel_map import PanelMapSpec, load_or_build_panel_map
@@ -122,10 +128,9 @@ def run_localise(
     rig = SurveyRig.from_cameras(calibration.T_flange_left, calibration.T_left_right,
                                  calibration.left, calibration.right)  # fmt: skip
     T_panel_dock = np.linalg.inv(cfg.site.panel.T_world_panel.T) @ cfg.rov.T_world_dock.T
-    planner = survey_planner(
-        T_panel_dock, robot, rig, cad.size_m, loc.map.points_panel, loc.map.scale_px_per_mm,
-        Q_REF, ex_cfg.survey_search, cfg.cameras.survey_distance_m,
-    )  # fmt: skip
+    site = SurveySite(T_panel_dock, robot, rig, cad.size_m, loc.map.points_panel,
+                      loc.map.scale_px_per_mm, Q_REF)  # fmt: skip
+    planner = survey_planner(site, ex_cfg.survey_search, cfg.cameras.survey_distance_m)
     views_used, distances = [], []
     fused = 0
     with CadPlanChecker(cfg, tool, cache) as checker:

@@ -18,6 +18,7 @@ from ta40_task.tasks.survey_plan import (
     SurveyPlanError,
     SurveyRig,
     SurveySearch,
+    SurveySite,
     candidate_views,
     face_sample,
     plan_survey,
@@ -185,7 +186,7 @@ def test_views_keep_the_tool_off_the_face_by_the_standoff():
 
 def _plans():
     T_pb = T_panel_dock(CFG)
-    return survey_planner(T_pb, ROBOT, RIG, FACE, SAMPLE, None, Q_REF, SurveySearch(), 1.0)
+    return survey_planner(SurveySite(T_pb, ROBOT, RIG, FACE, SAMPLE, None), SurveySearch(), 1.0)
 
 
 def test_the_square_on_view_first_then_nearer_views_after_a_failure():
@@ -227,7 +228,7 @@ def test_a_success_ends_the_order_and_blocked_views_do_not_count():
 
 def test_an_infeasible_site_offers_no_view():
     T_pb = T_panel_dock(moved_panel(3.0, 0.0, 0.0))
-    order = SurveyOrder(survey_planner(T_pb, ROBOT, RIG, FACE, SAMPLE, None, Q_REF,
-                                       SurveySearch(), 1.0), attempts=3)  # fmt: skip
+    site = SurveySite(T_pb, ROBOT, RIG, FACE, SAMPLE, None)
+    order = SurveyOrder(survey_planner(site, SurveySearch(), 1.0), attempts=3)
     assert order.next() is None
     assert not order.plan.ok and "out of reach" in order.plan.why_none()

@@ -448,27 +448,50 @@ def plan_survey(
     return SurveyPlan(views, n, rejected)
 
 
+@dataclasses.dataclass(frozen=True)
+class SurveySite:
+    """What survey planning needs of a site and an arm (the arguments of ``plan_survey``).
+
+    Attributes:
+        T_panel_base: The base estimate, (4, 4), panel frame.
+        robot: The arm model.
+        rig: The stereo rig.
+        face_size_m: Face width and height, metres.
+        points_panel: Map points, (M, 3), metres, panel frame (or a sample of the face).
+        scale_px_per_mm: Their map levels, (M,), or None.
+        q_ref: Reference configuration for the IK branch, (6,), radians.
+    """
+
+    T_panel_base: np.ndarray
+    robot: RobotDescription
+    rig: SurveyRig
+    face_size_m: tuple[float, float]
+    points_panel: np.ndarray
+    scale_px_per_mm: np.ndarray | None
+    q_ref: np.ndarray = dataclasses.field(default_factory=lambda: Q_REF.copy())
+
+    def plan(self, search: SurveySearch) -> SurveyPlan:
+        """``plan_survey`` for this site."""
+        return plan_survey(self.T_panel_base, self.robot, self.rig, self.face_size_m,
+                           self.points_panel, self.scale_px_per_mm, self.q_ref, search)  # fmt: skip
+
+
+def square_on_only(search: SurveySearch, distance_m: float) -> SurveySearch:
+    """``search`` cut down to the site's square-on view of the face centre at ``distance_m``."""
+    return dataclasses.replace(search, distances_m=(distance_m,), aim_fractions=(0.0,),
+                               tilts_deg=(0.0,), rolls_deg=(0.0,), preferred_distance_m=distance_m)
+
+
 def survey_planner(
-    T_panel_base: np.ndarray,
-    robot: RobotDescription,
-    rig: SurveyRig,
-    face_size_m: tuple[float, float],
-    points_panel: np.ndarray,
-    scale_px_per_mm: np.ndarray | None,
-    q_ref: np.ndarray,
-    search: SurveySearch,
-    distance_m: float,
+    site: SurveySite, search: SurveySearch, distance_m: float
 ) -> Callable[[bool], SurveyPlan]:
     """The planner a ``SurveyOrder`` calls: ``planner(True)`` plans the site's square-on view
-    at ``distance_m`` alone, ``planner(False)`` the whole ``search`` with that view first
-    (arguments as for ``plan_survey``)."""
+    at ``distance_m`` alone, ``planner(False)`` the whole ``search`` with that view first."""
     preferred = dataclasses.replace(search, preferred_distance_m=distance_m)
-    square_on = dataclasses.replace(preferred, distances_m=(distance_m,), aim_fractions=(0.0,),
-                                    tilts_deg=(0.0,), rolls_deg=(0.0,))  # fmt: skip
+    square_on = square_on_only(search, distance_m)
 
-    def planner(square_on_only: bool) -> SurveyPlan:
-        return plan_survey(T_panel_base, robot, rig, face_size_m, points_panel, scale_px_per_mm,
-                           q_ref, square_on if square_on_only else preferred)  # fmt: skip
+    def planner(square_on_view_only: bool) -> SurveyPlan:
+        return site.plan(square_on if square_on_view_only else preferred)
 
     return planner
 
@@ -573,10 +596,8 @@ def survey_start(
         SurveyPlanError: If no view is feasible; the message says what ruled them out.
     """
     search = SurveySearch(preferred_distance_m=distance_m)
-    square_on = dataclasses.replace(search, distances_m=(distance_m,), aim_fractions=(0.0,),
-                                    tilts_deg=(0.0,), rolls_deg=(0.0,))  # fmt: skip
     sample = face_sample(face_size_m)
-    T, _ = candidate_views(face_size_m, rig.T_left_right, square_on)
+    T, _ = candidate_views(face_size_m, rig.T_left_right, square_on_only(search, distance_m))
     sol = ik(np.linalg.inv(T_panel_base) @ T[0] @ np.linalg.inv(rig.T_flange_left), q_ref, robot)
     if sol.ok:
         return np.asarray(sol.q)
