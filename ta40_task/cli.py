@@ -157,6 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--json", action="store_true", help="print the report as JSON")
     val.add_argument("--trajectory", type=Path, metavar="FILE",
                      help="write the nominal dock's planned joint trajectory (.csv or .json)")
+    val.add_argument("--envelope-png", type=Path, metavar="FILE",
+                     help="draw the dockings tried and the safe envelope (.png)")
     val.set_defaults(func=_cmd_validate)
 
     run = sub.add_parser("run", help="run one task episode on the simulated site, scored")
@@ -416,7 +418,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from ta40_task.validate import validate_program
 
     report = validate_program(args.task, args.env, args.samples, args.seed,
-                              trajectory_out=args.trajectory)  # fmt: skip
+                              trajectory_out=args.trajectory,
+                              envelope_png=args.envelope_png)  # fmt: skip
     if args.json:
         _print_json(report)
     else:

@@ -74,6 +74,45 @@ def write_trajectory(plans: list, path: Path) -> Path:
     return write_atomic(path, lambda tmp: Path(tmp).write_text(text))
 
 
+def draw_envelope(offsets: np.ndarray, ok: np.ndarray, half: np.ndarray, scale: float,
+                  path: Path) -> Path:
+    """The dockings tried and the safe envelope, as a PNG: x-y, x-z and yaw-z views of the
+    docking offsets (mm and degrees), passing ones green, failing ones red; the envelope's box
+    dashed, the safe envelope's box solid.
+
+    Args:
+        offsets: Dockings tried, (N, 6): x, y, z m; roll, pitch, yaw rad (docked base frame).
+        ok: Whether each passed, (N,).
+        half: The envelope's half-widths, (6,), same units.
+        scale: The safe envelope's scale (``safe_envelope.scale``).
+        path: The PNG to write.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    to_units = np.array([1e3, 1e3, 1e3, *(np.degrees(1.0),) * 3])
+    o, h = offsets * to_units, half * to_units
+    views = ((0, 1, "x (mm)", "y (mm)"), (0, 2, "x (mm)", "z (mm)"), (5, 2, "yaw (deg)", "z (mm)"))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4), constrained_layout=True)
+    for ax, (i, j, xl, yl) in zip(axes, views, strict=True):
+        ax.scatter(o[ok, i], o[ok, j], c="tab:green", s=18, label="passed")
+        ax.scatter(o[~ok, i], o[~ok, j], c="tab:red", s=18, marker="x", label="failed")
+        for k, style in ((1.0, "--"), (scale, "-")):
+            ax.add_patch(plt.Rectangle((-k * h[i], -k * h[j]), 2 * k * h[i], 2 * k * h[j],
+                                       fill=False, ls=style, ec="k"))  # fmt: skip
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
+        ax.set_xlim(-1.2 * h[i], 1.2 * h[i])
+        ax.set_ylim(-1.2 * h[j], 1.2 * h[j])
+    axes[0].legend(loc="upper right", fontsize=8)
+    fig.suptitle(f"dockings tried; safe envelope (solid) {scale:.0%} of the envelope (dashed)")
+    write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=100))
+    plt.close(fig)
+    return path
+
+
 class ValidateError(TA40Error, ValueError):
     """An argument of ``ta40 validate`` is invalid; the message names it."""
 
@@ -81,11 +120,14 @@ class ValidateError(TA40Error, ValueError):
 def validate_program(
     task: str, env: str, samples: int = 50, seed: int = 0, margin_deg: float = 5.0,
     singular_deg: float = 5.0, trajectory_out: Path | None = None,
+    envelope_png: Path | None = None,
 ) -> dict:  # fmt: skip
     """Sweep the docking envelope and report per-waypoint pass rates and the safe envelope.
 
     With ``trajectory_out`` (``.csv`` or ``.json``), the plan for the nominal dock is written
-    there (``write_trajectory``), whether or not the program is feasible.
+    there (``write_trajectory``), whether or not the program is feasible. With
+    ``envelope_png``, the dockings tried and the safe envelope are drawn there
+    (``draw_envelope``).
 
     Returns:
         The JSON-ready report; ``feasible`` is True only if every docking passes.
@@ -96,6 +138,8 @@ def validate_program(
 
     if trajectory_out is not None and Path(trajectory_out).suffix.lower() not in (".csv", ".json"):
         raise ValidateError(f"--trajectory {trajectory_out}: expected a .csv or .json file name")
+    if envelope_png is not None and Path(envelope_png).suffix.lower() != ".png":
+        raise ValidateError(f"--envelope-png {envelope_png}: expected a .png file name")
     program = load_task(task)
     cfg = load_env(env)
     cad = PanelCAD.from_config(cfg)
@@ -176,6 +220,8 @@ def validate_program(
     # Up to the largest docking tried that passed, nearer than the nearest that failed.
     scale = 1.0 if not (~ok).any() else (float(passed_below.max()) if len(passed_below) else 0.0)
     inside = (norm <= scale) & ok
+    if envelope_png is not None:
+        draw_envelope(offsets, ok, half, scale, Path(envelope_png))
     return {
         "command": "validate",
         "task": program.name,

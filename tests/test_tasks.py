@@ -135,8 +135,11 @@ def test_the_safe_envelope_stops_short_of_the_nearest_docking_that_fails(tmp_pat
     env.write_text("base: subsea_panel\nid: Wide-v0\ndescription: a wide envelope\n"
                    "drift: {envelope: {pos_mm: [600.0, 600.0, 600.0], roll_deg: 2.0, "
                    "pitch_deg: 2.0, yaw_deg: 5.0}}\n")  # fmt: skip
-    proc = run("validate", "hot_stab", "--env", str(env), "--samples", "6", "--json")
+    png = tmp_path / "envelope.png"
+    proc = run("validate", "hot_stab", "--env", str(env), "--samples", "6", "--json",
+               "--envelope-png", str(png))  # fmt: skip
     r = json.loads(proc.stdout)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert proc.returncode == 1 and not r["feasible"]
     safe = r["safe_envelope"]
     assert not safe["whole"] and 0.0 <= safe["scale"] < 1.0
