@@ -359,12 +359,21 @@ class Executor:
             hit = self._first_hit(plan.trajectory.q, T_pb)
             if hit is not None:
                 return self._refused(hit, T_pb, i)
-            verdict = self._stream(plan.trajectory)
-            if verdict.decision is not Decision.GO:
-                self._sup.note(self.robot.time_s, Phase.TRANSIT, verdict)
-                why = f"segment {i}: {verdict.reason}; arm stopped in free water"
-                return self._result(Cause.JOINT_TRACKING, why, T_pb, max(i, 0), aborted=True)
+            stopped = self._run_move(plan.trajectory, T_pb, i)
+            if stopped is not None:
+                return stopped
         return plan.status
+
+    def _run_move(
+        self, traj: JointTrajectory, T_pb: np.ndarray, i: int
+    ) -> ExecutionResult | None:
+        """Stream a checked move; the result of the abort if a joint does not follow."""
+        verdict = self._stream(traj)
+        if verdict.decision is Decision.GO:
+            return None
+        self._sup.note(self.robot.time_s, Phase.TRANSIT, verdict)
+        why = f"segment {i}: {verdict.reason}; arm stopped in free water"
+        return self._result(Cause.JOINT_TRACKING, why, T_pb, max(i, 0), aborted=True)
 
     # --- the survey -----------------------------------------------------------------------
 
@@ -396,11 +405,9 @@ class Executor:
                 why = f"survey view {view.describe()}: path {hit or move.status.value}; skipped"
                 self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, why))
                 continue
-            moved = self._joint_move(q, view.q, 0.5, self.T_panel_dock, 0)
-            if isinstance(moved, ExecutionResult):
-                return moved
-            if moved is not MotionStatus.OK:
-                continue
+            stopped = self._run_move(move.trajectory, self.T_panel_dock, 0)  # planned, checked
+            if stopped is not None:
+                return stopped
             q = view.q
             self._hold(q, cfg.settle_s)
             fs = self.fix_source

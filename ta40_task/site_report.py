@@ -25,7 +25,7 @@ import numpy as np
 from ta40_task.config import load_env
 from ta40_task.fileio import write_atomic
 from ta40_task.panel.cad import PanelCAD
-from ta40_task.panel.interfaces import InterfaceKind, ToolKind, translate
+from ta40_task.panel.interfaces import InterfaceKind, ToolKind
 from ta40_task.panel.texture import panel_xy_to_px
 from ta40_task.tasks.plan import check_waypoints
 from ta40_task.tasks.schema import load_task
@@ -59,7 +59,8 @@ def _density(points_panel: np.ndarray, size_m: tuple[float, float]) -> np.ndarra
     return grid
 
 
-def _reach(cfg, cad: PanelCAD, name: str, kind: InterfaceKind, offsets: np.ndarray) -> dict:
+def _reach(cad: PanelCAD, T_panel_dock: np.ndarray, name: str, kind: InterfaceKind,
+           offsets: np.ndarray) -> dict:  # fmt: skip
     """How much of the envelope the shipped program for ``kind`` reaches ``name`` from."""
     from ta40_task.sim.drift import offset_to_transform
     from ta40_task.sim.urdf import robot_with_tool
@@ -69,7 +70,6 @@ def _reach(cfg, cad: PanelCAD, name: str, kind: InterfaceKind, offsets: np.ndarr
     poses = {k: v.model_copy(update={"frame": name}) for k, v in program.poses.items()}
     program = program.model_copy(update={"poses": poses})
     robot = robot_with_tool(tool)
-    T_panel_dock = np.linalg.inv(cfg.site.panel.T_world_panel.T) @ cfg.rov.T_world_dock.T
     ok, margins = 0, []
     for off in offsets:
         checks = check_waypoints(program, cad, robot, T_panel_dock @ offset_to_transform(off),
@@ -138,7 +138,7 @@ def site_report(env: str, out: Path, cache_dir: Path | None = None) -> dict:
     warnings: list[str] = []
     # Survey views, with the rig's design values.
     c = cfg.cameras
-    rig = SurveyRig.from_cameras(c.T_flange_left.T, translate(x=c.baseline_m), c.left, c.right)
+    rig = SurveyRig.design(c)
     T_panel_dock = np.linalg.inv(cfg.site.panel.T_world_panel.T) @ cfg.rov.T_world_dock.T
     robot = robot_with_tool(ToolKind.HOT_STAB)
     plan = plan_survey(T_panel_dock, robot, rig, cad.size_m, panel_map.points_panel,
@@ -165,11 +165,9 @@ def site_report(env: str, out: Path, cache_dir: Path | None = None) -> dict:
     if saturated > SATURATED_SHARE:
         warnings.append(f"the lamps saturate {saturated:.0%} of the survey view")
     # Reach over the docking envelope, per interface.
-    d = cfg.drift.envelope
-    envelope = DockingEnvelope(pos_mm=d.pos_mm, roll_deg=d.roll_deg, pitch_deg=d.pitch_deg,
-                               yaw_deg=d.yaw_deg)  # fmt: skip
+    envelope = DockingEnvelope.from_config(cfg.drift.envelope)
     offsets = np.vstack([envelope.corners(), np.zeros((1, 6))])
-    reach = {n: _reach(cfg, cad, n, i.kind, offsets) for n, i in cad.interfaces.items()}
+    reach = {n: _reach(cad, T_panel_dock, n, i.kind, offsets) for n, i in cad.interfaces.items()}
     # Feature density, at a survey's resolution.
     level = panel_map.scale_px_per_mm
     at = np.unique(level)[np.argmin(np.abs(np.log(np.unique(level) / SURVEY_PX_PER_MM)))]

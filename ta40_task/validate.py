@@ -25,7 +25,7 @@ from ta40_task.config import load_env
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
 from ta40_task.panel.cad import PanelCAD
-from ta40_task.panel.interfaces import ToolKind, translate
+from ta40_task.panel.interfaces import ToolKind
 from ta40_task.tasks.plan import check_frames, check_waypoints, plan_program
 from ta40_task.tasks.schema import load_task
 from ta40_task.tasks.survey_plan import Q_REF, SurveyRig, survey_start
@@ -34,6 +34,14 @@ from ta40_task.versions import package_versions
 CONTROL_DT_S = 1 / 60
 NOMINAL_INDEX = 64
 """The nominal dock's place among the dockings tried (after the 64 corners)."""
+
+
+def _replay_suffix(path: Path) -> str:
+    """The replay file's format from its name, ``.csv`` or ``.json``; else ``ValidateError``."""
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".json"):
+        raise ValidateError(f"--trajectory {path}: expected a .csv or .json file name")
+    return suffix
 
 
 def write_trajectory(plans: list, path: Path) -> Path:
@@ -47,9 +55,7 @@ def write_trajectory(plans: list, path: Path) -> Path:
     Raises:
         ValidateError: For another file extension.
     """
-    suffix = path.suffix.lower()
-    if suffix not in (".csv", ".json"):
-        raise ValidateError(f"--trajectory {path}: expected a .csv or .json file name")
+    suffix = _replay_suffix(path)
     t0 = 0.0
     segments = []
     for p in plans:
@@ -136,8 +142,8 @@ def validate_program(
     from ta40_task.sim.plan_check import CadPlanChecker
     from ta40_task.sim.urdf import robot_with_tool, tool_spec
 
-    if trajectory_out is not None and Path(trajectory_out).suffix.lower() not in (".csv", ".json"):
-        raise ValidateError(f"--trajectory {trajectory_out}: expected a .csv or .json file name")
+    if trajectory_out is not None:
+        _replay_suffix(Path(trajectory_out))  # refused before the sweep, not after
     if envelope_png is not None and Path(envelope_png).suffix.lower() != ".png":
         raise ValidateError(f"--envelope-png {envelope_png}: expected a .png file name")
     program = load_task(task)
@@ -146,9 +152,7 @@ def validate_program(
     check_frames(program, cad)
     tool = ToolKind(program.tool.value)
     robot = robot_with_tool(tool)
-    d = cfg.drift.envelope
-    envelope = DockingEnvelope(pos_mm=d.pos_mm, roll_deg=d.roll_deg, pitch_deg=d.pitch_deg,
-                               yaw_deg=d.yaw_deg)  # fmt: skip
+    envelope = DockingEnvelope.from_config(cfg.drift.envelope)
     rng = np.random.default_rng(seed)
     # The corners, the nominal dock, then the random dockings.
     nominal_plans: list = []
@@ -159,8 +163,7 @@ def validate_program(
     T_panel_dock = np.linalg.inv(T_world_panel) @ T_world_dock
     q_ref = Q_REF
     cams = cfg.cameras
-    rig = SurveyRig.from_cameras(cams.T_flange_left.T, translate(x=cams.baseline_m), cams.left,
-                                 cams.right)  # fmt: skip
+    rig = SurveyRig.design(cams)
     survey_q = survey_start(T_panel_dock, robot, rig, tuple(cfg.site.panel.size_m),
                             cams.survey_distance_m, q_ref)  # fmt: skip
     margin, singular = math.radians(margin_deg), math.radians(singular_deg)

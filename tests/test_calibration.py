@@ -439,7 +439,7 @@ def test_another_rig_gets_its_calibration_views_planned():
 def test_a_start_near_a_close_panel_may_be_left_for_the_board():
     """A panel 15 cm nearer and 14 cm lower than the reference: the survey pose the arm starts
     from lies inside the panel's box inflated by the docking envelope. Leaving it is allowed."""
-    from ta40_task.panel.interfaces import ToolKind, translate
+    from ta40_task.panel.interfaces import ToolKind
     from ta40_task.sim.calibration_site import BoardMount, _Obstacles, plan_views
     from ta40_task.sim.urdf import robot_with_tool
     from ta40_task.tasks.survey_plan import Q_REF, SurveyRig, survey_start
@@ -448,7 +448,7 @@ def test_a_start_near_a_close_panel_may_be_left_for_the_board():
         "xyz_m": [1.7542, -0.0951, 1.0644], "rpy_deg": [91.384, 0.0, -96.932]}}}})
     robot = robot_with_tool(ToolKind.HOT_STAB)
     c = config.cameras
-    rig = SurveyRig.from_cameras(c.T_flange_left.T, translate(x=c.baseline_m), c.left, c.right)
+    rig = SurveyRig.design(c)
     T_panel_dock = np.linalg.inv(config.site.panel.T_world_panel.T) @ config.rov.T_world_dock.T
     q0 = survey_start(T_panel_dock, robot, rig, tuple(config.site.panel.size_m), 1.0, Q_REF)
     obstacles = _Obstacles.from_config(config, BoardMount().T_base_face(config), SPEC, 0.12)

@@ -10,7 +10,7 @@ import pytest
 
 from ta40_task.config import load_env
 from ta40_task.kinematics import fk, singularity_distances
-from ta40_task.panel.interfaces import ToolKind, translate
+from ta40_task.panel.interfaces import ToolKind
 from ta40_task.sim.urdf import robot_with_tool
 from ta40_task.tasks.survey_plan import (
     Q_REF,
@@ -30,8 +30,7 @@ from ta40_task.tasks.survey_plan import (
 CFG = load_env("subsea_panel")
 ROBOT = robot_with_tool(ToolKind.HOT_STAB)
 CAMS = CFG.cameras
-RIG = SurveyRig.from_cameras(CAMS.T_flange_left.T, translate(x=CAMS.baseline_m), CAMS.left,
-                             CAMS.right)  # fmt: skip
+RIG = SurveyRig.design(CAMS)
 FACE = tuple(CFG.site.panel.size_m)
 SAMPLE = face_sample(FACE)
 

@@ -14,7 +14,7 @@ from ta40_task.config import load_env
 from ta40_task.kinematics import fk
 from ta40_task.motion.trajectory import check_limits
 from ta40_task.panel.cad import PanelCAD
-from ta40_task.panel.interfaces import ToolKind, translate
+from ta40_task.panel.interfaces import ToolKind
 from ta40_task.sim.urdf import robot_with_tool
 from ta40_task.tasks.plan import plan_program, pose_in_panel
 from ta40_task.tasks.schema import PROGRAMS_DIR, TaskFileError, available_tasks, load_task
@@ -74,8 +74,7 @@ def test_programs_plan_within_limits_and_end_on_their_poses(name, tool):
     program = load_task(name)
     robot = robot_with_tool(tool)
     cams = CFG.cameras
-    rig = SurveyRig.from_cameras(cams.T_flange_left.T, translate(x=cams.baseline_m), cams.left,
-                                 cams.right)  # fmt: skip
+    rig = SurveyRig.design(cams)
     q0 = survey_start(T_PANEL_DOCK, robot, rig, tuple(CFG.site.panel.size_m), 1.0,
                       np.radians([40, 40, 0, 0, 60, 0]))  # fmt: skip
     plans = plan_program(program, CAD, robot, T_PANEL_DOCK, q0, 1 / 60)
@@ -168,8 +167,7 @@ def check_replay_file(out, tmp_path):
     rows = np.genfromtxt(out, delimiter=",", skip_header=1, dtype=float)
     # The same plan as JSON, from the planner directly.
     cams = CFG.cameras
-    rig = SurveyRig.from_cameras(cams.T_flange_left.T, translate(x=cams.baseline_m), cams.left,
-                                 cams.right)  # fmt: skip
+    rig = SurveyRig.design(cams)
     q0 = survey_start(T_PANEL_DOCK, robot, rig, tuple(CFG.site.panel.size_m), 1.0, Q_REF)
     plans = plan_program(program, CAD, robot, T_PANEL_DOCK, q0, 1 / 60)
     segs = json.loads(write_trajectory(plans, tmp_path / "plan.json").read_text())["segments"]

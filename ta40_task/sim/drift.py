@@ -233,6 +233,12 @@ class DockingEnvelope:
                 raise DriftConfigError(f"{field}: expected a value {bound}, got {v}")
             object.__setattr__(self, field, v)
 
+    @classmethod
+    def from_config(cls, envelope) -> DockingEnvelope:
+        """From an environment file's ``drift.envelope`` section."""
+        return cls(pos_mm=envelope.pos_mm, roll_deg=envelope.roll_deg,
+                   pitch_deg=envelope.pitch_deg, yaw_deg=envelope.yaw_deg)  # fmt: skip
+
     @property
     def half_widths(self) -> np.ndarray:
         """Half-widths of ``(x, y, z, roll, pitch, yaw)``, shape (6,), metres and radians."""

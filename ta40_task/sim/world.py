@@ -343,12 +343,7 @@ class SubseaWorld:
         """Wall time spent so far on physics, rendering and the water model."""
 
         d = cfg.drift
-        self.envelope = drift_mod.DockingEnvelope(
-            pos_mm=d.envelope.pos_mm,
-            roll_deg=d.envelope.roll_deg,
-            pitch_deg=d.envelope.pitch_deg,
-            yaw_deg=d.envelope.yaw_deg,
-        )
+        self.envelope = drift_mod.DockingEnvelope.from_config(d.envelope)
         profile = drift_mod.DriftProfile(d.profile.value)
         self.drift_params = drift_mod.DriftParams(
             profile=profile,

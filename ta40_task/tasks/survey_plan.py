@@ -22,6 +22,7 @@ import numpy as np
 
 from ta40_task.errors import TA40Error
 from ta40_task.kinematics import RobotDescription, fk, ik, singularity_distances
+from ta40_task.vision.camera import PinholeCamera
 
 Q_REF = np.radians([40.0, 40.0, 0.0, 0.0, 60.0, 0.0])
 """Reference configuration for the IK branch of survey views and program poses, (6,), rad: the
@@ -30,24 +31,6 @@ arm reaching forward with the wrist bent, elbow up."""
 
 class SurveyPlanError(TA40Error, ValueError):
     """A survey search or rig given to the planner is invalid; the message names the field."""
-
-
-@dataclasses.dataclass(frozen=True)
-class ViewCamera:
-    """A pinhole camera for predicting what a view sees (distortion ignored).
-
-    Attributes:
-        fx, fy: Focal lengths, pixels.
-        cx, cy: Principal point, pixels.
-        width_px, height_px: Image size, pixels.
-    """
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width_px: int
-    height_px: int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,19 +46,26 @@ class SurveyRig:
 
     T_flange_left: np.ndarray
     T_left_right: np.ndarray
-    left: ViewCamera
-    right: ViewCamera
+    left: PinholeCamera
+    right: PinholeCamera
 
     @classmethod
-    def from_cameras(cls, T_flange_left: np.ndarray, T_left_right: np.ndarray, left, right):
-        """From any two camera objects with ``fx, fy, cx, cy, width_px, height_px``."""
+    def from_cameras(
+        cls, T_flange_left: np.ndarray, T_left_right: np.ndarray, left: PinholeCamera,
+        right: PinholeCamera,
+    ) -> SurveyRig:
+        """From a calibrated (or simulated) rig's mount and cameras."""
+        return cls(np.asarray(T_flange_left, float), np.asarray(T_left_right, float), left, right)
 
-        def view(c) -> ViewCamera:
-            return ViewCamera(float(c.fx), float(c.fy), float(c.cx), float(c.cy),
-                              int(c.width_px), int(c.height_px))  # fmt: skip
-
-        return cls(np.asarray(T_flange_left, float), np.asarray(T_left_right, float),
-                   view(left), view(right))  # fmt: skip
+    @classmethod
+    def design(cls, cameras) -> SurveyRig:
+        """From an environment file's ``cameras`` section: the design mount, the right camera
+        ``baseline_m`` along the left one's x, the datasheet intrinsics."""
+        T_left_right = np.eye(4)
+        T_left_right[0, 3] = cameras.baseline_m
+        return cls.from_cameras(cameras.T_flange_left.T, T_left_right,
+                                PinholeCamera(**cameras.left.model_dump()),
+                                PinholeCamera(**cameras.right.model_dump()))  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -323,7 +313,7 @@ def predicted_features(
     T_right_left = np.linalg.inv(rig.T_left_right)
     Xr = np.einsum("ij,nmj->nmi", T_right_left[:3, :3], Xl) + T_right_left[:3, 3]
 
-    def project(X: np.ndarray, c: ViewCamera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def project(X: np.ndarray, c: PinholeCamera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         z = X[..., 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             u = c.fx * X[..., 0] / z + c.cx
