@@ -124,6 +124,16 @@ class TextureConfig(_Model):
     file: str | None = None
 
 
+class AsBuiltConfig(_Model):
+    """How the panel as built departs from its CAD (``ta40_task.panel.as_built``).
+
+    The simulator renders the wear; the localiser's map is built from the CAD alone.
+    """
+
+    level: float = Field(default=0.5, ge=0.0, le=1.0)
+    seed: int = Field(default=0, ge=0)
+
+
 class PanelConfig(_Model):
     """The control panel: a vertical plate with interfaces on its face."""
 
@@ -131,6 +141,7 @@ class PanelConfig(_Model):
     size_m: Vec2 = (1.2, 0.8)
     thickness_m: float = Field(default=0.04, gt=0.0, le=0.5)
     texture: TextureConfig = TextureConfig()
+    as_built: AsBuiltConfig = AsBuiltConfig()
     interfaces: tuple[InterfaceConfig, ...] = Field(min_length=1)
 
     @field_validator("size_m")

@@ -11,6 +11,7 @@ around a base environment, varying what differs from site to site and rig to rig
 | panel size | 1.0 to 1.5 m by 0.7 to 1.0 m |
 | interfaces | 1 to 6 hot stabs and class-4 valves, 0.3 m apart; always the program's |
 | face texture | style rich, plain or fouled (a third each), any seed, grime 0.3 to 0.9 |
+| the face as built | the default wear level (``site.panel.as_built``), any seed |
 | stereo baseline | 40 to 120 mm |
 | camera mount | the reference's offsets ±15 mm, its tilt ±5 deg |
 | intrinsics | fx 540 to 720 px, principal point ±8 px; the right within 1 % and 4 px |
@@ -120,6 +121,7 @@ def generate_site(g: np.random.Generator, task: TaskName, index: int, base: EnvC
         "T_world_panel": {"xyz_m": [round(v, 4) for v in xyz],
                           "rpy_deg": [round(v, 3) for v in rpy]},
         "size_m": list(size), "texture": texture, "interfaces": interfaces,
+        "as_built": {"seed": int(g.integers(0, 2**31 - 1))},
     }  # fmt: skip
     cameras = {
         "baseline_m": baseline,

@@ -35,6 +35,7 @@ from ta40_task.config import EnvConfig, TaskName
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
 from ta40_task.kinematics import TA40, RobotDescription
+from ta40_task.panel.as_built import AsBuiltSpec, ensure_as_built_png
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import (
     Box,
@@ -383,6 +384,13 @@ class SubseaWorld:
             texture_png = self.cad.texture_file
         else:
             texture_png = ensure_texture_png(self.cad.texture_spec, cache_dir / "textures")
+        # The cameras see the panel as built; the controller's map comes from the CAD alone.
+        texture_png = ensure_as_built_png(
+            texture_png, AsBuiltSpec(p.as_built.level, p.as_built.seed), p.size_m,
+            np.array(self.cad.map_exclusions(margin_m=0.0)), cache_dir / "textures",
+        )  # fmt: skip
+        self.as_built_png = texture_png
+        """The face image the cameras see (ground truth: the CAD's texture plus the wear)."""
         self.interfaces: dict[str, dict] = {
             name: {"spec": i.spec, "center_m": i.center_m}
             for name, i in self.cad.interfaces.items()
