@@ -444,6 +444,7 @@ def _block(records: list[dict]) -> dict:
         "aborted_by_cause": dict(
             Counter(r["reason"] for r in records if r.get("outcome_class") == "aborted")
         ),
+        "steps": _steps_block(records),
         "retries": sum(int(r.get("retries", 0)) for r in records),
         "retry_time_s": summary_stats([r["retry_time_s"] for r in records if r.get("retries")]),
         "base_err_mm": {
@@ -456,6 +457,20 @@ def _block(records: list[dict]) -> dict:
             "tracked": summary_stats(_fix_ms(records, tracked=True)),
         },
     }
+
+
+def _steps_block(records: list[dict]) -> list[dict]:
+    """Per step of the program, in order: episodes that carried it out and that succeeded at it
+    (records from before multi-step programs give none)."""
+    out: list[dict] = []
+    for r in records:
+        for k, step in enumerate(r.get("steps", [])):
+            if k == len(out):
+                out.append({"name": step["name"], "interface": step["interface"],
+                            "completed": 0, "successes": 0})  # fmt: skip
+            out[k]["completed"] += bool(step["completed"])
+            out[k]["successes"] += bool(step["success"])
+    return out
 
 
 def _fix_ms(records: list[dict], tracked: bool) -> list[float]:

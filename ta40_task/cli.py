@@ -225,6 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
     site = sub.add_parser("site", help="what a site offers before anything moves, and warnings")
     site.add_argument("env", help="environment id, name or YAML path")
     site.add_argument("--out", type=Path, required=True, help="directory for site.json and PNGs")
+    site.add_argument("--task", action="append", default=[], metavar="TASK",
+                      help="a program of yours (name or YAML path): its reach per interface; "
+                           "repeat for more")  # fmt: skip
     site.add_argument("--json", action="store_true", help="print the report as JSON")
     site.set_defaults(func=_cmd_site)
     return parser
@@ -233,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _cmd_site(args: argparse.Namespace) -> int:
     from ta40_task.site_report import site_report
 
-    report = site_report(args.env, args.out)
+    report = site_report(args.env, args.out, tasks=tuple(args.task))
     if args.json:
         _print_json(report)
     else:
@@ -243,6 +246,10 @@ def _cmd_site(args: argparse.Namespace) -> int:
         for name, r in report["interfaces"].items():
             print(f"  {name:<8} {r['program']:<10} reached from {r['reachable_fraction']:.0%} "
                   f"of the envelope; {r['features_around']:.0f} features per cell around it")
+        for prog, per in report["programs"].items():
+            for name, r in per.items():
+                print(f"  {prog}: {name} reached from {r['reachable_fraction']:.0%} of the "
+                      "envelope")
         for w in report["warnings"]:
             print(f"  warning: {w}")
         print(f"  report in {args.out / 'site.json'}")
@@ -322,6 +329,11 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         ("failures by cause", ", ".join(f"{k} {v}" for k, v in
                                         summary["failures_by_cause"].items()) or "none"),
     ]  # fmt: skip
+    if len(summary["steps"]) > 1:
+        for k, st in enumerate(summary["steps"]):
+            rows.append((f"step {k + 1} ({st['interface']})",
+                         f"{st['successes']}/{summary['episodes']} succeeded, "
+                         f"{st['completed']} carried out: {st['name']}"))  # fmt: skip
     fix = summary["base_err_mm"]["survey_fix"]
     if fix["n"]:
         rows.append(("survey fix error", f"median {fix['median']:.2f} mm, p95 {fix['p95']:.2f} mm"))
@@ -411,6 +423,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"{result['task']} ({result['mode']}): success={result['success']} "
               f"reason={result['reason']} base_err={result['base_err_mm']:.2f} mm "
               f"sim {result['sim_time_s']:.1f} s in {result['wall_time_s']:.1f} s")  # fmt: skip
+        if len(result["steps"]) > 1:
+            for k, st in enumerate(result["steps"]):
+                state = "success" if st["success"] else (
+                    "not carried out" if not st["completed"] else "failed")  # fmt: skip
+                print(f"  step {k + 1} {st['name']} ({st['interface']}): {state}")
     return 0
 
 

@@ -335,17 +335,27 @@ class SubseaPanelEnv(gym.Env):
 
     def _evaluate(self) -> None:
         """Score the state once a step, from ground truth; reward and info both read it."""
-        out = self._outcome()
+        outs = self._outcomes()
         T_panel_tool = self._T_panel_world @ self._world.true_T_world_tool()
         d_pos, d_rot = pose_error(T_panel_tool, self.T_panel_goal)
         self._goal_err = (float(d_pos), float(d_rot))
-        self._success, self._damaged = bool(out.success), bool(out.damaged)
+        # A multi-step program succeeds when every interface it works on is in its goal state.
+        self._success = all(bool(o.success) for o in outs)
+        self._damaged = any(bool(o.damaged) for o in outs)
+
+    def _outcomes(self) -> list:
+        """Each interface's outcome, in the order the program first reaches them."""
+        out = []
+        for name in self.program.interfaces:
+            span = next(s for s in self.program.spans if s.interface == name)
+            if span.success.kind == "hot_stab":
+                out.append(self._world.hot_stab_outcome(name))
+            else:
+                out.append(self._world.valve_outcome(name, self.program.turn_rad_at(name)))
+        return out
 
     def _outcome(self):
-        crit = self.program.success
-        if crit.kind == "hot_stab":
-            return self._world.hot_stab_outcome(crit.interface)
-        return self._world.valve_outcome(crit.interface, self.program.turn_rad)
+        return self._outcomes()[-1]
 
     def _score(self) -> tuple[float, bool]:
         if self.reward_type is RewardType.DENSE:

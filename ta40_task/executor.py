@@ -47,8 +47,8 @@ from ta40_task.supervisor import (
     SupervisorConfig,
     Verdict,
 )
-from ta40_task.tasks.plan import pose_in_panel
-from ta40_task.tasks.schema import JointMove, Line, PoseRef, TaskProgram, Turn
+from ta40_task.tasks.plan import path_in_panel, plan_tool_path, pose_in_panel, tool_in_interface
+from ta40_task.tasks.schema import JointMove, Line, TaskProgram, ToolPath, Turn
 from ta40_task.tasks.survey_plan import (
     Q_REF,
     SurveyOrder,
@@ -482,16 +482,24 @@ class Executor:
         else:
             T_pb = self._measure(mode, T_pb)
 
-        # 2. The segments, under the supervisor.
-        first, retry_from = _engagement(program, self.cad)
-        # The sensors are watched from the line that approaches the interface on: a gust can
-        # throw the vehicle at the panel before the tool is in.
-        watch = first
-        if first is not None and retry_from is not None and first - 1 > retry_from:
-            watch = first - 1
+        # 2. The segments, step by step, under the supervisor.
+        spans = program.spans
+        k, stop = -1, 0
+        first = retry_from = watch = None
         t_back_off: float | None = None
         i = 0
         while i < len(program.segments):
+            if i == stop:  # a step begins: its own engagement, stand-off and retries
+                k += 1
+                stop = spans[k].stop
+                first, retry_from = _engagement(program, self.cad, spans[k].first, stop)
+                # The sensors are watched from the line that approaches the interface on: a
+                # gust can throw the vehicle at the panel before the tool is in.
+                watch = first
+                if first is not None and retry_from is not None and first - 1 > retry_from:
+                    watch = first - 1
+                t_back_off = None
+                self._sup.new_step()
             seg = program.segments[i]
             if i == watch:
                 self._attempt = _Attempt(
@@ -502,7 +510,7 @@ class Executor:
                 if t_back_off is not None:
                     self._retry_s += self.robot.time_s - t_back_off
                 if mode is Mode.CLOSED:
-                    q, T_pb, verdict = self._hold_for_entry(q, T_pb, program, seg)
+                    q, T_pb, verdict = self._hold_for_entry(q, T_pb, program, i)
                     if verdict.decision is Decision.BACK_OFF:
                         t_back_off = self.robot.time_s
                         got = self._back_off_and_decide(
@@ -554,7 +562,7 @@ class Executor:
                     continue
                 q, T_pb = result
             if getattr(seg, "checkpoint", False) and mode is not Mode.OPEN:
-                q, T_pb = self._checkpoint(q, T_pb, program.poses[seg.to], mode)
+                q, T_pb = self._checkpoint(q, T_pb, _end_in_panel(seg, program, self.cad), mode)
             i += 1
         return self._result(Cause.NONE, "", T_pb, len(program.segments))
 
@@ -578,7 +586,7 @@ class Executor:
         if verdict.decision is not Decision.RETRY:
             return self._result(Cause.BACK_OFF, verdict.reason, T_pb, i, aborted=True)
         ref = program.poses[program.segments[retry_from].to]
-        return self._checkpoint(q, T_pb, ref, mode)
+        return self._checkpoint(q, T_pb, pose_in_panel(ref, self.cad), mode)
 
     def _result(
         self, cause: Cause, detail: str, T_pb: np.ndarray, done: int, *, aborted: bool = False
@@ -592,15 +600,15 @@ class Executor:
 
     # --- supervision ----------------------------------------------------------------------
 
-    def _hold_for_entry(self, q, T_pb, program: TaskProgram, seg):
+    def _hold_for_entry(self, q, T_pb, program: TaskProgram, i: int):
         """Hold in free water until the supervisor lets the tool in: ``(q, T_pb, verdict)``.
 
         While holding, the base is re-localised every ``hold_period_s`` (tracked when the
         tracker holds the panel) and the arm kept on its pose as each fix puts it."""
         cfg = self.config
         sup, fs = self._sup, self.fix_source
-        ref = _pose_before(program, seg)
-        p_work = pose_in_panel(program.poses[seg.to], self.cad)[:3, 3]
+        ref = _pose_before(program, i, self.cad)
+        p_work = _end_in_panel(program.segments[i], program, self.cad)[:3, 3]
         t0 = self.robot.time_s
         last_reason = None
         while True:
@@ -632,10 +640,12 @@ class Executor:
             # from the estimate; a larger drift is followed, so as not to leave the axis.
             q = self._onto(q, T_pb, ref, HOLD_FOLLOW_M)
 
-    def _onto(self, q: np.ndarray, T_pb: np.ndarray, ref: PoseRef, tol_m: float) -> np.ndarray:
+    def _onto(
+        self, q: np.ndarray, T_pb: np.ndarray, T_panel_tool: np.ndarray, tol_m: float
+    ) -> np.ndarray:
         """Move (slowly, checked) onto the pose ``ref`` as the estimate ``T_pb`` puts it, if the
         tool is further than ``tol_m`` from it; the joints the arm ends at."""
-        T_goal = np.linalg.inv(T_pb) @ pose_in_panel(ref, self.cad)
+        T_goal = np.linalg.inv(T_pb) @ T_panel_tool
         T_now = fk(q, self.model) @ self.model.tool
         if np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]) <= tol_m:
             return q
@@ -679,13 +689,13 @@ class Executor:
         return got
 
     def _first_hit(
-        self, q_samples: np.ndarray, T_pb: np.ndarray, turning: bool = False
+        self, q_samples: np.ndarray, T_pb: np.ndarray, in_interface: bool = False
     ) -> Collision | None:
         """Where the planned motion first hits the site as the CAD puts it at the estimate
         ``T_pb``; None if it is clear (or there is no checker)."""
         if self.plan_checker is None:
             return None
-        return self.plan_checker.first_collision(q_samples, T_pb, turning=turning)
+        return self.plan_checker.first_collision(q_samples, T_pb, in_interface=in_interface)
 
     def _refused(self, hit: Collision, T_pb: np.ndarray, i: int) -> ExecutionResult:
         """The result of a motion refused before it started (the arm stopped where it is)."""
@@ -694,8 +704,9 @@ class Executor:
             self._sup.note(self.robot.time_s, Phase.TRANSIT, Verdict(Decision.ABORT, why))
         return self._result(Cause.PLAN_COLLISION, why, T_pb, max(i, 0), aborted=True)
 
-    def _checkpoint(self, q, T_pb, ref, mode):
-        """Re-localise at rest and move onto the pose just reached as the new estimate puts it."""
+    def _checkpoint(self, q, T_pb, T_panel_tool, mode):
+        """Re-localise at rest and move onto the pose just reached (``T_panel_tool``, (4, 4),
+        panel frame) as the new estimate puts it."""
         cfg = self.config
         self._hold(q, cfg.settle_s)
         new = self._measure(mode, T_pb)
@@ -703,7 +714,7 @@ class Executor:
             self._hold(q, cfg.localisation_latency_s)  # processing the pair
         if new is None:
             return q, T_pb
-        T_goal = np.linalg.inv(new) @ pose_in_panel(ref, self.cad)
+        T_goal = np.linalg.inv(new) @ T_panel_tool
         sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
         if sol.ok and self._joint_move(q, sol.q, 0.2, new, -1) is MotionStatus.OK:
             q = sol.q
@@ -737,6 +748,10 @@ class Executor:
                 speed_m_s=seg.speed_m_s, accel_m_s2=seg.accel_m_s2, jerk_m_s3=seg.jerk_m_s3
             )
             fixes = sorted(seg.relocalise_at_m) if mode is Mode.CLOSED else []
+        elif isinstance(seg, ToolPath):
+            T_panel_goal = path_in_panel(seg, self.cad)[-1]
+            pose_dist = math.inf  # a path meets no stop: checked whole, never pressed
+            fixes = []
         else:
             assert isinstance(seg, Turn)
             T_panel_goal = T_panel_start.copy()
@@ -746,8 +761,11 @@ class Executor:
             fixes = []
             pose_dist = 0.0
         track = seg.track_period_s if mode is Mode.CLOSED else 0.0
-        plan = plan_line(T_base_tool0, np.linalg.inv(T_pb) @ T_panel_goal, q, self.model, dt,
-                         **speed)  # fmt: skip
+        if isinstance(seg, ToolPath):  # re-mapped with this estimate, re-timed in the limits
+            plan = plan_tool_path(seg, self.cad, self.model, np.linalg.inv(T_pb), q, dt)
+        else:
+            plan = plan_line(T_base_tool0, np.linalg.inv(T_pb) @ T_panel_goal, q, self.model,
+                             dt, **speed)  # fmt: skip
         if not plan.ok:
             cause = Cause.UNREACHABLE if plan.status is MotionStatus.UNREACHABLE else Cause.LIMITS
             return self._result(cause, f"segment {i}: {plan.status.value} {plan.detail}", T_pb, i)
@@ -758,7 +776,8 @@ class Executor:
         n = len(q_ref)
         # Checked up to the pose: a press past it is meant to meet the stop.
         clear = travelled <= pose_dist + 1e-3 if isinstance(seg, Line) else np.ones(n, bool)
-        hit = self._first_hit(q_ref[clear], T_pb, turning=isinstance(seg, Turn))
+        in_iface = isinstance(seg, Turn) or tool_in_interface(T_panel_start, self.cad)
+        hit = self._first_hit(q_ref[clear], T_pb, in_interface=in_iface)
         if hit is not None:
             if retreat:  # leaving is still the best there is
                 why = f"retreating though the plan is not clear ({hit})"
@@ -768,7 +787,7 @@ class Executor:
                 return _BackOff(q, T_pb, f"segment {i}: touching at its start ({hit})")
             else:
                 return self._refused(hit, T_pb, i)
-        frame = program.poses[seg.to].frame if isinstance(seg, Line) else None
+        frame = _end_frame(seg, program)
         iface = self.cad.interfaces.get(frame) if frame is not None else None
         T_iface_panel = np.linalg.inv(iface.T_panel_iface) if iface is not None else None
         att = self._attempt if (engaged or retreat) else None
@@ -781,7 +800,7 @@ class Executor:
         press_before = att.press_m if att is not None else 0.0
         # Approaching in free water, a fix that jumps is the gate's business, not a reason to
         # back off: only contact is.
-        approaching = isinstance(seg, Line) and not _engages(seg, program, self.cad)
+        approaching = isinstance(seg, (Line, ToolPath)) and not _engages(seg, program, self.cad)
         turning = isinstance(seg, Turn)
         if retreat:
             phase = Phase.RETREAT
@@ -964,30 +983,50 @@ def _in_interface(T_panel_tool: np.ndarray, T_iface_panel: np.ndarray | None) ->
 
 
 def _engages(seg, program: TaskProgram, cad: PanelCAD) -> bool:
-    """A segment that goes into an interface: a line to a pose behind its mouth, or a turn."""
+    """A segment that goes into an interface: a line or a tool path to a pose behind its
+    mouth, or a turn."""
     if isinstance(seg, Turn):
         return True
+    if isinstance(seg, ToolPath):
+        return seg.frame in cad.interfaces and seg.points[-1][2] < 0.0
     if not isinstance(seg, Line):
         return False
     ref = program.poses[seg.to]
     return ref.frame in cad.interfaces and ref.xyz_m[2] < 0.0
 
 
-def _engagement(program: TaskProgram, cad: PanelCAD) -> tuple[int | None, int | None]:
-    """``(first, retry_from)``: the first segment that engages (None if none does), and the
-    last checkpoint before it, where a retry starts from (None if there is none)."""
-    first = next((i for i, s in enumerate(program.segments) if _engages(s, program, cad)), None)
+def _end_frame(seg, program: TaskProgram) -> str | None:
+    """The frame a line's or a path's end is given in (None for a turn)."""
+    if isinstance(seg, ToolPath):
+        return seg.frame
+    return program.poses[seg.to].frame if isinstance(seg, Line) else None
+
+
+def _end_in_panel(seg, program: TaskProgram, cad: PanelCAD) -> np.ndarray:
+    """``T_panel_tool`` where a move or path ends, (4, 4), metres."""
+    if isinstance(seg, ToolPath):
+        return path_in_panel(seg, cad)[-1]
+    return pose_in_panel(program.poses[seg.to], cad)
+
+
+def _engagement(
+    program: TaskProgram, cad: PanelCAD, lo: int, hi: int
+) -> tuple[int | None, int | None]:
+    """``(first, retry_from)`` of the step made of segments ``lo`` to ``hi - 1``: its first
+    segment that engages (None if none does), and the last checkpoint of the step before it,
+    where a retry starts from (None if there is none)."""
+    first = next((i for i in range(lo, hi) if _engages(program.segments[i], program, cad)), None)
     if first is None:
         return None, None
-    checkpoints = [i for i in range(first) if getattr(program.segments[i], "checkpoint", False)]
+    checkpoints = [i for i in range(lo, first) if getattr(program.segments[i], "checkpoint", False)]
     return first, (checkpoints[-1] if checkpoints else None)
 
 
-def _pose_before(program: TaskProgram, seg) -> PoseRef:
-    """The pose the arm is at when a segment starts (the last ``to`` before it)."""
-    i = program.segments.index(seg)
+def _pose_before(program: TaskProgram, i: int, cad: PanelCAD) -> np.ndarray:
+    """``T_panel_tool`` where the arm is when segment ``i`` starts (the end of the last move
+    or path before it), (4, 4), metres."""
     for prev in reversed(program.segments[:i]):
-        if getattr(prev, "to", None) is not None:
-            return program.poses[prev.to]
+        if getattr(prev, "to", None) is not None or isinstance(prev, ToolPath):
+            return _end_in_panel(prev, program, cad)
     raise ValueError(f"segments.{i}: no pose before it")
 

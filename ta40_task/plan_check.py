@@ -37,14 +37,15 @@ class PlanChecker(Protocol):
     """Checks planned joint motions against the site's CAD."""
 
     def first_collision(
-        self, q: np.ndarray, T_panel_base: np.ndarray, *, turning: bool = False
+        self, q: np.ndarray, T_panel_base: np.ndarray, *, in_interface: bool = False
     ) -> Collision | None:
         """The first collision along a planned motion, or None if it is clear.
 
         Args:
             q: Joint samples, shape (n, 6), radians, in time order.
             T_panel_base: Where the base is taken to be, (4, 4), panel frame.
-            turning: The motion turns a valve: the tool may touch the interfaces (it sits in a
+            in_interface: The tool works in an interface (it turns a valve, or leaves the
+                interface it is in): the tool may touch the interfaces (it sits in a
                 bucket and pushes its paddle round), not the panel, vehicle or sea floor.
 
         Returns:

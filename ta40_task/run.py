@@ -24,7 +24,7 @@ from ta40_task.robot_interface import (
     ToolReading,
 )
 from ta40_task.survey import build_localiser
-from ta40_task.tasks.schema import load_task
+from ta40_task.tasks.schema import StepSpan, load_task
 from ta40_task.vision.track import PanelTracker, TrackerConfig
 
 
@@ -190,18 +190,31 @@ class EpisodeRunner:
                 return False
         return not w.touching_site()
 
+    def _steps(self, w, result) -> list[tuple[StepSpan, object, bool]]:
+        """Each step, its outcome from ground truth at the end, and whether it was carried out.
+
+        A valve is judged on the turn of every step at it; a hot stab (only ever the last
+        step) on being seated."""
+        out = []
+        for span in self.program.spans:
+            done = result.segments_done >= span.stop
+            if span.success.kind == "hot_stab":
+                got = w.hot_stab_outcome(span.interface)
+            else:
+                got = w.valve_outcome(span.interface, self.program.turn_rad_at(span.interface))
+            out.append((span, got, done))
+        return out
+
     def _record(self, w, result, mode: Mode, seed: int, T_panel_world: np.ndarray) -> dict:
         """The episode's JSON-ready record, scored from the world's ground truth."""
         T_true = T_panel_world @ w.true_T_world_base()
         base_err = 1e3 * float(np.linalg.norm(result.T_panel_base[:3, 3] - T_true[:3, 3]))
         crit = self.program.success
-        if crit.kind == "hot_stab":
-            outcome = w.hot_stab_outcome(crit.interface)
-            final_err = 1e3 * outcome.lateral_error_m
-        else:
-            outcome = w.valve_outcome(crit.interface, self.program.turn_rad)
-            final_err = None  # no lateral error for a valve; None is strict JSON, NaN is not
-        success = result.completed and outcome.success
+        steps = self._steps(w, result)
+        outcome = steps[-1][1]
+        # No lateral error for a valve: None is strict JSON, NaN is not.
+        final_err = 1e3 * outcome.lateral_error_m if crit.kind == "hot_stab" else None
+        success = result.completed and all(done and out.success for _, out, done in steps)
         if success:
             reason = "none"
         elif not result.completed:
@@ -244,6 +257,9 @@ class EpisodeRunner:
             "retries": result.retries, "retry_time_s": result.retry_time_s,
             "decisions": list(result.decisions),
             "base_err_mm": base_err, "final_err_mm": final_err, "outcome": outcome.__dict__,
+            "steps": [{"name": span.name, "interface": span.interface, "completed": done,
+                       "success": bool(done and out.success), "outcome": out.__dict__}
+                      for span, out, done in steps],
             "true_docking_offset": w.docking_offset.tolist(), "drift_rms_mm": drift_rms_mm,
             "true_drift_speed_max_mm_s": speed_max,
             "fixes": fixes, "sim_time_s": w.time_s, "setup_s": self.setup_s,

@@ -6,7 +6,8 @@ docking envelope) it reports:
 - the calibration views the rig's session can plan (``sim.calibration_site.plan_views``);
 - for each interface, from how much of the docking envelope the arm reaches the shipped
   program's poses for its kind, with the joint-limit and singularity margins (``reach_map.png``
-  draws it over the face);
+  draws it over the face); and the same for each of the user's own programs, per interface it
+  works on (``reach_<program>.png``);
 - the face's mapped features per 10 cm cell at a survey's resolution (``feature_density.png``);
 - the survey view as the cameras would see it: the share of saturated pixels;
 - warnings: an interface in a low-texture region, an interface out of reach from part of the
@@ -27,8 +28,8 @@ from ta40_task.fileio import write_atomic
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import InterfaceKind, ToolKind
 from ta40_task.panel.texture import panel_xy_to_px
-from ta40_task.tasks.plan import check_waypoints
-from ta40_task.tasks.schema import load_task
+from ta40_task.tasks.plan import check_frames, check_waypoints
+from ta40_task.tasks.schema import TaskProgram, load_task
 from ta40_task.tasks.survey_plan import Q_REF, SurveyRig, SurveySearch, plan_survey
 from ta40_task.versions import package_versions
 from ta40_task.vision.panel_map import PanelMapSpec, load_or_build_panel_map
@@ -59,37 +60,52 @@ def _density(points_panel: np.ndarray, size_m: tuple[float, float]) -> np.ndarra
     return grid
 
 
-def _reach(cad: PanelCAD, T_panel_dock: np.ndarray, name: str, kind: InterfaceKind,
-           offsets: np.ndarray) -> dict:  # fmt: skip
-    """How much of the envelope the shipped program for ``kind`` reaches ``name`` from."""
+def _reach_program(cad: PanelCAD, T_panel_dock: np.ndarray, program: TaskProgram,
+                   offsets: np.ndarray) -> dict[str, dict]:  # fmt: skip
+    """Per interface a program's poses are given in: from how much of the envelope the arm
+    reaches all of them, and the least joint-limit or singularity margin where it does."""
     from ta40_task.sim.drift import offset_to_transform
     from ta40_task.sim.urdf import robot_with_tool
 
-    task, tool = PROGRAMS[kind]
-    program = load_task(task)
-    poses = {k: v.model_copy(update={"frame": name}) for k, v in program.poses.items()}
-    program = program.model_copy(update={"poses": poses})
-    robot = robot_with_tool(tool)
-    ok, margins = 0, []
+    robot = robot_with_tool(ToolKind(program.tool.value))
+    frames = sorted({ref.frame for ref in program.poses.values()} & set(cad.interfaces))
+    ok = dict.fromkeys(frames, 0)
+    margins: dict[str, list[float]] = {f: [] for f in frames}
     for off in offsets:
         checks = check_waypoints(program, cad, robot, T_panel_dock @ offset_to_transform(off),
                                  Q_REF)  # fmt: skip
-        good = all(c.reachable for c in checks)
-        ok += good
-        if good:
-            margins.append(min(min(c.limit_margin_rad for c in checks),
-                               min(min(c.wrist_margin_rad, c.elbow_margin_rad) for c in checks)))
-    return {"program": task, "reachable_fraction": ok / len(offsets),
-            "least_margin_deg": math.degrees(min(margins)) if margins else None}  # fmt: skip
+        for f in frames:
+            mine = [c for c in checks if program.poses[c.name].frame == f]
+            if all(c.reachable for c in mine):
+                ok[f] += 1
+                margins[f].append(min(min(c.limit_margin_rad for c in mine), min(
+                    min(c.wrist_margin_rad, c.elbow_margin_rad) for c in mine)))  # fmt: skip
+    return {f: {"program": program.name, "reachable_fraction": ok[f] / len(offsets),
+                "least_margin_deg": math.degrees(min(margins[f])) if margins[f] else None}
+            for f in frames}  # fmt: skip
 
 
-def _draw(texture: np.ndarray, cad: PanelCAD, grid: np.ndarray, reach: dict, out: Path) -> None:
-    """``reach_map.png`` and ``feature_density.png``, drawn over the face."""
+def _reach(cad: PanelCAD, T_panel_dock: np.ndarray, name: str, kind: InterfaceKind,
+           offsets: np.ndarray) -> dict:  # fmt: skip
+    """How much of the envelope the shipped program for ``kind`` reaches ``name`` from."""
+    program = load_task(PROGRAMS[kind][0])
+    poses = {k: v.model_copy(update={"frame": name}) for k, v in program.poses.items()}
+    program = program.model_copy(update={"poses": poses})
+    return _reach_program(cad, T_panel_dock, program, offsets)[name]
+
+
+def _face(texture: np.ndarray) -> tuple[np.ndarray, float]:
+    """The face drawn 800 px wide (BGR), and its scale from texture pixels."""
     scale = 800.0 / texture.shape[1]
     face = cv2.resize(texture, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-    face = cv2.cvtColor(face, cv2.COLOR_RGB2BGR)
+    return cv2.cvtColor(face, cv2.COLOR_RGB2BGR), scale
+
+
+def _draw_reach(texture: np.ndarray, cad: PanelCAD, reach: dict, path: Path) -> None:
+    """A reach map: a disc per interface, green (reached from the whole envelope) to red
+    (never); grey where ``reach`` has no entry (a program that does not work there)."""
+    face, scale = _face(texture)
     spec = cad.texture_spec
-    # Reach: a disc per interface, green (reached from the whole envelope) to red (never).
     img = (0.6 * face).astype(np.uint8)
     for name, iface in cad.interfaces.items():
         x, y = iface.center_m
@@ -98,12 +114,21 @@ def _draw(texture: np.ndarray, cad: PanelCAD, grid: np.ndarray, reach: dict, out
         else:
             u = (x / cad.size_m[0] + 0.5) * face.shape[1]
             v = (0.5 - y / cad.size_m[1]) * face.shape[0]
+        if name not in reach:
+            cv2.circle(img, (int(u), int(v)), 28, (128, 128, 128), 2)
+            continue
         f = reach[name]["reachable_fraction"]
         colour = (0, int(255 * f), int(255 * (1 - f)))
         cv2.circle(img, (int(u), int(v)), 28, colour, -1)
         cv2.putText(img, f"{name} {f:.0%}", (int(u) - 40, int(v) - 34),
                     cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)  # fmt: skip
-    write_atomic(out / "reach_map.png", lambda p: cv2.imwrite(str(p), img))
+    write_atomic(path, lambda p: cv2.imwrite(str(p), img))
+
+
+def _draw(texture: np.ndarray, cad: PanelCAD, grid: np.ndarray, reach: dict, out: Path) -> None:
+    """``reach_map.png`` and ``feature_density.png``, drawn over the face."""
+    _draw_reach(texture, cad, reach, out / "reach_map.png")
+    face, _ = _face(texture)
     # Density: the cells' feature counts as a heat map over the face.
     norm = np.clip(grid / max(1, np.percentile(grid, 95)), 0, 1)
     heat = cv2.applyColorMap((255 * norm).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
@@ -117,8 +142,18 @@ def _draw(texture: np.ndarray, cad: PanelCAD, grid: np.ndarray, reach: dict, out
     write_atomic(out / "feature_density.png", lambda p: cv2.imwrite(str(p), mix))
 
 
-def site_report(env: str, out: Path, cache_dir: Path | None = None) -> dict:
-    """Report on a site (see the module), writing ``site.json`` and the two PNGs into ``out``.
+def site_report(
+    env: str, out: Path, cache_dir: Path | None = None, tasks: tuple[str | Path, ...] = ()
+) -> dict:
+    """Report on a site (see the module), writing ``site.json`` and the PNGs into ``out``.
+
+    Args:
+        env: The environment (id, name or YAML path).
+        out: Directory for the report.
+        cache_dir: Cache root; None is the default.
+        tasks: The user's own programs (names or YAML paths): for each, the reach over the
+            envelope per interface it works on (``programs`` in the report), and
+            ``reach_<name>.png``.
 
     Raises:
         ta40_task.errors.TA40Error: For a bad environment file (one line naming the file and
@@ -132,6 +167,9 @@ def site_report(env: str, out: Path, cache_dir: Path | None = None) -> dict:
     cfg = load_env(env)
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     cad = PanelCAD.from_config(cfg)
+    programs = [load_task(t) for t in tasks]
+    for program in programs:  # before any work: a bad program is one line
+        check_frames(program, cad)
     texture = cad.texture(cache / "textures")
     spec = PanelMapSpec(size_m=cad.size_m, exclusions=cad.map_exclusions())
     panel_map = load_or_build_panel_map(texture, spec, cache / "panel_maps")
@@ -191,20 +229,34 @@ def site_report(env: str, out: Path, cache_dir: Path | None = None) -> dict:
         if around.mean() < LOW_TEXTURE_FEATURES:
             warnings.append(f"{name} is in a low-texture region: {around.mean():.0f} mapped "
                             f"features per {100 * CELL_M:.0f} cm cell around it")  # fmt: skip
+    per_program = {}
+    files = {"reach_map": str(out / "reach_map.png"),
+             "feature_density": str(out / "feature_density.png")}  # fmt: skip
+    for program in programs:
+        r = _reach_program(cad, T_panel_dock, program, offsets)
+        per_program[program.name] = r
+        for name, got in r.items():
+            if got["reachable_fraction"] < 1.0:
+                warnings.append(f"{program.name}: its poses at {name} are out of reach from "
+                                f"{1 - got['reachable_fraction']:.0%} of the docking envelope")
     out.mkdir(parents=True, exist_ok=True)
     _draw(texture, cad, grid, reach, out)
+    for program in programs:
+        path = out / f"reach_{program.name}.png"
+        _draw_reach(texture, cad, per_program[program.name], path)
+        files[f"reach_{program.name}"] = str(path)
     report = {
         "command": "site",
         "env": cfg.id,
         "survey_views": survey,
         "calibration_views": calibration,
         "interfaces": reach,
+        "programs": per_program,
         "feature_density": {"cell_m": CELL_M, "px_per_mm": float(at), "per_cell": grid.tolist(),
                             "median": float(np.median(grid)), "min": int(grid.min())},
         "survey_view_saturated_share": saturated,
         "warnings": warnings,
-        "files": {"reach_map": str(out / "reach_map.png"),
-                  "feature_density": str(out / "feature_density.png")},
+        "files": files,
         "versions": package_versions("ta40_task", "numpy", "opencv-python-headless"),
     }  # fmt: skip
     text = json.dumps(report, indent=2)

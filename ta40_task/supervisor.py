@@ -195,6 +195,8 @@ class Supervisor:
         self.config = config
         self.retries = retries
         self.retries_used = 0
+        """Retries used over the whole execution."""
+        self._step_retries = 0
         self.log: list[LoggedDecision] = []
         self.encoders_trusted = True
         """False once an encoder reading has jumped: the arm is then stopped on its last
@@ -273,11 +275,17 @@ class Supervisor:
             return Verdict(Decision.BACK_OFF, why)
         return GO
 
+    def new_step(self) -> None:
+        """A program's next step begins: it has its own ``retries``."""
+        self._step_retries = 0
+
     def after_back_off(self, reason: str) -> Verdict:
-        """After a back-off to the stand-off: retry while retries are left, else abort."""
-        if self.retries_used < self.retries:
+        """After a back-off to the stand-off: retry while the step has retries left, else
+        abort."""
+        if self._step_retries < self.retries:
+            self._step_retries += 1
             self.retries_used += 1
-            return Verdict(Decision.RETRY, f"attempt {self.retries_used + 1}: after {reason}")
+            return Verdict(Decision.RETRY, f"attempt {self._step_retries + 1}: after {reason}")
         return Verdict(Decision.ABORT, f"{reason}; no retries left")
 
 

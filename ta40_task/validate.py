@@ -7,7 +7,8 @@ and checked:
 - every segment planned (Ruckig durations, the sampled trajectory within all limits);
 - no collision of the arm or tool with the panel, the receptacles, the ROV or the sea floor
   (``CadPlanChecker``, the check the executor makes before every motion), except the tool on
-  the valve's bucket and paddle while turning, which the task expects.
+  the valve's bucket and paddle while turning, or the interface a line leaves, which the task
+  expects.
 
 The safe envelope reported is the largest scaled copy of the envelope in which every docking
 tried passed (up to the farthest passing one nearer than the nearest that failed).
@@ -24,9 +25,10 @@ import numpy as np
 from ta40_task.config import load_env
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
+from ta40_task.kinematics import fk
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
-from ta40_task.tasks.plan import check_frames, check_waypoints, plan_program
+from ta40_task.tasks.plan import check_frames, check_waypoints, plan_program, tool_in_interface
 from ta40_task.tasks.schema import load_task
 from ta40_task.tasks.survey_plan import Q_REF, SurveyRig, survey_start
 from ta40_task.versions import package_versions
@@ -202,7 +204,9 @@ def validate_program(
                 if p.trajectory is None:
                     continue
                 hit = checker.first_collision(
-                    p.trajectory.q, T_panel_base, turning=p.kind == "turn"
+                    p.trajectory.q, T_panel_base,
+                    in_interface=p.kind == "turn" or tool_in_interface(
+                        T_panel_base @ fk(p.trajectory.q[0], robot) @ robot.tool, cad),
                 )
                 if hit is not None:
                     reasons.append(f"segment {p.index} ({p.kind}): {hit}")

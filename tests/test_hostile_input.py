@@ -133,6 +133,17 @@ def _campaign(files: dict[str, str | bytes], *expect: str, out: str = "camp") ->
             "expect": expect}  # fmt: skip
 
 
+def _path_csv() -> str:
+    return (PROGRAMS_DIR / "paths" / "v101_curved_guide.csv").read_text()
+
+
+def _path_task(csv_text: str | bytes, *expect: str) -> dict:
+    task = _task(name="valve_curved_guide").replace("paths/v101_curved_guide.csv", "path.csv")
+    return {"files": {"task.yaml": task, "path.csv": csv_text},
+            "argv": ("validate", "{d}/task.yaml", "--env", "subsea_panel", "--samples", "0"),
+            "expect": ("{d}/path.csv", *expect)}  # fmt: skip
+
+
 HOT_STAB = (PROGRAMS_DIR / "hot_stab.yaml").read_text()
 ENV = (envs_dir() / "subsea_panel.yaml").read_text()
 
@@ -171,6 +182,32 @@ CASES = [
     Case("task-inside-the-panel",
          **_validate(_task(_set("poses.seated.xyz_m", [0.0, 0.0, -0.5])), "not feasible",
                      "seated"), simulates=True),
+    # --- tool-path files (CSV) and multi-step programs ------------------------------------
+    Case("path-binary", **_path_task(BINARY, "UTF-8")),
+    Case("path-truncated", **_path_task(_path_csv()[:-12], "row 42", "expected 7 values")),
+    Case("path-nan", **_path_task(_path_csv().replace("0.19600", "nan", 1), "row 3",
+                                  "NaN or infinity")),
+    Case("path-wrong-header", **_path_task("x,y,z\n0,0,0\n", "row 1", "header")),
+    Case("path-empty", **_path_task("", "empty tool path file")),
+    Case("path-missing", files={"task.yaml": _task(name="valve_curved_guide").replace(
+             "paths/v101_curved_guide.csv", "none.csv")},
+         argv=("validate", "{d}/task.yaml", "--env", "subsea_panel", "--samples", "0"),
+         expect=("{d}/none.csv", "not found")),
+    Case("path-unknown-frame",
+         files={"task.yaml": _task(_set("segments.1.frame", "NOPE-9"),
+                                   name="valve_curved_guide").replace(
+                                       "paths/v101_curved_guide.csv", "path.csv"),
+                "path.csv": _path_csv()},
+         argv=("run", "--env", "subsea_panel", "--task", "{d}/task.yaml", "--json"),
+         expect=("{d}/task.yaml", "segments.1.frame", "'NOPE-9'")),
+    Case("steps-unknown-interface",
+         files={"task.yaml": _task(_set("steps.1.success.interface", "NOPE-9"),
+                                   name="valves_v12_v13")},
+         argv=("validate", "{d}/task.yaml", "--env", "subsea_panel_manifold", "--samples", "0"),
+         expect=("{d}/task.yaml", "steps.1.success.interface", "'NOPE-9'")),
+    Case("steps-on-a-panel-without-them",
+         files={}, argv=("run", "--env", "subsea_panel", "--task", "valves_v12_v13"),
+         expect=("valves_v12_v13", "'V-12'", "not a frame of this panel")),
     # --- environment files -----------------------------------------------------------------
     # Cut mid-way through the first interface: still YAML, no longer an interface.
     Case("env-truncated", **_run_env(ENV[: ENV.index("interfaces:") + 20],

@@ -300,8 +300,9 @@ def two_views():
 
 def test_weak_views_that_fail_alone_localise_fused(two_views):
     loc, frames, T_true = two_views
-    # 6.5 % of the contrast: alone, 11 of 12 such views fail; fused, 6 pairs of 6 localise.
-    weak = [(_weaken(f.left.rgb, 0.065, 2 * k, 2.5), _weaken(f.right.rgb, 0.065, 2 * k + 1, 2.5),
+    # 7 % of the contrast (the face as built): alone, none of 12 such views localise; fused, 6
+    # pairs of 6 do.
+    weak = [(_weaken(f.left.rgb, 0.07, 2 * k, 2.5), _weaken(f.right.rgb, 0.07, 2 * k + 1, 2.5),
              q) for k, (f, q) in enumerate(frames)]  # fmt: skip
     for view in weak:
         assert not loc.localise(*view).ok

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -37,6 +37,7 @@ def assert_within_limits(traj):
 
 @settings(max_examples=60)
 @given(unit6, unit6)
+@example(np.full(6, 0.06), np.full(6, 0.02))  # Ruckig raised on it at the nominal limits
 def test_joint_moves_respect_all_limits(u0, u1):
     q0, q1 = in_limits(u0), in_limits(u1)
     plan = plan_joint_move(q0, q1, TA40, DT)

@@ -104,3 +104,19 @@ def test_the_site_report_warns_of_what_is_out_of_reach_and_draws_it(tmp_path):
     grid = np.array(report["feature_density"]["per_cell"])
     assert grid.shape == (round(site["site"]["panel"]["size_m"][1] / 0.1),
                           round(site["site"]["panel"]["size_m"][0] / 0.1))  # fmt: skip
+
+
+def test_the_site_report_gives_the_reach_of_the_users_own_programs(tmp_path):
+    from ta40_task.errors import TA40Error
+    from ta40_task.site_report import site_report
+
+    report = site_report("subsea_panel_manifold", tmp_path / "r", tasks=("valves_v12_v13",))
+    per = report["programs"]["valves_v12_v13"]
+    assert set(per) == {"V-12", "V-13"}  # the interfaces it works on, not HS-1
+    assert all(0.0 <= r["reachable_fraction"] <= 1.0 for r in per.values())
+    assert (tmp_path / "r" / "reach_valves_v12_v13.png").stat().st_size > 10_000
+    assert report["files"]["reach_valves_v12_v13"].endswith("reach_valves_v12_v13.png")
+    # A program for another panel is refused before any work, naming its frame.
+    with pytest.raises(TA40Error, match="V-101"):
+        site_report("subsea_panel_manifold", tmp_path / "s", tasks=("valve_turn",))
+    assert not (tmp_path / "s").exists()

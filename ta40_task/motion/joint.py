@@ -52,6 +52,10 @@ def sample(traj: Trajectory, dt_s: float) -> JointTrajectory:
     return JointTrajectory(t, np.array(pos), np.array(vel), np.array(acc))
 
 
+RUCKIG_RETRY_SCALES = (1.0, 0.999, 0.99)
+"""Limit scales a joint move is tried at, in turn, while Ruckig raises."""
+
+
 def plan_joint_move(
     q_start: np.ndarray,
     q_goal: np.ndarray,
@@ -82,18 +86,23 @@ def plan_joint_move(
     q_start, q_goal = np.asarray(q_start, float), np.asarray(q_goal, float)
     if not 0 < speed_scale <= 1 or q_start.shape != (6,) or q_goal.shape != (6,):
         return MotionPlan(MotionStatus.INVALID_INPUT, None, detail="speed_scale or shapes")
-    inp = _input(robot, speed_scale)
-    inp.current_position = q_start.tolist()
-    inp.current_velocity = (np.zeros(6) if qd_start is None else np.asarray(qd_start)).tolist()
-    inp.current_acceleration = (
-        np.zeros(6) if qdd_start is None else np.asarray(qdd_start)
-    ).tolist()
-    inp.target_position = q_goal.tolist()
-    traj = Trajectory(6)
-    try:
-        result = Ruckig(6).calculate(inp, traj)
-    except RuckigError as exc:
-        return MotionPlan(MotionStatus.INVALID_INPUT, None, detail=str(exc))
+    # Ruckig 0.19 now and then fails to synchronise a feasible move (a numerical edge case in
+    # its step 1); the same move at limits a hair lower plans.
+    for retry, shave in enumerate(RUCKIG_RETRY_SCALES):
+        inp = _input(robot, speed_scale * shave)
+        inp.current_position = q_start.tolist()
+        inp.current_velocity = (np.zeros(6) if qd_start is None else np.asarray(qd_start)).tolist()
+        inp.current_acceleration = (
+            np.zeros(6) if qdd_start is None else np.asarray(qdd_start)
+        ).tolist()
+        inp.target_position = q_goal.tolist()
+        traj = Trajectory(6)
+        try:
+            result = Ruckig(6).calculate(inp, traj)
+            break
+        except RuckigError as exc:
+            if retry == len(RUCKIG_RETRY_SCALES) - 1:
+                return MotionPlan(MotionStatus.INVALID_INPUT, None, detail=str(exc))
     if result not in (Result.Working, Result.Finished):
         return MotionPlan(MotionStatus.INVALID_INPUT, None, detail=f"Ruckig: {result}")
     sampled = sample(traj, dt_s)

@@ -53,7 +53,7 @@ class CadPlanChecker:
         self._T_base_body = cfg.rov.T_base_body.T
 
     def first_collision(
-        self, q: np.ndarray, T_panel_base: np.ndarray, *, turning: bool = False
+        self, q: np.ndarray, T_panel_base: np.ndarray, *, in_interface: bool = False
     ) -> Collision | None:
         """See ``ta40_task.plan_check.PlanChecker``."""
         w = self._world
@@ -69,7 +69,7 @@ class CadPlanChecker:
         for k in idx:
             w.arm.set_q(q[k])
             for body in self._site:
-                if turning and body not in self._names:
+                if in_interface and body not in self._names:
                     continue  # the tool turns in its bucket and pushes the paddle round
                 links = self._free_links if body == w.rov_body else [None]
                 depth = max(c.penetration_m(w.arm.body, body, li) for li in links)

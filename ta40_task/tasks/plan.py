@@ -9,11 +9,36 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ta40_task.kinematics import RobotDescription, fk, ik, singularity_distances
-from ta40_task.motion.cartesian import plan_line
-from ta40_task.motion.joint import plan_joint_move
+from ta40_task.motion.cartesian import plan_line, plan_path
+from ta40_task.motion.joint import MotionPlan, plan_joint_move
 from ta40_task.motion.trajectory import JointTrajectory, MotionStatus
 from ta40_task.panel.cad import PanelCAD
-from ta40_task.tasks.schema import JointMove, Line, PoseRef, TaskFileError, TaskProgram, Turn
+from ta40_task.tasks.schema import (
+    JointMove,
+    Line,
+    PoseRef,
+    TaskFileError,
+    TaskProgram,
+    ToolPath,
+    Turn,
+)
+
+LEAD_IN_STEP_M = 0.005
+"""Spacing of the poses put on a tool path's straight lead-in from where the tool is."""
+
+
+def frame_in_panel(frame: str, cad: PanelCAD) -> np.ndarray:
+    """``T_panel_frame`` of a program frame (``panel`` or an interface's name), (4, 4), metres.
+
+    Raises:
+        TaskFileError: If the frame is not an interface of this panel.
+    """
+    if frame == "panel":
+        return np.eye(4)
+    if frame not in cad.interfaces:
+        raise TaskFileError(f"frame {frame!r}: not an interface of this panel "
+                            f"(have {sorted(cad.interfaces)})")  # fmt: skip
+    return cad.interfaces[frame].T_panel_iface
 
 
 def pose_in_panel(ref: PoseRef, cad: PanelCAD) -> np.ndarray:
@@ -24,10 +49,47 @@ def pose_in_panel(ref: PoseRef, cad: PanelCAD) -> np.ndarray:
     """
     if ref.frame == "panel":
         return ref.T
-    if ref.frame not in cad.interfaces:
-        raise TaskFileError(f"frame {ref.frame!r}: not an interface of this panel "
-                            f"(have {sorted(cad.interfaces)})")  # fmt: skip
-    return cad.interfaces[ref.frame].T_panel_iface @ ref.T
+    return frame_in_panel(ref.frame, cad) @ ref.T
+
+
+def path_in_panel(seg: ToolPath, cad: PanelCAD) -> np.ndarray:
+    """``T_panel_tool`` of every pose of a tool path, (m, 4, 4), metres."""
+    return frame_in_panel(seg.frame, cad) @ seg.T_frame_tool()
+
+
+def plan_tool_path(
+    seg: ToolPath, cad: PanelCAD, robot: RobotDescription, T_base_panel: np.ndarray,
+    q: np.ndarray, dt_s: float,
+) -> MotionPlan:  # fmt: skip
+    """A tool path mapped into the base frame with a base estimate, from where the tool is.
+
+    Args:
+        seg: The path segment.
+        cad: The panel CAD.
+        robot: The arm with its tool.
+        T_base_panel: The (estimated) panel pose in the base frame, (4, 4).
+        q: Joint positions now, (6,), radians.
+        dt_s: Sampling period.
+    """
+    T_path = T_base_panel @ path_in_panel(seg, cad)
+    T_now = fk(q, robot) @ robot.tool
+    # Onto the first pose in a straight line: sampled every 5 mm, so the spline keeps to it.
+    gap = float(np.linalg.norm(T_path[0, :3, 3] - T_now[:3, 3]))
+    n = int(np.clip(math.ceil(gap / LEAD_IN_STEP_M), 1, 40))
+    u = np.arange(n) / n
+    rot = Rotation.from_matrix(T_now[:3, :3].T @ T_path[0, :3, :3]).as_rotvec()
+    lead = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+    lead[:, :3, :3] = T_now[:3, :3] @ Rotation.from_rotvec(u[:, None] * rot).as_matrix()
+    lead[:, :3, 3] = T_now[:3, 3] + u[:, None] * (T_path[0, :3, 3] - T_now[:3, 3])
+    times = seg.times_s()
+    if times is not None:  # the lead-in at the path's speed, or one row's time if longer
+        t_lead = max(float(times[1] - times[0]), gap / seg.speed_m_s)
+        times = np.concatenate([times[0] - t_lead * (1.0 - u), times])
+    return plan_path(
+        np.concatenate([lead, T_path]), q, robot, dt_s, speed_m_s=seg.speed_m_s,
+        accel_m_s2=seg.accel_m_s2, jerk_m_s3=seg.jerk_m_s3,
+        angular_speed_rad_s=math.radians(seg.angular_speed_deg_s), times_s=times,
+    )  # fmt: skip
 
 
 def check_frames(program: TaskProgram, cad: PanelCAD) -> None:
@@ -39,15 +101,35 @@ def check_frames(program: TaskProgram, cad: PanelCAD) -> None:
         TaskFileError: Naming the task file, the pose's ``frame`` field and the frames there are.
     """
     frames = ["panel", *sorted(cad.interfaces)]
-    for name, ref in program.poses.items():
-        if ref.frame not in frames:
-            raise TaskFileError(f"{program.source or program.name}: poses.{name}.frame: "
-                                f"{ref.frame!r} is not a frame of this panel; expected one of "
+    named = [(f"poses.{name}.frame", ref.frame) for name, ref in program.poses.items()]
+    named += [(f"segments.{i}.frame", seg.frame) for i, seg in enumerate(program.segments)
+              if isinstance(seg, ToolPath)]  # fmt: skip
+    for where, frame in named:
+        if frame not in frames:
+            raise TaskFileError(f"{program.source or program.name}: {where}: "
+                                f"{frame!r} is not a frame of this panel; expected one of "
                                 f"{frames}")  # fmt: skip
-    if program.success.interface not in cad.interfaces:
-        raise TaskFileError(f"{program.source or program.name}: success.interface: "
-                            f"{program.success.interface!r} is not an interface of this panel; "
-                            f"expected one of {sorted(cad.interfaces)}")  # fmt: skip
+    for k, span in enumerate(program.spans):
+        if span.interface not in cad.interfaces:
+            at = f"steps.{k}.success.interface" if program.steps else "success.interface"
+            raise TaskFileError(f"{program.source or program.name}: {at}: "
+                                f"{span.interface!r} is not an interface of this panel; "
+                                f"expected one of {sorted(cad.interfaces)}")  # fmt: skip
+
+
+def tool_in_interface(T_panel_tool: np.ndarray, cad: PanelCAD) -> bool:
+    """True if the tool's tip is behind an interface's mouth, within its outer radius: a
+    motion from there works in the interface (it may touch it, and only it).
+
+    Args:
+        T_panel_tool: The tool pose, (4, 4), panel frame, metres.
+        cad: The panel CAD.
+    """
+    for iface in cad.interfaces.values():
+        p = np.linalg.inv(iface.T_panel_iface) @ np.asarray(T_panel_tool)[:, 3]
+        if p[2] < 0.0 and math.hypot(p[0], p[1]) < iface.spec.outer_radius_m:
+            return True
+    return False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,6 +233,8 @@ def plan_program(
             T_goal = T_base_panel @ pose_in_panel(program.poses[seg.to], cad)
             mp = plan_line(T_cur, T_goal, q, robot, dt_s, speed_m_s=seg.speed_m_s,
                            accel_m_s2=seg.accel_m_s2, jerk_m_s3=seg.jerk_m_s3)  # fmt: skip
+        elif isinstance(seg, ToolPath):
+            mp = plan_tool_path(seg, cad, robot, T_base_panel, q, dt_s)
         elif isinstance(seg, Turn):
             T_goal = T_cur.copy()
             # Positive is counter-clockwise seen from the ROV: about -z of the tool.
