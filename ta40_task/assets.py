@@ -11,31 +11,33 @@ from pathlib import Path
 PACKAGE = "ta40_task"
 
 
-def _package_dir() -> Path:
-    root = resources.files(PACKAGE)
+def _package_dir(package: str) -> Path:
+    root = resources.files(package)
     if not isinstance(root, Path):  # e.g. imported from a zip file: no real path to hand out
-        raise FileNotFoundError(f"{PACKAGE} is not installed as a directory ({root!r})")
+        raise FileNotFoundError(f"{package} is not installed as a directory ({root!r})")
     return root
 
 
 def urdf_path(name: str = "ta40.urdf") -> Path:
-    """Path of a URDF file shipped in ``ta40_task/urdf``.
+    """Path of a URDF file: ``urdf/`` at the top of a source tree, ``ta40_task/urdf`` once
+    installed from a wheel.
 
     The file need not exist yet (``scripts/make_urdf.py`` writes it here).
 
     Args:
-        name: File name inside ``ta40_task/urdf``.
+        name: File name inside that folder.
 
     Returns:
         Absolute path.
     """
-    return _package_dir() / "urdf" / name
+    return _package_dir(f"{PACKAGE}.urdf") / name
 
 
 def envs_dir() -> Path:
-    """Directory of the environment description files, ``ta40_task/envs``.
+    """Directory of the environment description files: ``envs/`` at the top of a source tree,
+    ``ta40_task/envs`` once installed from a wheel.
 
     Returns:
         Absolute path.
     """
-    return _package_dir() / "envs"
+    return _package_dir(f"{PACKAGE}.envs")

@@ -1,4 +1,4 @@
-"""Environment files: one YAML per registered environment in ``ta40_task/envs``.
+"""Environment files: one YAML per registered environment in ``envs/``.
 
 A file describes the site (panel, interfaces, texture), the ROV and the arm mounting, the cameras,
 the drift profile, the water and the default task. It may start from another file with

@@ -1,6 +1,6 @@
 """A Gymnasium environment of the TA-40 at the subsea panel, for RL and scripted users alike.
 
-One environment id per file in ``ta40_task/envs``, prefixed ``ta40_task/``::
+One environment id per file in ``envs/``, prefixed ``ta40_task/``::
 
     import gymnasium as gym
     env = gym.make("ta40_task.env:ta40_task/SubseaPanel-v0")   # imports this module itself

@@ -37,9 +37,24 @@ def test_ci_runs_the_readme_test_command_verbatim():
 def data_files() -> list[str]:
     """Package data in the source tree, as paths relative to the repository."""
     files = [REPO / "ta40_task" / "py.typed"]
-    for folder, pattern in (("urdf", "*.urdf"), ("envs", "*.yaml"), ("tasks/programs", "*.yaml")):
+    for folder, pattern in (("tasks/programs", "*.yaml"), ("tasks/programs/paths", "*.csv")):
         files += sorted((REPO / "ta40_task" / folder).glob(pattern))
-    return [f.relative_to(REPO).as_posix() for f in files]
+    names = [f.relative_to(REPO).as_posix() for f in files]
+    # The top-level envs/ and urdf/ ship inside the package.
+    for folder, pattern in (("urdf", "*.urdf"), ("envs", "*.yaml")):
+        names += [f"ta40_task/{folder}/{f.name}" for f in sorted((REPO / folder).glob(pattern))]
+    return names
+
+
+def test_every_package_is_listed_for_the_wheel():
+    import tomllib
+
+    listed = set(tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "packages"])  # fmt: skip
+    inits = REPO.glob("ta40_task/**/__init__.py")
+    found = {".".join(p.parent.relative_to(REPO).parts) for p in inits}
+    assert found | {"ta40_task.envs", "ta40_task.urdf"} == listed
+    assert (REPO / "envs" / "__init__.py").is_file() and (REPO / "urdf" / "__init__.py").is_file()
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,1 @@
+"""Environment files (YAML), at the top of the repository, shipped as ``ta40_task.envs``."""
