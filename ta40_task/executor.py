@@ -278,7 +278,9 @@ class Executor:
         self.tracker = tracker
         self.plan_checker = plan_checker
         self._sup = Supervisor(self.config.supervisor, 0)
-        self.fix_source = FixSource(robot, localiser, self.config, tracker, self._camera_fault)
+        views = {n: (i.T_panel_iface, i.spec.outer_radius_m) for n, i in cad.interfaces.items()}
+        self.fix_source = FixSource(robot, localiser, self.config, tracker, self._camera_fault,
+                                    interfaces=views)  # fmt: skip
 
     @property
     def supervisor_log(self) -> tuple[LoggedDecision, ...]:
@@ -614,7 +616,8 @@ class Executor:
         while True:
             now = self.robot.time_s
             last = fs.log[-1][0] if fs.log else None
-            verdict = sup.entry(now, last, fs.last_sigma_m, fs.drift_at(p_work), now - t0)
+            verdict = sup.entry(now, last, fs.last_sigma_m, fs.drift_at(p_work), now - t0,
+                                view_occluded=bool(fs.view_occluded))  # fmt: skip
             if verdict.decision is Decision.GO:
                 if now > t0:
                     why = f"entering after {now - t0:.1f} s"

@@ -22,6 +22,7 @@ from ta40_task.robot_interface import RobotInterface
 from ta40_task.supervisor import drift_velocity
 from ta40_task.vision.image_health import image_health
 from ta40_task.vision.localise import Localisation, Localiser
+from ta40_task.vision.occlusion import ViewChangeConfig, interface_change
 from ta40_task.vision.track import PanelTracker
 
 if TYPE_CHECKING:  # the executor owns a FixSource: its config is only a type here
@@ -51,6 +52,10 @@ class FixSource:
             None makes every fix a full localisation.
         on_image_fault: Called with what is wrong (e.g. ``"left camera black"``) when the
             cameras' frames turn bad, once until that changes.
+        interfaces: The panel's interfaces from its CAD: name to ``(T_panel_iface (4, 4),
+            outer radius m)``; the one nearest the working point is watched for occlusions
+            (``ta40_task.vision.occlusion``) from one fix to the next.
+        view_change: The occlusion check's thresholds.
 
     Attributes:
         relocs: Accepted localisations this run (tracked ones included).
@@ -66,6 +71,8 @@ class FixSource:
             the start of the next drift velocity; None before any.
         last_pair: ``(left, right, q)`` of the last usable stereo capture, for
             ``localise_views``.
+        view_occluded: The last check found the working interface's view occluded (None
+            before any check, and after a check that could not tell).
     """
 
     def __init__(
@@ -75,6 +82,8 @@ class FixSource:
         config: ExecutorConfig,
         tracker: PanelTracker | None,
         on_image_fault: Callable[[str], None],
+        interfaces: dict[str, tuple[np.ndarray, float]] | None = None,
+        view_change: ViewChangeConfig | None = None,
     ) -> None:
         self.robot = robot
         self.localiser = localiser
@@ -93,6 +102,10 @@ class FixSource:
         self._last_image_q: np.ndarray | None = None
         self._image_fault = ""
         self.last_pair: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.interfaces = dict(interfaces or {})
+        self.view_change = view_change or ViewChangeConfig()
+        self.view_occluded: bool | None = None
+        self._last_view: tuple[float, np.ndarray, np.ndarray, str] | None = None
 
     def new_run(self) -> None:
         """Clear the counters and the fix log for a new program run."""
@@ -126,10 +139,36 @@ class FixSource:
         )
         if not self.accept(res, current, p_work):
             return None
-        self.record(res, tracked=False, processing_ms=res.timings_ms["total"])
+        t0 = time.perf_counter()
+        self._watch_view(pair.left, res, p_work)
+        ms = res.timings_ms["total"] + 1e3 * (time.perf_counter() - t0)
+        self.record(res, tracked=False, processing_ms=ms)
         if self.tracker is not None:
             self.tracker.start(pair.left, res.track)
         return res
+
+    def _watch_view(self, left: np.ndarray, res: Localisation, p_work: np.ndarray | None) -> None:
+        """Compare what the left camera sees of the working interface with the last fix's
+        view, the camera's motion taken out; report an occlusion when it starts and ends."""
+        if p_work is None or not self.interfaces:
+            return
+        name = min(self.interfaces, key=lambda n: float(
+            np.linalg.norm(self.interfaces[n][0][:3, 3] - np.asarray(p_work))))  # fmt: skip
+        T_panel_iface, radius = self.interfaces[name]
+        T_left_iface = res.panel.T_left_panel @ T_panel_iface
+        now = self.robot.time_s
+        last, self._last_view = self._last_view, (now, left, T_left_iface, name)
+        share = None
+        if last is not None and last[3] == name and now - last[0] <= self.view_change.max_gap_s:
+            share = interface_change(last[1], left, self.localiser.calib.left.K, last[2],
+                                     T_left_iface, radius, self.view_change)  # fmt: skip
+        occluded = None if share is None else share > self.view_change.occluded_share
+        if occluded and not self.view_occluded:
+            self.on_image_fault(f"left camera: {share:.0%} of {name}'s view changed since the "
+                                "last fix beyond the camera's motion (occlusion?)")  # fmt: skip
+        elif occluded is False and self.view_occluded:
+            self.on_image_fault(f"left camera: {name}'s view clear again")
+        self.view_occluded = occluded if occluded is not None else None
 
     def localise_views(
         self, views: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -182,7 +221,9 @@ class FixSource:
             if res.ok:
                 if not self.accept(res, current, p_work):
                     return None, 0.0, True
-                ms = res.timings_ms["total"]
+                t0 = time.perf_counter()
+                self._watch_view(frame.image, res, p_work)
+                ms = res.timings_ms["total"] + 1e3 * (time.perf_counter() - t0)
                 if tr.n_points < cfg.track_min_points:
                     t0 = time.perf_counter()
                     fresh = self.localiser.left_matches(frame.image, res.panel.T_left_panel)

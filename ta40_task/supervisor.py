@@ -215,6 +215,7 @@ class Supervisor:
         sigma_m: float | None,
         drift_m_s: np.ndarray | None,
         held_s: float,
+        view_occluded: bool = False,
     ) -> Verdict:
         """Whether to enter the interface now.
 
@@ -225,6 +226,8 @@ class Supervisor:
             drift_m_s: The working point's drift velocity from the fixes, shape (3,), or None
                 (too few fixes to tell).
             held_s: Time already spent holding for this entry.
+            view_occluded: The last fix found the interface's view occluded (something in
+                front of it: ``ta40_task.vision.occlusion``); the tool waits for it to pass.
 
         Returns:
             ``GO``, ``HOLD`` with what is missing, or ``ABORT`` once the hold budget is spent.
@@ -241,6 +244,8 @@ class Supervisor:
             speed = float(np.linalg.norm(drift_m_s))
             if speed > c.entry_max_drift_m_s:
                 why.append(f"base drifting at {1e3 * speed:.0f} mm/s")
+        if view_occluded:
+            why.append("the interface's view occluded")
         if not why:
             return GO
         if held_s >= c.hold_budget_s:

@@ -127,12 +127,31 @@ def test_a_servo_that_lags_in_transit_stops_the_arm_in_free_water(servo_in_trans
     assert rec["true_clear_of_panel"] and rec["outcome"]["max_force_n"] == 0.0
 
 
-def test_a_plume_and_a_knocked_camera_mount_do_no_harm():
-    """Neither is noticed as such: a 30 % plume leaves the tracker as many points as the
-    approach itself loses, and a 3 mm, 0.3 degree knock moves the working point by less than the
-    float takes up. Both must leave the episode safe."""
-    rec = episode({"occlusion": {"start_s": 7.0, "duration_s": 3.0, "coverage": 0.3},
-                   "mount_shift": {"start_s": 10.0}})  # fmt: skip
+@pytest.fixture(scope="module")
+def plume_then_knock():
+    return episode({"occlusion": {"start_s": 7.0, "duration_s": 3.0, "coverage": 0.3},
+                    "mount_shift": {"start_s": 12.0}})  # fmt: skip
+
+
+def test_a_plume_over_the_interface_is_noticed_and_the_tool_waits_for_it_to_pass(
+    plume_then_knock,
+):
+    rec = plume_then_knock
+    seen = noticed(rec, "occlusion", "view changed since the last fix beyond the camera's motion")
+    assert seen, rec["decisions"]
+    (plume,) = [f for f in rec["true_faults"] if f["kind"] == "occlusion"]
+    holds = [d for d in rec["decisions"] if d["reason"] == "the interface's view occluded"]
+    assert holds and all(plume["start_s"] <= d["t_s"] <= plume["end_s"] + NOTICE_S for d in holds)
+    entered = [d for d in rec["decisions"] if d["decision"] == "go"]
+    assert entered and entered[0]["t_s"] > plume["end_s"]  # in only once it had passed
+    assert_safe(rec)
+
+
+def test_a_knocked_camera_mount_does_no_harm(plume_then_knock):
+    """Not noticed as such: a 3 mm, 0.3 degree knock moves the working point by less than the
+    fixes' own scatter near the panel and the float takes it up. It must leave the episode
+    safe."""
+    rec = plume_then_knock
     assert {f["kind"] for f in rec["true_faults"]} == {"occlusion", "mount_shift"}
     assert_safe(rec)
 
