@@ -188,3 +188,22 @@ def test_validate_refuses_another_trajectory_file_type(tmp_path):
                str(tmp_path / "plan.txt"))  # fmt: skip
     assert proc.returncode != 0 and "--trajectory" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "plan.txt").exists()
+
+
+def test_a_task_file_can_build_on_another(tmp_path):
+    surge = load_task("hot_stab_surge")
+    base = load_task("hot_stab")
+    assert surge.retries == 5 and base.retries == 2
+    assert surge.segments == base.segments and surge.poses == base.poses
+    mine = tmp_path / "mine.yaml"
+    mine.write_text("base: valve_turn\nname: mine\nposes:\n  standoff: {frame: V-101, xyz_m: "
+                    "[0.0, 0.0, 0.25], rpy_deg: [180.0, 0.0, 0.0]}\n")  # fmt: skip
+    p = load_task(mine)
+    assert p.poses["standoff"].xyz_m[2] == 0.25 and "seated" in p.poses  # merged, not replaced
+    (tmp_path / "a.yaml").write_text("base: b\n")
+    (tmp_path / "b.yaml").write_text("base: a\n")
+    with pytest.raises(TaskFileError, match="circular"):
+        load_task(tmp_path / "a.yaml")
+    (tmp_path / "c.yaml").write_text("base: nowhere\n")
+    with pytest.raises(TaskFileError, match="base: no program 'nowhere'"):
+        load_task(tmp_path / "c.yaml")

@@ -323,12 +323,42 @@ def load_task(task: str | Path) -> TaskProgram:
                                 f"{available_tasks()}")  # fmt: skip
     if not path.is_file():
         raise TaskFileError(f"{path}: task file not found")
-    raw = read_yaml_mapping(path, TaskFileError)
-    _read_path_files(raw, path)
+    raw = _read_task_raw(path)
     try:
         return TaskProgram.model_validate({**raw, "source": str(path)})
     except ValidationError as exc:
         raise TaskFileError(f"{path}: {_describe(exc.errors()[0])}") from None
+
+
+def _read_task_raw(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    """A task file's mapping, its tool paths read, merged over its ``base`` if it names one
+    (a shipped program, or a sibling file's stem): mappings are merged, anything else is
+    replaced."""
+    if path.resolve() in seen:
+        raise TaskFileError(f"{path}: base: circular reference")
+    raw = read_yaml_mapping(path, TaskFileError)
+    _read_path_files(raw, path)
+    base = raw.pop("base", None)
+    if base is None:
+        return raw
+    if not isinstance(base, str) or not base:
+        raise TaskFileError(f"{path}: base: expected the name of a program, got {base!r}")
+    sibling = path.parent / f"{base}.yaml"
+    base_path = sibling if sibling.is_file() else PROGRAMS_DIR / f"{base}.yaml"
+    if not base_path.is_file():
+        raise TaskFileError(f"{path}: base: no program {base!r} beside it or among "
+                            f"{available_tasks()}")  # fmt: skip
+    return _merged(_read_task_raw(base_path, (*seen, path.resolve())), raw)
+
+
+def _merged(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def _read_path_files(raw: dict, task_path: Path) -> None:
