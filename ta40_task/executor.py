@@ -278,7 +278,8 @@ class Executor:
         self.tracker = tracker
         self.plan_checker = plan_checker
         self._sup = Supervisor(self.config.supervisor, 0)
-        views = {n: (i.T_panel_iface, i.spec.outer_radius_m) for n, i in cad.interfaces.items()}
+        views = {} if cad is None else {
+            n: (i.T_panel_iface, i.spec.outer_radius_m) for n, i in cad.interfaces.items()}
         self.fix_source = FixSource(robot, localiser, self.config, tracker, self._camera_fault,
                                     interfaces=views)  # fmt: skip
 

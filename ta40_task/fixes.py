@@ -139,19 +139,19 @@ class FixSource:
         )
         if not self.accept(res, current, p_work):
             return None
-        t0 = time.perf_counter()
-        self._watch_view(pair.left, res, p_work)
-        ms = res.timings_ms["total"] + 1e3 * (time.perf_counter() - t0)
+        ms = res.timings_ms["total"] + self._watch_view(pair.left, res, p_work)
         self.record(res, tracked=False, processing_ms=ms)
         if self.tracker is not None:
             self.tracker.start(pair.left, res.track)
         return res
 
-    def _watch_view(self, left: np.ndarray, res: Localisation, p_work: np.ndarray | None) -> None:
+    def _watch_view(self, left: np.ndarray, res: Localisation, p_work: np.ndarray | None) -> float:
         """Compare what the left camera sees of the working interface with the last fix's
-        view, the camera's motion taken out; report an occlusion when it starts and ends."""
+        view, the camera's motion taken out; report an occlusion when it starts and ends.
+        Returns the time it took, ms (part of the fix's processing)."""
         if p_work is None or not self.interfaces:
-            return
+            return 0.0
+        t0 = time.perf_counter()
         name = min(self.interfaces, key=lambda n: float(
             np.linalg.norm(self.interfaces[n][0][:3, 3] - np.asarray(p_work))))  # fmt: skip
         T_panel_iface, radius = self.interfaces[name]
@@ -169,6 +169,7 @@ class FixSource:
         elif occluded is False and self.view_occluded:
             self.on_image_fault(f"left camera: {name}'s view clear again")
         self.view_occluded = occluded if occluded is not None else None
+        return 1e3 * (time.perf_counter() - t0)
 
     def localise_views(
         self, views: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -221,9 +222,7 @@ class FixSource:
             if res.ok:
                 if not self.accept(res, current, p_work):
                     return None, 0.0, True
-                t0 = time.perf_counter()
-                self._watch_view(frame.image, res, p_work)
-                ms = res.timings_ms["total"] + 1e3 * (time.perf_counter() - t0)
+                ms = res.timings_ms["total"] + self._watch_view(frame.image, res, p_work)
                 if tr.n_points < cfg.track_min_points:
                     t0 = time.perf_counter()
                     fresh = self.localiser.left_matches(frame.image, res.panel.T_left_panel)
