@@ -450,7 +450,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     if report["feasible"]:
         return 0
     # Like every failure, one line on stderr; the report above says the rest.
-    first = report["failures"][0]["reasons"][0]
+    first = (report["refusals"] or report["failures"][0]["reasons"])[0]
     bad = report["n"] - round(report["feasible_fraction"] * report["n"])
     print(f"ta40: validate {args.task}: not feasible in {bad} of {report['n']} dockings; "
           f"first: {first}", file=sys.stderr)  # fmt: skip

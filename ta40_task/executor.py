@@ -134,7 +134,9 @@ class ExecutorConfig:
             and the estimate, of the base at the capture, arrives late.
         survey_search: The survey views searched when the site's square-on view is not
             feasible or gives no estimate (``tasks.survey_plan``).
-        survey_attempts: Most survey views localised from before the run aborts.
+        survey_attempts: Most survey views localised from before the run aborts. A plain face
+            in turbid water may need six (two of three such generated sites that gave up
+            after four views localised by their sixth); each costs a few seconds in free water.
         gate_m: A re-localisation further than this from the current estimate is rejected (the
             base cannot have moved that far; close to the panel, few features can give a
             confident but wrong pose).
@@ -167,7 +169,7 @@ class ExecutorConfig:
     full_update_max_deg: float = 0.1
     localisation_latency_s: float = 0.3
     survey_search: SurveySearch = dataclasses.field(default_factory=SurveySearch)
-    survey_attempts: int = 4
+    survey_attempts: int = 8
     gate_m: float = 0.010
     gate_deg: float = 0.5
     gate_growth_m_s: float = 0.020

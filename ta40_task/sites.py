@@ -179,8 +179,8 @@ def trial_site(path: Path, params: dict, task: str, seed: int, closed: int, open
     try:
         report = validate_program(task, str(path), samples=0, seed=seed)
         rec["feasible"] = bool(report["feasible"])
-        rec["validate_reasons"] = sorted({r for f in report.get("failures", [])
-                                          for r in f.get("reasons", [])})[:5]  # fmt: skip
+        rec["validate_reasons"] = report.get("refusals", []) + sorted({
+            r for f in report.get("failures", []) for r in f.get("reasons", [])})[:5]  # fmt: skip
     except TA40Error as e:
         rec["feasible"] = False
         rec["validate_reasons"] = [str(e)]

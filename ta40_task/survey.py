@@ -61,6 +61,14 @@ def build_localiser(
     return Localiser(calib, panel_map, robot, config)
 
 
+def design_calibration(cfg: EnvConfig) -> StereoCalibration:
+    """The rig as designed (no calibration session): the file's intrinsics, no distortion, the
+    right camera ``baseline_m`` along the left one's x, the design mount."""
+    rig = SurveyRig.design(cfg.cameras)
+    return StereoCalibration(rig.left, rig.right, np.zeros(5), np.zeros(5), rig.T_left_right,
+                             rig.T_flange_left, source="design values")  # fmt: skip
+
+
 def _rot_deg(A: np.ndarray, B: np.ndarray) -> float:
     R = A[:3, :3].T @ B[:3, :3]
     return math.degrees(math.acos(float(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))

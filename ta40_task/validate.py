@@ -125,6 +125,45 @@ class ValidateError(TA40Error, ValueError):
     """An argument of ``ta40 validate`` is invalid; the message names it."""
 
 
+PREVIEW_SURVEYS = 3
+"""Simulated surveys of the CAD face a site must localise every one of."""
+
+
+def survey_preview(cfg, seed: int, cache_dir: Path | None = None) -> dict:
+    """Will the cameras find the base at this site? Before any dive, the survey is simulated
+    ``PREVIEW_SURVEYS`` times as the executor would fly it (its planned views, its fall-backs,
+    fused weak views), with the rig's design values, in the site's water, on the panel's CAD
+    face (not as built: the wear is not known before the dive, and only makes it harder), the
+    vehicle docked anywhere in the envelope and still.
+
+    Args:
+        cfg: The environment.
+        seed: First seed of the simulated surveys.
+        cache_dir: Cache root; None is the default.
+
+    Returns:
+        ``{"surveys", "localised", "water", "ok", "why"}``: ``ok`` if every survey localised;
+        ``why`` says what failed ("" if none did).
+    """
+    from ta40_task.faults import FaultsConfig
+    from ta40_task.survey import design_calibration, run_localise
+
+    flat = cfg.with_overrides({"site": {"panel": {"as_built": {"level": 0.0}}},
+                               "drift": {"profile": "docked"}})  # fmt: skip
+    flat = flat.model_copy(update={"faults": FaultsConfig()})
+    got = run_localise(flat, PREVIEW_SURVEYS, 10_000 + seed, design_calibration(cfg),
+                       "the rig's design values", cache_dir=cache_dir)  # fmt: skip
+    n, k = PREVIEW_SURVEYS, int(got["localised"])
+    why = "" if k == n else (
+        f"survey: the cameras localised the panel in only {k} of {n} simulated surveys of "
+        f"its CAD face in {cfg.water.type.value} water (failures: "
+        + ", ".join(f"{v} {r}" for r, v in got["failures_by_reason"].items())
+        + "); the face as built can only be harder to see"
+    )  # fmt: skip
+    return {"surveys": n, "localised": k, "water": cfg.water.type.value, "ok": k == n,
+            "why": why}  # fmt: skip
+
+
 def validate_program(
     task: str, env: str, samples: int = 50, seed: int = 0, margin_deg: float = 5.0,
     singular_deg: float = 5.0, trajectory_out: Path | None = None,
@@ -138,7 +177,8 @@ def validate_program(
     (``draw_envelope``).
 
     Returns:
-        The JSON-ready report; ``feasible`` is True only if every docking passes.
+        The JSON-ready report; ``feasible`` is True only if every docking passes and every
+        simulated survey localised (``survey_preview``; else its reason is in ``refusals``).
     """
     from ta40_task.sim.drift import DockingEnvelope, offset_to_transform
     from ta40_task.sim.plan_check import CadPlanChecker
@@ -229,6 +269,8 @@ def validate_program(
     inside = (norm <= scale) & ok
     if envelope_png is not None:
         draw_envelope(offsets, ok, half, scale, Path(envelope_png))
+    preview = survey_preview(cfg, seed)
+    refusals = [] if preview["ok"] else [preview["why"]]
     return {
         "command": "validate",
         "task": program.name,
@@ -237,8 +279,10 @@ def validate_program(
         "n": n,
         "corners": 64,
         "samples": samples,
-        "feasible": bool(ok.all()),
+        "feasible": bool(ok.all()) and not refusals,
         "feasible_fraction": float(ok.mean()),
+        "survey_preview": preview,
+        "refusals": refusals,
         "waypoint_pass_rate": {name: passes[name] / n for name in names},
         "duration_s": {
             "median": float(np.median([r["duration_s"] for r in results])),

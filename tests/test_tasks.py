@@ -113,6 +113,25 @@ def test_validate_feasible_program(tmp_path):
     assert env["whole"] and env["scale"] == 1.0 and env["dockings_passed_inside"] == 65
     assert r["waypoint_pass_rate"] == {"standoff": 1.0, "mouth": 1.0, "seated": 1.0}
     assert r["duration_s"]["max"] > 5.0
+    assert r["survey_preview"]["ok"] and r["survey_preview"]["localised"] == 3
+    assert r["refusals"] == []
+
+
+def test_validate_refuses_a_site_where_the_cameras_cannot_find_the_panel(tmp_path):
+    """A plain painted face in murky water: every docking is reachable, but the simulated
+    surveys of its CAD face do not localise, so the site is refused before anything moves."""
+    env = tmp_path / "murky.yaml"
+    env.write_text("base: subsea_panel_plain\nid: Murky-v0\n"
+                   "water: {type: turbid_5c, turbidity: 3.0}\n")  # fmt: skip
+    proc = run("validate", "hot_stab", "--env", str(env), "--samples", "0", "--json")
+    assert proc.returncode == 1
+    r = json.loads(proc.stdout)
+    assert not r["feasible"] and r["feasible_fraction"] == 1.0  # the arm reaches everywhere
+    assert not r["survey_preview"]["ok"] and r["survey_preview"]["localised"] < 3
+    (why,) = r["refusals"]
+    assert why.startswith("survey: the cameras localised the panel in only")
+    assert "turbid_5c" in why and why in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
 
 
 def test_validate_infeasible_program_exits_1(tmp_path):
