@@ -178,7 +178,8 @@ def validate_program(
 
     Returns:
         The JSON-ready report; ``feasible`` is True only if every docking passes and every
-        simulated survey localised (``survey_preview``; else its reason is in ``refusals``).
+        simulated survey localised (``survey_preview``, None when a docking failed and the
+        surveys were not simulated; a failed preview's reason is in ``refusals``).
     """
     from ta40_task.sim.drift import DockingEnvelope, offset_to_transform
     from ta40_task.sim.plan_check import CadPlanChecker
@@ -269,8 +270,9 @@ def validate_program(
     inside = (norm <= scale) & ok
     if envelope_png is not None:
         draw_envelope(offsets, ok, half, scale, Path(envelope_png))
-    preview = survey_preview(cfg, seed)
-    refusals = [] if preview["ok"] else [preview["why"]]
+    # Only worth its few seconds if the arm can do the program at all.
+    preview = survey_preview(cfg, seed) if ok.all() else None
+    refusals = [] if preview is None or preview["ok"] else [preview["why"]]
     return {
         "command": "validate",
         "task": program.name,

@@ -28,5 +28,7 @@ def test_a_program_repository_asserts_feasibility_and_success(pytester):
             (episode,) = ta40.episodes("subsea_panel", "programs/insert_hs1.yaml", n=1)
             assert episode["outcome_class"] == "success" and episode["seed"] == 7
     ''')
-    result = pytester.runpytest("-p", "no:xdist", "--ta40-seed", "7")
+    # In a subprocess, as a user's CI runs it: nothing of this suite's process leaks in.
+    result = pytester.runpytest_subprocess("-p", "no:xdist", "--ta40-seed", "7")
+    assert result.ret == 0, result.stdout.str()[-4000:]
     result.assert_outcomes(passed=2)

@@ -143,6 +143,7 @@ def test_validate_infeasible_program_exits_1(tmp_path):
     env = r["safe_envelope"]
     assert not env["whole"] and env["scale"] == 0.0 and env["dockings_passed_inside"] == 0
     assert any("seated" in why or "segment 1" in why for why in r["failures"][0]["reasons"])
+    assert r["survey_preview"] is None and r["refusals"] == []  # not simulated: no use
 
 
 def test_the_safe_envelope_stops_short_of_the_nearest_docking_that_fails(tmp_path):
