@@ -507,6 +507,7 @@ class Executor:
                 self._sup.new_step()
             seg = program.segments[i]
             if i == watch:
+                self.fix_source.watch_views = True  # the way in is watched again
                 self._attempt = _Attempt(
                     EngagementMonitor(cfg.supervisor, self.robot.read_tool()),
                     FloatFollower(cfg.follow, cfg.control_dt_s),
@@ -531,6 +532,7 @@ class Executor:
                         if isinstance(got, ExecutionResult):
                             return got
                         return self._result(Cause.HOLD, verdict.reason, got[1], i, aborted=True)
+                    self.fix_source.watch_views = False  # the tool changes the view from here
                     # The tare: at rest in free water, just before going in.
                     self._attempt = dataclasses.replace(
                         self._attempt,

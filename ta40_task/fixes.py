@@ -73,6 +73,8 @@ class FixSource:
             ``localise_views``.
         view_occluded: The last check found the working interface's view occluded (None
             before any check, and after a check that could not tell).
+        watch_views: Whether fixes check the working interface's view (the executor watches
+            the way in, not the tool in the interface, which changes the view itself).
     """
 
     def __init__(
@@ -105,6 +107,7 @@ class FixSource:
         self.interfaces = dict(interfaces or {})
         self.view_change = view_change or ViewChangeConfig()
         self.view_occluded: bool | None = None
+        self.watch_views = True
         self._last_view: tuple[float, np.ndarray, np.ndarray, str] | None = None
 
     def new_run(self) -> None:
@@ -149,7 +152,8 @@ class FixSource:
         """Compare what the left camera sees of the working interface with the last fix's
         view, the camera's motion taken out; report an occlusion when it starts and ends.
         Returns the time it took, ms (part of the fix's processing)."""
-        if p_work is None or not self.interfaces:
+        if p_work is None or not self.interfaces or not self.watch_views:
+            self._last_view = None
             return 0.0
         t0 = time.perf_counter()
         name = min(self.interfaces, key=lambda n: float(

@@ -21,7 +21,7 @@ TEX_PX_PER_M = 2000.0  # the mouth-plane texture: 0.4 m square at 0.5 mm a pixel
 @pytest.fixture(scope="module")
 def texture() -> np.ndarray:
     rng = np.random.default_rng(3)
-    tex = cv2.resize(rng.uniform(40, 220, (100, 100)).astype(np.float32), (800, 800),
+    tex = cv2.resize(rng.uniform(40, 220, (25, 25)).astype(np.float32), (800, 800),
                      interpolation=cv2.INTER_CUBIC)  # fmt: skip
     return np.clip(tex, 0, 255).astype(np.uint8)
 
@@ -77,3 +77,16 @@ def test_an_interface_out_of_view_or_behind_tells_nothing(texture):
         interface_change(img, img[:100], K, T0, T0, RADIUS_M)
     with pytest.raises(ViewChangeError, match="occluded_share"):
         ViewChangeConfig(occluded_share=1.5)
+
+
+def test_what_lies_off_the_mouth_plane_may_move_by_parallax(texture):
+    """A bucket's paddle sits behind the mouth plane: seen from another place it shifts against
+    the plane's homography. Within the tolerance that is no change; beyond it, it is."""
+    blocks = np.kron(np.random.default_rng(5).choice([40, 220], (50, 50)), np.ones((16, 16)))
+    sharp = blocks.astype(np.uint8)  # hard edges: a shift shows
+    T0, T1 = _T(0.0, 0.5), _T(0.01, 0.49)
+    before, after = _view(sharp, T0), _view(sharp, T1)
+    shifted = np.roll(after, 5, axis=1)  # everything 5 px off where the plane puts it
+    assert interface_change(before, shifted, K, T0, T1, RADIUS_M) < 0.03
+    strict = ViewChangeConfig(tolerance_px=0)
+    assert interface_change(before, shifted, K, T0, T1, RADIUS_M, strict) > 0.2

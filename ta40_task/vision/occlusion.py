@@ -8,11 +8,15 @@ one image to the next. Whatever else changed there moved in between.
 
 The two frames are compared in grey over the interface's disc (its mouth plane, its outer
 radius), the earlier warped onto the later by that homography, after a gain that keeps a global
-change of light (a lamp failing, the lamps' fall-off as the camera nears) from counting: the
-share of the disc's pixels that differ by more than ``ViewChangeConfig.threshold_dn`` is the
-change. Measured on the reference site (fixes 0.6 s apart): at most 5 % with no fault (on the
-first pair of an approach, when the camera moves most), 17 to 46 % with a plume over the
-interface, from the start of the approach to the last centimetres of an insertion.
+change of light (a lamp failing, the lamps' fall-off as the camera nears) from counting. A pixel
+has changed when it lies more than ``ViewChangeConfig.threshold_dn`` outside the range of the
+warped earlier frame within ``tolerance_px`` of it: what lies off the mouth plane (a valve
+bucket's paddle, 120 mm down) moves by parallax that the plane's homography does not take out.
+The share of the disc's pixels that changed is the change. Measured on the reference site, fixes
+0.6 s apart, on the way to the interface: with no fault at most 1 % at a hot stab and 10 % at a
+valve (on an approach's first pairs, when the camera moves most); with a plume over the
+interface 20 to 58 % at a hot stab and 15 to 47 % at a valve. Once the tool goes in, the tool
+itself changes the view (11 % at a valve): the check is for the way in.
 
 Lens distortion is left out: the rig's is small, and the cells it would shift are a pixel or
 two, far below the threshold's blur.
@@ -44,7 +48,10 @@ class ViewChangeConfig:
     """How a change in front of an interface is measured and judged.
 
     Attributes:
-        threshold_dn: A pixel changed if it differs by more than this (0-255 grey levels).
+        threshold_dn: A pixel changed if it lies more than this outside the earlier frame's
+            range around it (0-255 grey levels).
+        tolerance_px: Half-width of that neighbourhood, pixels (parallax off the mouth plane,
+            misregistration from the estimates).
         blur_px: Gaussian blur (sigma) before comparing, pixels: sub-pixel misregistration of
             fine texture must not count.
         occluded_share: A changed share of the disc above this is an occlusion.
@@ -56,8 +63,9 @@ class ViewChangeConfig:
     """
 
     threshold_dn: float = 40.0
+    tolerance_px: int = 8
     blur_px: float = 1.5
-    occluded_share: float = 0.12
+    occluded_share: float = 0.15
     min_pixels: int = 2000
     max_gap_s: float = 1.5
     gain_percentile: float = 90.0
@@ -68,6 +76,11 @@ class ViewChangeConfig:
                 raise ViewChangeError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if not 0 < self.occluded_share < 1:
             raise ViewChangeError(f"occluded_share must be in (0, 1), got {self.occluded_share!r}")
+        if isinstance(self.tolerance_px, bool) or not (
+            isinstance(self.tolerance_px, int) and 0 <= self.tolerance_px <= 50
+        ):
+            raise ViewChangeError(f"tolerance_px must be an integer in [0, 50], got "
+                                  f"{self.tolerance_px!r}")  # fmt: skip
         if not 0 < self.gain_percentile <= 100:
             raise ViewChangeError(
                 f"gain_percentile must be in (0, 100], got {self.gain_percentile!r}"
@@ -154,5 +167,11 @@ def interface_change(
     pa = float(np.percentile(warped[mask], cfg.gain_percentile))
     pb = float(np.percentile(b[mask], cfg.gain_percentile))
     gain = pb / pa if pa > 1.0 else 1.0
-    changed = np.abs(b[mask] - gain * warped[mask]) > cfg.threshold_dn
+    warped *= gain
+    if cfg.tolerance_px > 0:
+        k = np.ones((2 * cfg.tolerance_px + 1,) * 2, np.uint8)
+        hi, lo = cv2.dilate(warped, k), cv2.erode(warped, k)
+    else:
+        hi = lo = warped
+    changed = (b[mask] > hi[mask] + cfg.threshold_dn) | (b[mask] < lo[mask] - cfg.threshold_dn)
     return float(changed.mean())
