@@ -324,7 +324,7 @@ class EnvConfig(_Model):
         Raises:
             EnvConfigError: If the result is invalid, naming the field.
         """
-        merged = _deep_merge(self.model_dump(mode="json"), overrides)
+        merged = deep_merge(self.model_dump(mode="json"), overrides)
         try:
             return EnvConfig.model_validate({**merged, "source": self.source})
         except ValidationError as exc:
@@ -342,11 +342,13 @@ class EnvConfig(_Model):
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _deep_merge(base: dict, override: dict) -> dict:
+def deep_merge(base: dict, override: dict) -> dict:
+    """``base`` with ``override`` merged in: mappings merged key by key, anything else replaced
+    (neither argument is changed)."""
     out = dict(base)
     for key, value in override.items():
         if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _deep_merge(out[key], value)
+            out[key] = deep_merge(out[key], value)
         else:
             out[key] = value
     return out
@@ -389,7 +391,7 @@ def _read_raw(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
         return raw
     sibling = path.parent / f"{base}.yaml"
     base_path = sibling if sibling.is_file() else resolve_env_path(str(base))
-    return _deep_merge(_read_raw(base_path, (*seen, path.resolve())), raw)
+    return deep_merge(_read_raw(base_path, (*seen, path.resolve())), raw)
 
 
 def _describe(err: dict) -> str:

@@ -64,7 +64,7 @@ from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
 from ta40_task.robot_interface import LeftImage, StereoPair, ToolReading
 from ta40_task.tasks.plan import check_frames, pose_in_panel
-from ta40_task.tasks.schema import Line, load_task
+from ta40_task.tasks.schema import Line, StepSpan, TaskProgram, load_task
 
 TOOL_SPEED_M_S = 0.1
 """Tool speed of a full ``tool_delta`` action."""
@@ -345,14 +345,10 @@ class SubseaPanelEnv(gym.Env):
 
     def _outcomes(self) -> list:
         """Each interface's outcome, in the order the program first reaches them."""
-        out = []
-        for name in self.program.interfaces:
-            span = next(s for s in self.program.spans if s.interface == name)
-            if span.success.kind == "hot_stab":
-                out.append(self._world.hot_stab_outcome(name))
-            else:
-                out.append(self._world.valve_outcome(name, self.program.turn_rad_at(name)))
-        return out
+        spans = {}
+        for span in self.program.spans:
+            spans.setdefault(span.interface, span)
+        return [step_outcome(self._world, self.program, s) for s in spans.values()]
 
     def _outcome(self):
         return self._outcomes()[-1]
@@ -446,6 +442,15 @@ def register_envs() -> None:
 
 
 register_envs()
+
+
+def step_outcome(world, program: TaskProgram, span: StepSpan):
+    """A step's outcome from the world's ground truth (for scoring, never for control): a
+    valve judged on the turn of every step at it, a hot stab (only ever the last step) on being
+    seated. ``HotStabOutcome`` or ``ValveOutcome``."""
+    if span.success.kind == "hot_stab":
+        return world.hot_stab_outcome(span.interface)
+    return world.valve_outcome(span.interface, program.turn_rad_at(span.interface))
 
 
 class EnvRobot:

@@ -191,19 +191,12 @@ class EpisodeRunner:
         return not w.touching_site()
 
     def _steps(self, w, result) -> list[tuple[StepSpan, object, bool]]:
-        """Each step, its outcome from ground truth at the end, and whether it was carried out.
+        """Each step, its outcome from ground truth at the end (``env.step_outcome``), and
+        whether it was carried out."""
+        from ta40_task.env import step_outcome
 
-        A valve is judged on the turn of every step at it; a hot stab (only ever the last
-        step) on being seated."""
-        out = []
-        for span in self.program.spans:
-            done = result.segments_done >= span.stop
-            if span.success.kind == "hot_stab":
-                got = w.hot_stab_outcome(span.interface)
-            else:
-                got = w.valve_outcome(span.interface, self.program.turn_rad_at(span.interface))
-            out.append((span, got, done))
-        return out
+        return [(span, step_outcome(w, self.program, span), result.segments_done >= span.stop)
+                for span in self.program.spans]  # fmt: skip
 
     def _record(self, w, result, mode: Mode, seed: int, T_panel_world: np.ndarray) -> dict:
         """The episode's JSON-ready record, scored from the world's ground truth."""

@@ -19,7 +19,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ta40_task.config import Pose
+from ta40_task.config import Pose, deep_merge
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import read_yaml_mapping
 
@@ -348,17 +348,7 @@ def _read_task_raw(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     if not base_path.is_file():
         raise TaskFileError(f"{path}: base: no program {base!r} beside it or among "
                             f"{available_tasks()}")  # fmt: skip
-    return _merged(_read_task_raw(base_path, (*seen, path.resolve())), raw)
-
-
-def _merged(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merged(out[key], value)
-        else:
-            out[key] = value
-    return out
+    return deep_merge(_read_task_raw(base_path, (*seen, path.resolve())), raw)
 
 
 def _read_path_files(raw: dict, task_path: Path) -> None:
