@@ -123,6 +123,18 @@ def test_fk_keeps_batch_shape(rng):
     assert fk(q[0, 0, 0]).shape == (4, 4)
 
 
+def test_fk_of_one_configuration_equals_the_batch_exactly(rng):
+    """One configuration takes a written-out path of Python floats; it must give the batch's
+    bits, also where joints sit at 0 or 90 degrees and DH terms vanish."""
+    q = random_q(rng, 200)
+    special = rng.choice([0.0, math.pi / 2, -math.pi / 2, math.pi], size=(200, 6))
+    q = np.concatenate([q, np.where(rng.random((200, 6)) < 0.5, special, q)])
+    batch = fk(q)
+    for q_i, T_i in zip(q, batch, strict=True):
+        T = fk(q_i)
+        assert np.array_equal(T, T_i)
+        assert not np.signbit(T[T == 0.0]).any()  # no -0.0, as the batch path's dropped terms
+
 # --- inverse kinematics: round trips ------------------------------------------------------------
 
 

@@ -144,6 +144,8 @@ class SoAFrame:
 
     def dh_step(self, c, s, a: float, d: float, calpha: float, salpha: float) -> SoAFrame:
         """Right-multiply by ``Rz(theta) Tz(d) Tx(a) Rx(alpha)`` given ``cos/sin(theta)`` arrays."""
+        if type(c) is float:
+            return self._dh_step_floats(c, s, a, d, calpha, salpha)
         r0, r1, r2 = self.cols
         u = [lin(c, r0[i], s, r1[i]) for i in range(3)]
         ms = -s
@@ -154,8 +156,32 @@ class SoAFrame:
         p = [lin(1.0, lin(a, u[i], d, w[i]), 1.0, self.p[i]) for i in range(3)]
         return SoAFrame([u, col1, col2], p)
 
+    def _dh_step_floats(self, c, s, a, d, calpha, salpha) -> SoAFrame:
+        """``dh_step`` of a chain of Python floats (one configuration), with the same bits.
+
+        Written out, it is about ten times faster than ``lin``'s general terms. Adding ``0.0``
+        turns a ``-0.0`` into ``0.0``, as ``lin`` (which drops exact zeros) would give it; every
+        other sum equals ``lin``'s, since ``0 * x + y == y`` and ``1 * x == x`` exactly.
+        """
+        (x0, x1, x2), (y0, y1, y2), w = self.cols
+        u = [c * x0 + s * y0 + 0.0, c * x1 + s * y1 + 0.0, c * x2 + s * y2 + 0.0]
+        v0, v1, v2 = -s * x0 + c * y0, -s * x1 + c * y1, -s * x2 + c * y2
+        w0, w1, w2 = w
+        col1 = [calpha * v0 + salpha * w0 + 0.0, calpha * v1 + salpha * w1 + 0.0,
+                calpha * v2 + salpha * w2 + 0.0]  # fmt: skip
+        col2 = [-salpha * v0 + calpha * w0 + 0.0, -salpha * v1 + calpha * w1 + 0.0,
+                -salpha * v2 + calpha * w2 + 0.0]  # fmt: skip
+        p0, p1, p2 = self.p
+        p = [a * u[0] + d * w0 + p0 + 0.0, a * u[1] + d * w1 + p1 + 0.0,
+             a * u[2] + d * w2 + p2 + 0.0]  # fmt: skip
+        return SoAFrame([u, col1, col2], p)
+
     def to_matrix(self, shape: tuple[int, ...]) -> np.ndarray:
         """Pack into an array of shape ``shape + (4, 4)``."""
+        if not shape:  # one configuration: entries are Python floats
+            (a, b, c), (d, e, f), (g, h, i) = self.cols
+            x, y, z = self.p
+            return np.array([[a, d, g, x], [b, e, h, y], [c, f, i, z], [0.0, 0.0, 0.0, 1.0]])
         out = np.zeros(shape + (4, 4))
         for j in range(3):
             for i in range(3):
