@@ -836,6 +836,7 @@ class Executor:
         q_read = None  # the encoders after the last command
         q_plan_prev = q  # the plan's part of the last command (without the float's offset)
         hold_path = False
+        last_reading = None  # the tool's sensors at the last step
         while True:
             step += 0 if hold_path else 1
             blending = step - blend_start < len(weights) - 1
@@ -911,7 +912,7 @@ class Executor:
             history = [*history[1:], q_cmd]  # the plan's commands: blends join them
             q_plan_now = q_cmd
             if follower is not None:
-                reading = self.robot.read_tool()
+                reading = last_reading = self.robot.read_tool()
                 if retreat:
                     press = 0.0  # take back any push along the axis: the arm is leaving
                 elif isinstance(seg, Turn):
@@ -968,6 +969,12 @@ class Executor:
                     self._stop(q_prev, qd_sent)
                     why = f"segment {i}: {verdict.reason}; arm stopped in free water"
                     return self._result(Cause.JOINT_TRACKING, why, T_pb, i, aborted=True)
+        if monitor is not None and isinstance(seg, Line) and seg.press_m > 0:
+            # The last reading, not a new one: a seated tool's episode is left as it was.
+            verdict = monitor.seated(last_reading, seg.press_m)
+            if verdict.decision is Decision.BACK_OFF:
+                self._sup.note(self.robot.time_s, phase, verdict)
+                return _BackOff(q_prev, T_pb, verdict.reason, qd_sent)
         return q_prev, T_pb
 
 

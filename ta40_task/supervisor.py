@@ -86,6 +86,9 @@ class SupervisorConfig:
         stop_time_s: ... the look-ahead: about the time the arm takes to stop from an
             engagement's speeds.
         rate_window_s: The compression's rate is taken over this last window of readings.
+        seated_min_compression_m: At the end of a line that presses on past its pose (a hot
+            stab's seat), a float compressed less than this has met no stop: the nose is short
+            of the seat (the estimate put it deeper), so the tool is not seated; back off.
         fix_jump_m: Back off when an engaged fix moves the working point this far from where
             the estimate had it (the base surged, or the fix is wrong).
         joint_error_rad: A joint whose encoder reads this far from its command, a control step
@@ -111,6 +114,7 @@ class SupervisorConfig:
     compression_limit_m: float = 0.034
     stop_time_s: float = 0.25
     rate_window_s: float = 0.1
+    seated_min_compression_m: float = 0.003
     fix_jump_m: float = 0.020
     joint_error_rad: float = 0.02
     free_water_load_n: float = 150.0
@@ -358,6 +362,16 @@ class EngagementMonitor:
         if t_s - t0 <= 0 or t_s - t0 > 2 * self.config.rate_window_s:
             return 0.0  # no reading in the window before this one (a new segment after a pause)
         return max(0.0, (compression_m - c0) / (t_s - t0))
+
+    def seated(self, reading: ToolReading, press_m: float) -> Verdict:
+        """Check the last reading of a line that pressed ``press_m`` (m, > 0) past its pose:
+        the float must be compressed, or the nose never reached the seat."""
+        compression = -float(np.asarray(reading.stroke_m, dtype=float)[2])
+        if compression < self.config.seated_min_compression_m:
+            return Verdict(Decision.BACK_OFF,
+                           f"not seated: the float reads {1e3 * compression:.1f} mm where the "
+                           f"plan pressed {1e3 * press_m:.0f} mm past the seat")  # fmt: skip
+        return GO
 
     def free_water(self, reading: ToolReading) -> Verdict:
         """Check a reading where the tool should touch nothing (holding before an entry)."""

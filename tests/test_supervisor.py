@@ -177,6 +177,18 @@ def test_a_fix_that_jumps_backs_off():
     assert mon.fix(0.035).decision is Decision.BACK_OFF
 
 
+
+@pytest.mark.parametrize(("compression_mm", "seated"),
+                         [(19.0, True), (4.0, True), (2.0, False), (0.0, False)])  # fmt: skip
+def test_a_press_that_met_no_stop_is_not_seated(compression_mm, seated):
+    """A line pressed 20 mm past the seat: a float still near rest means the nose never got
+    there (8406 of the gusty campaign ended so, 16 mm short, believed done)."""
+    mon = EngagementMonitor(CFG, reading())
+    v = mon.seated(reading(stroke_mm=(0.0, 0.0, -compression_mm)), 0.020)
+    assert (v.decision is Decision.GO) is seated
+    if not seated:
+        assert v.decision is Decision.BACK_OFF and "not seated" in v.reason
+
 def test_bad_rules_are_refused_by_name():
     with pytest.raises(ValueError, match="force_limit_n"):
         SupervisorConfig(force_limit_n=0.0)
