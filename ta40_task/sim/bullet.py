@@ -148,8 +148,13 @@ def matrix_to_quat_xyzw(T: np.ndarray) -> np.ndarray:
     Returns:
         Quaternion, shape (4,), (x, y, z, w), with ``w >= 0``.
     """
-    # Python floats: this runs twice a physics step, where NumPy's per-call cost dominates.
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(T, dtype=float)[:3, :3].tolist()
+    return np.array(_quat_xyzw_of_rows(np.asarray(T, dtype=float)[:3, :3].tolist()))
+
+
+def _quat_xyzw_of_rows(rows: list[list[float]]) -> list[float]:
+    """``matrix_to_quat_xyzw`` of a rotation's (or pose's) rows as Python floats: this runs
+    twice a physics step, where NumPy's per-call cost dominates."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (row[:3] for row in rows[:3])
     trace = r00 + r11 + r22
     # Divide by the largest of the four candidate magnitudes: never by a small number.
     if trace >= max(r00, r11, r22):
@@ -166,7 +171,7 @@ def matrix_to_quat_xyzw(T: np.ndarray) -> np.ndarray:
         q = ((r02 + r20) / s, (r12 + r21) / s, s / 4, (r10 - r01) / s)
     norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     sign = -1.0 if q[3] < 0 else 1.0
-    return np.array([sign * x / norm for x in q])
+    return [sign * x / norm for x in q]
 
 
 def pose_to_matrix(position: Sequence[float], quat_xyzw: Sequence[float]) -> np.ndarray:
@@ -197,7 +202,8 @@ def matrix_to_pose(T: np.ndarray) -> tuple[list[float], list[float]]:
     T = np.asarray(T, dtype=float)
     if T.shape != (4, 4) or not math.isfinite(T.sum()):
         raise ValueError(f"expected a finite (4, 4) pose, got shape {T.shape}")
-    return T[:3, 3].tolist(), matrix_to_quat_xyzw(T).tolist()
+    rows = T.tolist()
+    return [rows[0][3], rows[1][3], rows[2][3]], _quat_xyzw_of_rows(rows)
 
 
 def _translation(x: float, y: float, z: float) -> np.ndarray:

@@ -219,6 +219,8 @@ class _Servo:
         self.vmax = np.array(robot.qd_max_rad_s)
         self.amax = np.array(robot.qdd_max_rad_s2)
         self.q_min, self.q_max = robot.q_min, robot.q_max
+        self._q_min, self._q_max = np.asarray(robot.q_min, float).tolist(), np.asarray(
+            robot.q_max, float).tolist()  # fmt: skip
         self.dt = dt_s
         self.q_ref = np.array(q0, dtype=float)
         self.qd_ref = np.zeros(6)
@@ -236,22 +238,38 @@ class _Servo:
         self.qd_goal = np.asarray(qd, dtype=float).copy()
 
     def advance(self) -> None:
+        # Python floats: this runs every physics step, where NumPy's per-call cost dominated.
+        # The same operations in the same order as their NumPy forms, so the same bits.
+        vmax, amax = self.vmax.tolist(), self.amax.tolist()
+        q_min, q_max = self._q_min, self._q_max
+        q_ref, qd_ref, qd_goal = self.q_ref.tolist(), self.qd_ref.tolist(), self.qd_goal.tolist()
+        dt = self.dt
         if self.mode is ServoMode.VELOCITY:
-            v_des = np.clip(self.qd_goal, -self.vmax, self.vmax)
-            # Brake so as to stop at a joint limit rather than hit it.
-            room_hi = np.sqrt(2 * self.amax * np.maximum(self.q_max - self.q_ref, 0.0))
-            room_lo = -np.sqrt(2 * self.amax * np.maximum(self.q_ref - self.q_min, 0.0))
-            v_des = np.clip(v_des, room_lo, room_hi)
+            v_des = []
+            for i in range(6):
+                v = min(max(qd_goal[i], -vmax[i]), vmax[i])
+                # Brake so as to stop at a joint limit rather than hit it.
+                room_hi = math.sqrt(2 * amax[i] * max(q_max[i] - q_ref[i], 0.0))
+                room_lo = -math.sqrt(2 * amax[i] * max(q_ref[i] - q_min[i], 0.0))
+                v_des.append(min(max(v, room_lo), room_hi))
         else:
-            e = self.q_goal - self.q_ref
-            # Fastest approach that can still stop at the goal, then the speed and accel limits.
-            approach = np.sign(e) * np.minimum(
-                np.abs(e) / self.dt, np.sqrt(2 * self.amax * np.abs(e))
-            )
-            v_des = np.clip(self.qd_goal + approach, -self.vmax, self.vmax)
-        dv = np.clip(v_des - self.qd_ref, -self.amax * self.dt, self.amax * self.dt)
-        self.qd_ref = self.qd_ref + dv
-        self.q_ref = np.clip(self.q_ref + self.qd_ref * self.dt, self.q_min, self.q_max)
+            q_goal = self.q_goal.tolist()
+            v_des = []
+            for i in range(6):
+                e = q_goal[i] - q_ref[i]
+                # Fastest approach that can still stop at the goal, then the speed and accel
+                # limits.
+                m = min(abs(e) / dt, math.sqrt(2 * amax[i] * abs(e)))
+                approach = m if e > 0 else (-m if e < 0 else 0.0 * m)
+                v_des.append(min(max(qd_goal[i] + approach, -vmax[i]), vmax[i]))
+        qd_new, q_new = [], []
+        for i in range(6):
+            dv = min(max(v_des[i] - qd_ref[i], -amax[i] * dt), amax[i] * dt)
+            qd = qd_ref[i] + dv
+            qd_new.append(qd)
+            q_new.append(min(max(q_ref[i] + qd * dt, q_min[i]), q_max[i]))
+        self.qd_ref = np.array(qd_new)
+        self.q_ref = np.array(q_new)
 
 
 @dataclasses.dataclass
