@@ -187,21 +187,23 @@ class BenchBaselineError(TA40Error, ValueError):
     outputs; the message names the file and the field."""
 
 
-def episode_budget(records: list[dict], stereo_budget_s: float, tracked_budget_s: float) -> dict:
+def episode_budget(records: list[dict], budgets_s: dict[str, float]) -> dict:
     """The stage budget of a set of episode records.
 
     Args:
         records: Episode records (``EpisodeRunner.run``).
-        stereo_budget_s: The processing time the executor allows a stereo fix (simulated time
-            from its capture to its use), seconds.
-        tracked_budget_s: The same for a tracked fix, seconds.
+        budgets_s: The processing time the executor allows each kind of fix (simulated time
+            from its capture to its use), seconds, by ``FixKind`` value: ``survey``,
+            ``stereo``, ``tracked``.
 
     Returns:
         ``stages_s``: per stage of ``STAGES``, the median, 95th percentile and maximum over the
         episodes, seconds per episode; ``wall_time_s``, ``sim_time_s`` and
-        ``real_time_factor`` likewise; ``fixes``: per kind (``stereo``, ``tracked``) the number
-        of fixes, their processing time's median, p95, p99 and maximum (ms), the budget (ms),
-        and every fix that overran it (``overruns``: seed, time s, ms).
+        ``real_time_factor`` likewise; ``fixes``: per kind the number of fixes, their
+        processing time's median, p95, p99 and maximum (ms), the budget (ms), and every fix
+        that overran it (``overruns``: seed, time s, ms); ``tracker_refreshes``: the feature
+        searches that gave the tracker new points after a tracked fix's estimate (ms; each
+        must be done before the next tracked capture, a track period later).
     """
     from ta40_task.campaign import summary_stats
 
@@ -211,22 +213,29 @@ def episode_budget(records: list[dict], stereo_budget_s: float, tracked_budget_s
     for key in ("wall_time_s", "sim_time_s", "real_time_factor"):
         out[key] = summary_stats([r[key] for r in records])
     fixes = {}
-    for kind, tracked, budget in (("stereo", False, stereo_budget_s),
-                                  ("tracked", True, tracked_budget_s)):  # fmt: skip
+    for kind, budget in budgets_s.items():
         times, overruns = [], []
         for r in records:
             for fix, ms in zip(r["fixes"], r["fix_processing_ms"], strict=True):
-                if fix["tracked"] is not tracked:
+                if fix["kind"] != kind:
                     continue
                 times.append(ms)
                 if ms > 1e3 * budget:
                     overruns.append({"seed": r["seed"], "t_s": fix["t_s"], "ms": ms})
-        spread = summary_stats(times)
-        spread["p99"] = float(np.percentile(times, 99)) if times else None
-        fixes[kind] = {"n": spread.pop("n"), **{f"{k}_ms": v for k, v in spread.items()},
-                       "budget_ms": 1e3 * budget, "overruns": overruns}  # fmt: skip
+        fixes[kind] = {**_ms_spread(times), "budget_ms": 1e3 * budget, "overruns": overruns}
     out["fixes"] = fixes
+    out["tracker_refreshes"] = _ms_spread(
+        [ms for r in records for ms in r["fix_refresh_ms"] if ms > 0])
     return out
+
+
+def _ms_spread(times: list[float]) -> dict:
+    """``n`` and the median, p95, p99 and maximum of some times, ms (None without any)."""
+    from ta40_task.campaign import summary_stats
+
+    spread = summary_stats(times)
+    spread["p99"] = float(np.percentile(times, 99)) if times else None
+    return {"n": spread.pop("n"), **{f"{k}_ms": v for k, v in spread.items()}}
 
 
 def baseline_figures(baseline: dict) -> dict[str, tuple[float, float]]:
@@ -281,6 +290,7 @@ def bench_episode(env: str, task: str, episodes: int, seed: int, mode: str) -> d
         mode: ``closed``, ``open`` or ``oracle``.
     """
     from ta40_task.executor import Mode
+    from ta40_task.fixes import FixKind
     from ta40_task.run import EpisodeRunner
 
     runner = EpisodeRunner(env, task)
@@ -293,6 +303,10 @@ def bench_episode(env: str, task: str, episodes: int, seed: int, mode: str) -> d
         "mode": mode,
         "seed": seed,
         "setup_s": runner.setup_s,
-        **episode_budget(records, cfg.localisation_latency_s, cfg.track_latency_s),
+        **episode_budget(records, {
+            FixKind.SURVEY.value: cfg.survey_latency_s,
+            FixKind.STEREO.value: cfg.localisation_latency_s,
+            FixKind.TRACKED.value: cfg.track_latency_s,
+        }),
         "versions": package_versions("ta40_task", "numpy", "pybullet", "opencv-python-headless"),
     }

@@ -452,10 +452,8 @@ def _block(records: list[dict]) -> dict:
             "final_estimate": summary_stats([r["base_err_mm"] for r in records]),
         },
         "iface_err_mm_all_fixes": summary_stats(iface),
-        "fix_processing_ms": {
-            "stereo": summary_stats(_fix_ms(records, tracked=False)),
-            "tracked": summary_stats(_fix_ms(records, tracked=True)),
-        },
+        "fix_processing_ms": {kind: summary_stats(_fix_ms(records, kind))
+                              for kind in ("survey", "stereo", "tracked")},  # fmt: skip
     }
 
 
@@ -473,14 +471,14 @@ def _steps_block(records: list[dict]) -> list[dict]:
     return out
 
 
-def _fix_ms(records: list[dict], tracked: bool) -> list[float]:
-    """The processing times of the accepted fixes of one kind (records without them give
-    none)."""
+def _fix_ms(records: list[dict], kind: str) -> list[float]:
+    """The processing times of the accepted fixes of one kind (``FixKind`` value). Records
+    from before the kinds were told apart count a stereo fix as ``stereo``."""
     return [
         ms
         for r in records
         for f, ms in zip(r.get("fixes", []), r.get("fix_processing_ms", []), strict=False)
-        if f.get("tracked") is tracked
+        if f.get("kind", "tracked" if f.get("tracked") else "stereo") == kind
     ]
 
 

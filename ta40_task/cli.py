@@ -560,6 +560,10 @@ def _cmd_bench_episode(args: argparse.Namespace) -> int:
                 print(f"{kind + ' fixes':<18}  median {f['median_ms']:.0f} ms  p99 "
                       f"{f['p99_ms']:.0f} ms  budget {f['budget_ms']:.0f} ms  "
                       f"overran {len(f['overruns'])} of {f['n']}")  # fmt: skip
+        ref = result["tracker_refreshes"]
+        if ref["n"]:
+            print(f"{'tracker refreshes':<18}  median {ref['median_ms']:.0f} ms  p99 "
+                  f"{ref['p99_ms']:.0f} ms  ({ref['n']}, after their fixes' estimates)")
         for reg in result.get("regressions", []):
             print(f"REGRESSION {reg['stage']} {reg['figure']}: {reg['baseline_s']:.3f} s -> "
                   f"{reg['now_s']:.3f} s")  # fmt: skip

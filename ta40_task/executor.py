@@ -28,7 +28,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ta40_task.fixes import FixSource
+from ta40_task.fixes import FixRecord, FixSource
 from ta40_task.kinematics import RobotDescription, fk, ik
 from ta40_task.motion.blend import BLEND_HORIZON_STEPS, blend_weights, held
 from ta40_task.motion.cartesian import ik_path, plan_line
@@ -132,6 +132,8 @@ class ExecutorConfig:
             simulation does not run while the executor computes, so this is where the time
             goes). At rest the arm waits; on the fly it goes on along the old path meanwhile,
             and the estimate, of the base at the capture, arrives late.
+        survey_latency_s: The same for a survey fix, made with no estimate to start from:
+            the whole map is searched, so it takes longer (the arm waits at rest).
         survey_search: The survey views searched when the site's square-on view is not
             feasible or gives no estimate (``tasks.survey_plan``).
         survey_attempts: Most survey views localised from before the run aborts. A plain face
@@ -168,6 +170,7 @@ class ExecutorConfig:
     correction_time_s: float = 0.3
     full_update_max_deg: float = 0.1
     localisation_latency_s: float = 0.3
+    survey_latency_s: float = 0.3
     survey_search: SurveySearch = dataclasses.field(default_factory=SurveySearch)
     survey_attempts: int = 8
     gate_m: float = 0.010
@@ -198,9 +201,8 @@ class ExecutionResult:
             localisations that failed (a failed track is followed by one, and counts only
             through it).
         segments_done: Segments carried out.
-        fixes: Every accepted localisation: ``(time_s, T_panel_base, tracked, processing_ms)``
-            (the last is the localiser's or tracker's own time, with a tracker refresh, and
-            without the image capture).
+        fixes: Every accepted localisation (``FixRecord``: its processing times are the
+            localiser's or tracker's own, without the image capture).
         tracked: Accepted on-the-fly fixes that came from the tracker.
         aborted: The supervisor stopped the task on purpose, with the arm backed off to the
             stand-off (or never sent in).
@@ -216,7 +218,7 @@ class ExecutionResult:
     relocalisations: int
     localisation_failures: int
     segments_done: int
-    fixes: tuple[tuple[float, np.ndarray, bool, float], ...] = ()
+    fixes: tuple[FixRecord, ...] = ()
     tracked: int = 0
     aborted: bool = False
     retries: int = 0
@@ -418,7 +420,7 @@ class Executor:
             fs = self.fix_source
             fs.last_pair = None
             fix = fs.localise()
-            self._hold(q, cfg.localisation_latency_s)  # processing the pair
+            self._hold(q, cfg.survey_latency_s)  # processing the pair
             nearer = order.localised(view, fix is not None)
             if fix is not None:
                 return fix.T_panel_base, q
@@ -429,7 +431,7 @@ class Executor:
             self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, why))
             if len(weak) >= 2:
                 fused = fs.localise_views(weak)
-                self._hold(q, cfg.localisation_latency_s * len(weak))  # processing them all
+                self._hold(q, cfg.survey_latency_s * len(weak))  # processing them all
                 if fused is not None:
                     why = f"{len(weak)} weak survey views fused: the base from the last"
                     self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(Decision.GO, why))
@@ -620,7 +622,7 @@ class Executor:
         last_reason = None
         while True:
             now = self.robot.time_s
-            last = fs.log[-1][0] if fs.log else None
+            last = fs.log[-1].time_s if fs.log else None
             verdict = sup.entry(now, last, fs.last_sigma_m, fs.drift_at(p_work), now - t0,
                                 view_occluded=bool(fs.view_occluded))  # fmt: skip
             if verdict.decision is Decision.GO:

@@ -10,6 +10,8 @@ and imports nothing from the simulator.
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import math
 import time
 from collections.abc import Callable
@@ -37,6 +39,45 @@ DIM_WITHIN_S = 1.5
 """... if that last one is at most this old (farther apart, the view may have changed)."""
 
 
+class FixKind(enum.Enum):
+    """How a fix was made, which sets the processing time the executor allows it."""
+
+    SURVEY = "survey"
+    """A stereo pair localised with no estimate to start from: the whole map searched (the
+    survey, and weak survey views fused)."""
+    STEREO = "stereo"
+    """A stereo pair localised around the current estimate (at rest or on the fly)."""
+    TRACKED = "tracked"
+    """The left image alone, its points followed from the last fix."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FixRecord:
+    """One accepted fix.
+
+    Attributes:
+        time_s: When its images were taken, s.
+        T_panel_base: The estimate, (4, 4), metres.
+        kind: How it was made.
+        processing_ms: Wall time from its images to its estimate: what its latency budget
+            (``ExecutorConfig``) stands for.
+        refresh_ms: Wall time spent after the estimate giving the tracker new points from the
+            same image (a feature search), which must be done before the next tracked capture;
+            0 when none was needed.
+    """
+
+    time_s: float
+    T_panel_base: np.ndarray
+    kind: FixKind
+    processing_ms: float
+    refresh_ms: float = 0.0
+
+    @property
+    def tracked(self) -> bool:
+        """Whether the tracker made it."""
+        return self.kind is FixKind.TRACKED
+
+
 class FixSource:
     """Base estimates from the wrist cameras, with the log of every fix accepted.
 
@@ -62,8 +103,7 @@ class FixSource:
         reloc_fails: Failed attempts this run: fixes the gate turned away, unusable images
             and failed stereo localisations.
         tracked: Accepted fixes this run that came from the tracker.
-        log: Every accepted fix this run: ``(time_s, T_panel_base (4, 4), tracked,
-            processing_ms)``.
+        log: Every accepted fix this run.
         last_fix_s: Time of the last accepted fix, s (the gate widens from it).
         last_sigma_m: The last accepted fix's 1-sigma position uncertainty at the check point
             (or of the base, without one), m; None before any.
@@ -95,7 +135,7 @@ class FixSource:
         self.relocs = 0
         self.reloc_fails = 0
         self.tracked = 0
-        self.log: list[tuple[float, np.ndarray, bool, float]] = []
+        self.log: list[FixRecord] = []
         self.last_fix_s = 0.0
         self.last_sigma_m: float | None = None
         self.last_update: tuple[float, np.ndarray] | None = None
@@ -143,7 +183,7 @@ class FixSource:
         if not self.accept(res, current, p_work):
             return None
         ms = res.timings_ms["total"] + self._watch_view(pair.left, res, p_work)
-        self.record(res, tracked=False, processing_ms=ms)
+        self.record(res, FixKind.SURVEY if current is None else FixKind.STEREO, ms)
         if self.tracker is not None:
             self.tracker.start(pair.left, res.track)
         return res
@@ -190,7 +230,7 @@ class FixSource:
         res = self.localiser.localise_views(views)
         if not self.accept(res, None, None):
             return None
-        self.record(res, tracked=False, processing_ms=res.timings_ms["total"])
+        self.record(res, FixKind.SURVEY, res.timings_ms["total"])
         if self.tracker is not None:
             self.tracker.start(views[-1][0], res.track)
         return res
@@ -227,13 +267,15 @@ class FixSource:
                 if not self.accept(res, current, p_work):
                     return None, 0.0, True
                 ms = res.timings_ms["total"] + self._watch_view(frame.image, res, p_work)
+                refresh_ms = 0.0
                 if tr.n_points < cfg.track_min_points:
+                    # After the estimate is out: the next capture, a track period on, needs it.
                     t0 = time.perf_counter()
                     fresh = self.localiser.left_matches(frame.image, res.panel.T_left_panel)
                     if len(fresh) > tr.n_points:
                         tr.start(frame.image, fresh)
-                    ms += 1e3 * (time.perf_counter() - t0)  # the refresh is this fix's work too
-                self.record(res, tracked=True, processing_ms=ms)
+                    refresh_ms = 1e3 * (time.perf_counter() - t0)
+                self.record(res, FixKind.TRACKED, ms, refresh_ms)
                 return res, cfg.track_latency_s, False
         return self.localise(current, p_work), cfg.localisation_latency_s, False
 
@@ -302,12 +344,15 @@ class FixSource:
             self.reloc_fails += 1
         return ok
 
-    def record(self, res: Localisation, tracked: bool, processing_ms: float) -> None:
-        """Count an accepted fix and keep it with its processing time (ms)."""
+    def record(
+        self, res: Localisation, kind: FixKind, processing_ms: float, refresh_ms: float = 0.0
+    ) -> None:
+        """Count an accepted fix and keep it with its processing times (``FixRecord``, ms)."""
         self.relocs += 1
-        self.tracked += tracked
+        self.tracked += kind is FixKind.TRACKED
         self.last_fix_s = self.robot.time_s
-        self.log.append((self.robot.time_s, res.T_panel_base, tracked, float(processing_ms)))
+        self.log.append(FixRecord(self.robot.time_s, res.T_panel_base, kind,
+                                  float(processing_ms), float(refresh_ms)))  # fmt: skip
         sigma = res.sigma_check_m
         self.last_sigma_m = float(sigma) if math.isfinite(sigma) else res.sigma_base_pos_m
 
@@ -351,8 +396,8 @@ class FixSource:
         c = self.config.supervisor
         if not self.log:
             return None
-        t = np.array([f[0] for f in self.log])
-        T_base_panel = np.linalg.inv(np.stack([f[1] for f in self.log]))
+        t = np.array([f.time_s for f in self.log])
+        T_base_panel = np.linalg.inv(np.stack([f.T_panel_base for f in self.log]))
         p = T_base_panel[:, :3, :3] @ p_work + T_base_panel[:, :3, 3]
         return drift_velocity(t, p, self.robot.time_s, c.drift_window_s, c.drift_min_fixes)
 

@@ -229,13 +229,15 @@ class EpisodeRunner:
         t_log, T_log = w.true_base_trajectory()
         p_iface = self.cad.interfaces[crit.interface].T_panel_iface[:3, 3]
         fixes = []
-        for t_fix, T_est, tracked, _ in result.fixes:
-            k = min(int(np.searchsorted(t_log, t_fix - 1e-9)), len(t_log) - 1)
+        for f in result.fixes:
+            k = min(int(np.searchsorted(t_log, f.time_s - 1e-9)), len(t_log) - 1)
             T_at = T_panel_world @ T_log[k]
+            T_est = f.T_panel_base
             E = T_at @ np.linalg.inv(T_est)
             fixes.append({
-                "t_s": float(t_fix),
-                "tracked": bool(tracked),
+                "t_s": float(f.time_s),
+                "tracked": f.tracked,
+                "kind": f.kind.value,
                 "base_err_mm": 1e3 * float(np.linalg.norm(T_est[:3, 3] - T_at[:3, 3])),
                 "iface_err_mm": 1e3 * float(np.linalg.norm(E[:3, :3] @ p_iface + E[:3, 3]
                                                            - p_iface)),
@@ -260,7 +262,8 @@ class EpisodeRunner:
             "localisation_failures": result.localisation_failures,
             "tracked_fixes": result.tracked,
             # Wall time, so kept apart from the fixes (which a seed reproduces exactly).
-            "fix_processing_ms": [ms for *_, ms in result.fixes],
+            "fix_processing_ms": [f.processing_ms for f in result.fixes],
+            "fix_refresh_ms": [f.refresh_ms for f in result.fixes],
             # The injected faults (which, when), for scoring only.
             "true_faults": w.true_fault_log(),
         }  # fmt: skip

@@ -25,7 +25,8 @@ from ta40_task.campaign import (
 )
 from ta40_task.executor import Mode
 
-TIMINGS = {"wall_time_s", "real_time_factor", "setup_s", "fix_processing_ms", "wall_breakdown_s"}
+TIMINGS = {"wall_time_s", "real_time_factor", "setup_s", "fix_processing_ms", "fix_refresh_ms",
+           "wall_breakdown_s"}
 
 
 def _without_timings(record: dict) -> dict:

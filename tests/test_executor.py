@@ -251,6 +251,8 @@ def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
     """A good track is used (low latency, no stereo pair); a failed track is followed by a
     stereo localisation; a good track turned away by the gate is not (the stereo fix would be
     turned away too) and the tracker keeps its points."""
+    from ta40_task.fixes import FixKind
+
     current = np.eye(4)
     p_work = np.zeros(3)
     near = np.eye(4)
@@ -261,12 +263,14 @@ def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
     fs = _fix_source_with(_FakeTracker(_fake_fix(near)), _fake_fix(near))
     fix, latency, gated = fs.on_the_fly(current, p_work)
     assert fix is not None and not gated and latency == fs.config.track_latency_s
-    assert fs.stereo_calls == 0 and fs.tracked == 1 and fs.log[-1][2:] == (True, 5.0)
+    assert fs.stereo_calls == 0 and fs.tracked == 1
+    # The tracker's own time is the fix's; a refresh of its points comes after the estimate.
+    assert fs.log[-1].kind is FixKind.TRACKED and fs.log[-1].processing_ms == 5.0
 
     fs = _fix_source_with(_FakeTracker(_fake_fix(near, ok=False)), _fake_fix(near))
     fix, latency, gated = fs.on_the_fly(current, p_work)
     assert fix is not None and not gated and latency == fs.config.localisation_latency_s
-    assert fs.stereo_calls == 1 and fs.tracked == 0 and fs.log[-1][2] is False
+    assert fs.stereo_calls == 1 and fs.tracked == 0 and fs.log[-1].kind is FixKind.STEREO
 
     tracker = _FakeTracker(_fake_fix(far))
     fs = _fix_source_with(tracker, _fake_fix(far))
