@@ -318,3 +318,14 @@ def test_views_too_weak_to_agree_fail_without_a_pose(two_views):
             for k, (f, q) in enumerate(frames)]  # fmt: skip
     fused = loc.localise_views(weak)
     assert not fused.ok and np.all(np.isnan(fused.T_panel_base))
+
+
+@pytest.mark.parametrize("n", [0, 1, 2047, 2048, 2049, 9000])
+def test_paired_descriptor_distances_in_chunks_have_the_bits_of_all_at_once(rng, n):
+    from ta40_task.vision.localise import _pair_sq_distances
+
+    a = rng.random((500, 128), dtype=np.float32)
+    b = rng.random((300, 128), dtype=np.float32)
+    ia, ib = rng.integers(0, 500, n), np.sort(rng.integers(0, 300, n))
+    diff = a[ia] - b[ib]
+    assert np.array_equal(_pair_sq_distances(a, ia, b, ib), np.einsum("nd,nd->n", diff, diff))

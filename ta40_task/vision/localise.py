@@ -484,8 +484,7 @@ class Localiser:
         # Only the (keypoint, map point) pairs within the radius: a few per keypoint at most.
         ki, slot = np.nonzero(near < idx_map.size)
         mi = idx_map[near[ki, slot]]
-        diff = self.map.descriptors[mi] - feats.descriptors[ki]
-        d = np.sqrt(np.einsum("nd,nd->n", diff, diff))
+        d = np.sqrt(_pair_sq_distances(self.map.descriptors, mi, feats.descriptors, ki))
         # The closest map point of each keypoint: sort by (keypoint, distance), keep the first.
         order = np.lexsort((d, ki))
         first = np.ones(len(order), dtype=bool)
@@ -525,6 +524,35 @@ class Localiser:
             status, nan, np.full((6, 6), np.nan), panel or PanelPose.failure(status),
             (len(fl), len(fr)), counts, n_stereo, stage_timings(times),
         )  # fmt: skip
+
+
+PAIR_CHUNK = 2048
+"""Descriptor pairs compared at a time: a wide prior search compares up to 70 000, whose
+differences at once were 37 MB of fresh memory (page faults) and a pass out of cache."""
+
+
+def _pair_sq_distances(
+    desc_a: np.ndarray, ia: np.ndarray, desc_b: np.ndarray, ib: np.ndarray
+) -> np.ndarray:
+    """Squared distances ``|desc_a[ia] - desc_b[ib]|^2`` of paired rows, (N,), in chunks of
+    ``PAIR_CHUNK`` pairs through one buffer: the same bits as all pairs at once.
+
+    Args:
+        desc_a: Descriptors, (Na, D) (float32 for SIFT).
+        ia: Rows of ``desc_a``, (N,) int.
+        desc_b: Descriptors, (Nb, D), of the same kind.
+        ib: Rows of ``desc_b``, (N,) int.
+    """
+    dtype = np.result_type(desc_a, desc_b)
+    out = np.empty(len(ia), dtype)
+    buf = np.empty((min(PAIR_CHUNK, len(ia)), desc_a.shape[1]), dtype)
+    for s in range(0, len(ia), PAIR_CHUNK):
+        e = min(s + PAIR_CHUNK, len(ia))
+        b = buf[: e - s]
+        np.take(desc_a, ia[s:e], axis=0, out=b)
+        b -= desc_b[ib[s:e]]
+        out[s:e] = np.einsum("nd,nd->n", b, b)
+    return out
 
 
 def base_from_panel(
