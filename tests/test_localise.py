@@ -329,3 +329,15 @@ def test_paired_descriptor_distances_in_chunks_have_the_bits_of_all_at_once(rng,
     ia, ib = rng.integers(0, 500, n), np.sort(rng.integers(0, 300, n))
     diff = a[ia] - b[ib]
     assert np.array_equal(_pair_sq_distances(a, ia, b, ib), np.einsum("nd,nd->n", diff, diff))
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 50, 5000])
+def test_first_minimum_per_run_is_the_first_of_each_key_after_lexsort(rng, n):
+    from ta40_task.vision.localise import _first_minimum_per_run
+
+    key = np.sort(rng.integers(0, max(1, n // 4), n))
+    d = rng.integers(0, 5, n).astype(np.float32)  # many ties
+    order = np.lexsort((d, key))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = key[order][1:] != key[order][:-1]
+    assert np.array_equal(_first_minimum_per_run(key, d), order[first])

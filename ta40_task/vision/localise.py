@@ -485,11 +485,7 @@ class Localiser:
         ki, slot = np.nonzero(near < idx_map.size)
         mi = idx_map[near[ki, slot]]
         d = np.sqrt(_pair_sq_distances(self.map.descriptors, mi, feats.descriptors, ki))
-        # The closest map point of each keypoint: sort by (keypoint, distance), keep the first.
-        order = np.lexsort((d, ki))
-        first = np.ones(len(order), dtype=bool)
-        first[1:] = ki[order][1:] != ki[order][:-1]
-        pick = order[first]
+        pick = _first_minimum_per_run(ki, d)  # the closest map point of each keypoint
         best_d = np.full(len(kp), np.inf)
         best_m = np.zeros(len(kp), dtype=int)
         best_d[ki[pick]] = d[pick]
@@ -524,6 +520,25 @@ class Localiser:
             status, nan, np.full((6, 6), np.nan), panel or PanelPose.failure(status),
             (len(fl), len(fr)), counts, n_stereo, stage_timings(times),
         )  # fmt: skip
+
+
+def _first_minimum_per_run(key: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Index of the smallest ``d`` in each run of equal ``key``, the first of ties: what the
+    first of each key after ``np.lexsort((d, key))`` is, in linear time.
+
+    Args:
+        key: Non-decreasing keys (N,), int (``np.nonzero`` row indices are).
+        d: Values (N,), not NaN.
+
+    Returns:
+        One index per run, in key order, (R,) int.
+    """
+    if len(key) == 0:
+        return np.zeros(0, dtype=int)
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    run = np.repeat(np.arange(len(starts)), np.diff(np.r_[starts, len(key)]))
+    at_min = np.flatnonzero(d == np.minimum.reduceat(d, starts)[run])
+    return at_min[np.r_[True, run[at_min][1:] != run[at_min][:-1]]]
 
 
 PAIR_CHUNK = 2048
