@@ -131,9 +131,11 @@ class ExecutorConfig:
         localisation_latency_s: Time from a capture to its estimate (the processing; the
             simulation does not run while the executor computes, so this is where the time
             goes). At rest the arm waits; on the fly it goes on along the old path meanwhile,
-            and the estimate, of the base at the capture, arrives late.
-        survey_latency_s: The same for a survey fix, made with no estimate to start from:
-            the whole map is searched, so it takes longer (the arm waits at rest).
+            and the estimate, of the base at the capture, arrives late. The three latencies
+            cover every fix of 50 episodes run one at a time on the reference machine (2
+            cores; ``ta40 bench episode``): stereo p99 381 to 405 ms, at most 439.
+        survey_latency_s: The same for a survey fix, made with no estimate to start from
+            (the whole map searched; the arm waits at rest): p99 341 to 378 ms, at most 388.
         survey_search: The survey views searched when the site's square-on view is not
             feasible or gives no estimate (``tasks.survey_plan``).
         survey_attempts: Most survey views localised from before the run aborts. A plain face
@@ -154,7 +156,9 @@ class ExecutorConfig:
         drift_max_m_s: Drift velocities above this are taken as this (a bad pair of fixes must
             not throw the arm).
         track_latency_s: Time from a capture to the estimate for an on-the-fly fix made by
-            the tracker (one image, no feature search: a tenth of a full localisation's work).
+            the tracker (one image, no feature search): p99 36 to 52 ms, at most 72. A refresh
+            of the tracker's points (``track_min_points``) runs after the estimate, p99 91 to
+            111 ms, well within the track period before the next capture.
         track_min_points: A track that leaves the tracker fewer points than this is followed by
             a feature search of the same image around the tracked pose, which gives it new ones
             (the view closes in as the tool nears the interface, and points leave it).
@@ -169,8 +173,8 @@ class ExecutorConfig:
     settle_s: float = 0.5
     correction_time_s: float = 0.3
     full_update_max_deg: float = 0.1
-    localisation_latency_s: float = 0.3
-    survey_latency_s: float = 0.3
+    localisation_latency_s: float = 0.45
+    survey_latency_s: float = 0.4
     survey_search: SurveySearch = dataclasses.field(default_factory=SurveySearch)
     survey_attempts: int = 8
     gate_m: float = 0.010
@@ -179,7 +183,7 @@ class ExecutorConfig:
     drift_lead_s: float = 0.5
     drift_window_s: float = 1.5
     drift_max_m_s: float = 0.05
-    track_latency_s: float = 0.1
+    track_latency_s: float = 0.08
     track_min_points: int = 100
     supervisor: SupervisorConfig = dataclasses.field(default_factory=SupervisorConfig)
     follow: FloatFollowConfig = dataclasses.field(default_factory=FloatFollowConfig)

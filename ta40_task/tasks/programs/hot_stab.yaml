@@ -2,7 +2,7 @@
 # - stand off 200 mm in front of the mouth (near enough to see the panel well, far enough to
 #   see more than the receptacle) and re-localise at rest;
 # - approach to 40 mm short of the mouth at 0.1 m/s, re-localising on the way 150 and 75 mm
-#   out (a stereo fix takes effect about 0.7 s after its capture, a tracked one about 0.4 s:
+#   out (a stereo fix takes effect about 0.75 s after its capture, a tracked one about 0.4 s:
 #   processing, then a smooth correction). Stopping short of the funnel matters: the hand-over
 #   to the next segment leaves about a second without a correction, in which the base can
 #   drift past the funnel's 10 mm capture; in free water that costs nothing;
