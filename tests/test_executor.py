@@ -33,6 +33,13 @@ def test_episode_outcomes(env, task, mode, expect):
             # within 3 mm, while the final base estimate may be 10 mm or more off.
             assert r["fixes"][0]["base_err_mm"] < 5.0
             assert max(f["iface_err_mm"] for f in r["fixes"]) < 3.0
+            # The survey's fix searched the whole map; later ones start from the estimate.
+            kinds = [f["kind"] for f in r["fixes"]]
+            assert kinds[0] == "survey" and "tracked" in kinds and "survey" not in kinds[1:]
+            assert all(f["tracked"] is (f["kind"] == "tracked") for f in r["fixes"])
+            refresh = r["fix_refresh_ms"]
+            assert len(refresh) == len(kinds) and any(ms > 0 for ms in refresh)
+            assert all(ms == 0 for ms, k in zip(refresh, kinds, strict=True) if k != "tracked")
         else:
             assert r["base_err_mm"] < 5.0
     else:
