@@ -4,8 +4,8 @@ The wrist camera poses of one seeded closed-loop episode are recorded, then rend
 each renderer in a fresh world of the same site (the panel face and the floor are composited
 after the render either way, so only the meshes differ). Prints JSON: per renderer the median,
 95th percentile and maximum time per image (ms), and how far the EGL images are from
-TinyRenderer's once composited (mean absolute difference, grey levels). EGL needs the system's libEGL; without it
-its entry says why.
+TinyRenderer's once composited (mean absolute difference, grey levels). EGL needs the system's
+libEGL; without it its entry says why.
 
 Usage: python scripts/bench_renderers.py [--env subsea_panel] [--task hot_stab] [--seed 101]
 """
@@ -81,7 +81,7 @@ def render_all(env: str, seed: int, poses: list[np.ndarray], egl: bool) -> dict:
             view = gl_view_from_pose(T)
             c.render(view, proj, cam.width_px, cam.height_px)
             t0 = time.perf_counter()
-            rgb, _, _ = c.render(view, proj, cam.width_px, cam.height_px)
+            c.render(view, proj, cam.width_px, cam.height_px)
             times.append(1e3 * (time.perf_counter() - t0))
             images.append(w.render_view(cam, T, water=False).rgb)
     a = np.asarray(times)

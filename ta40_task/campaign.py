@@ -29,6 +29,7 @@ from ta40_task.config import EnvConfig, load_env
 from ta40_task.errors import TA40Error
 from ta40_task.executor import Mode
 from ta40_task.fileio import dumps_strict, write_atomic
+from ta40_task.fixes import FixKind
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.tasks.plan import check_frames
 from ta40_task.tasks.schema import load_task
@@ -452,8 +453,9 @@ def _block(records: list[dict]) -> dict:
             "final_estimate": summary_stats([r["base_err_mm"] for r in records]),
         },
         "iface_err_mm_all_fixes": summary_stats(iface),
-        "fix_processing_ms": {kind: summary_stats(_fix_ms(records, kind))
-                              for kind in ("survey", "stereo", "tracked")},  # fmt: skip
+        "fix_processing_ms": {
+            kind.value: summary_stats(_fix_ms(records, kind.value)) for kind in FixKind
+        },
     }
 
 

@@ -28,8 +28,10 @@ def record(seed: int, scale: float, fixes: list[tuple[str, float, float]]) -> di
         "wall_time_s": scale * len(STAGES),
         "sim_time_s": 18.0,
         "real_time_factor": 18.0 / (scale * len(STAGES)),
-        "fixes": [{"t_s": 1.0 + i, "kind": kind, "tracked": kind == "tracked"}
-                  for i, (kind, _, _) in enumerate(fixes)],  # fmt: skip
+        "fixes": [
+            {"t_s": 1.0 + i, "kind": kind, "tracked": kind == "tracked"}
+            for i, (kind, _, _) in enumerate(fixes)
+        ],
         "fix_processing_ms": [ms for _, ms, _ in fixes],
         "fix_refresh_ms": [ms for _, _, ms in fixes],
     }

@@ -10,9 +10,9 @@ import pytest
 from sim_oracle import T_iface_tool, line, move_to
 
 from ta40_task.config import load_env
+from ta40_task.kinematics import TA40
 from ta40_task.panel.interfaces import HotStabSpec, ToolKind, ValveClass4Spec
 from ta40_task.sim.drift import transform_to_offset
-from ta40_task.kinematics import TA40
 from ta40_task.sim.world import ServoMode, SimulationError, SubseaWorld, _Servo
 
 ENV = load_env("subsea_panel")
