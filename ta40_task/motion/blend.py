@@ -21,7 +21,7 @@ MAX_BLEND_STRETCHES = 12
 BLEND_STRETCH = 1.25
 BLEND_LIMIT_SHARE = 0.6
 """Share of each joint limit a correction may first plan to use (the path uses the rest)."""
-BLEND_CHECK_SHARE = 0.85
+BLEND_CHECK_SHARE = 0.8
 """Share of each joint limit a correction's blend may use in all (the float follower's
 corrections ride on top of it)."""
 BLEND_HORIZON_STEPS = 600
