@@ -167,6 +167,11 @@ class ExecutorConfig:
         hold_period_s: While holding before an entry, the wait between fixes (besides their
             processing).
         retreat_speed_m_s: Speed of a back-off along the interface axis.
+        retreat_margin: A back-off from a float being compressed (the vehicle closing in)
+            leaves at this many times the compression's rate, if that is faster: slower, the
+            float runs out of stroke before the arm gets away (a 115 mm/s surge bottomed a
+            hot stab backing off at 50 mm/s, at 10 kN).
+        retreat_max_speed_m_s: ... up to this.
     """
 
     control_dt_s: float = 1.0 / 60.0
@@ -189,6 +194,13 @@ class ExecutorConfig:
     follow: FloatFollowConfig = dataclasses.field(default_factory=FloatFollowConfig)
     hold_period_s: float = 0.3
     retreat_speed_m_s: float = 0.05
+    retreat_margin: float = 1.5
+    retreat_max_speed_m_s: float = 0.2
+
+    def retreat_speed(self, closing_m_s: float) -> float:
+        """The speed of a back-off (m/s) from a float compressed at ``closing_m_s`` (m/s)."""
+        fast = min(self.retreat_margin * max(closing_m_s, 0.0), self.retreat_max_speed_m_s)
+        return max(self.retreat_speed_m_s, fast)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -233,12 +245,14 @@ class ExecutionResult:
 @dataclasses.dataclass(frozen=True)
 class _BackOff:
     """A fine segment stopped by the supervisor: the last command (positions (6,) rad, and
-    velocities (6,) rad/s, None at rest), the estimate, and why."""
+    velocities (6,) rad/s, None at rest), the estimate, why, and how fast the float was being
+    compressed (m/s: the interface closing in on the tool)."""
 
     q: np.ndarray
     T_panel_base: np.ndarray
     reason: str
     qd: np.ndarray | None = None
+    closing_m_s: float = 0.0
 
 
 class Executor:
@@ -586,7 +600,8 @@ class Executor:
         """Retreat to the stand-off, then retry or abort: ``(q, T_pb)`` re-localised at the
         stand-off for a retry from ``retry_from + 1``, or the aborted result."""
         got = self._retreat(back.q, back.T_panel_base, program, retry_from, mode, i,
-                            keep_rotation=turned, qd=back.qd)  # fmt: skip
+                            keep_rotation=turned, qd=back.qd,
+                            closing_m_s=back.closing_m_s)  # fmt: skip
         if isinstance(got, ExecutionResult):
             return got
         q, T_pb = got
@@ -682,10 +697,12 @@ class Executor:
         return None
 
     def _retreat(self, q, T_pb, program: TaskProgram, retry_from: int | None, mode: Mode,
-                 i: int, keep_rotation: bool = False, qd=None):  # fmt: skip
+                 i: int, keep_rotation: bool = False, qd=None,
+                 closing_m_s: float = 0.0):  # fmt: skip
         """Stop (from the last command ``q``, ``qd``; see ``_stop``), then back off
         along the interface axis to the stand-off (the pose the attempt started from),
-        jerk-limited, following the float: ``(q, T_pb)`` or a failed result."""
+        jerk-limited, following the float, faster than the interface closes in
+        (``closing_m_s``): ``(q, T_pb)`` or a failed result."""
         cfg = self.config
         q = self._stop(q, qd)
         self._hold(q, 2 * cfg.control_dt_s)
@@ -695,7 +712,7 @@ class Executor:
         T_goal = pose_in_panel(program.poses[to], self.cad)
         if keep_rotation:  # a turned tool leaves as it is: turning back would turn the valve
             T_goal[:3, :3] = (T_pb @ fk(q, self.model) @ self.model.tool)[:3, :3]
-        seg = Line(type="line", to=to, speed_m_s=cfg.retreat_speed_m_s, accel_m_s2=0.5,
+        seg = Line(type="line", to=to, speed_m_s=cfg.retreat_speed(closing_m_s), accel_m_s2=0.5,
                    jerk_m_s3=5.0, track_period_s=0.6 if mode is Mode.CLOSED else 0.0)  # fmt: skip
         got = self._fine_segment(i, seg, program, q, T_pb, mode, retreat=True, T_goal=T_goal)
         if isinstance(got, _BackOff):  # nothing better to do than go on out
@@ -816,6 +833,9 @@ class Executor:
         # back off: only contact is.
         approaching = isinstance(seg, (Line, ToolPath)) and not _engages(seg, program, self.cad)
         turning = isinstance(seg, Turn)
+        # Fixes made while turning are used only at the working point and may be 10 mm off at
+        # the interface: a jump there is no reason to back off.
+        watch_jumps = monitor is not None and not approaching and not turning
         if retreat:
             phase = Phase.RETREAT
         elif isinstance(seg, Turn):
@@ -870,23 +890,33 @@ class Executor:
                 if due:
                     last_capture = step
                     fix, latency_s, gated = fs.on_the_fly(T_pb, T_panel_goal[:3, 3])
-                    if fix is not None:  # usable once processed; the arm goes on meanwhile
-                        pending.append((step + round(latency_s / dt), fix, self.robot.time_s))
+                    # Usable once processed; the arm goes on meanwhile. A fix that the gate
+                    # turned away is still a jump to judge, once processed, when engaged.
+                    due_at = step + round(latency_s / dt)
+                    if fix is not None:
+                        pending.append((due_at, fix, self.robot.time_s, None))
                         wait_steps = track_steps
-                    elif not gated:
-                        wait_steps = min(MAX_BACKOFF * track_steps, 2 * wait_steps)
+                    else:
+                        if watch_jumps and fs.turned_away_m is not None:
+                            pending.append((due_at, None, self.robot.time_s, fs.turned_away_m))
+                        if not gated:
+                            wait_steps = min(MAX_BACKOFF * track_steps, 2 * wait_steps)
                 if pending and step >= pending[0][0] and not ending:
-                    _, fix, t_capture = pending.pop(0)
-                    # Fixes made while turning are used only at the working point and may be
-                    # 10 mm off at the interface: a jump there is no reason to back off.
-                    if monitor is not None and not approaching and not turning:
-                        p_w = np.append(T_panel_goal[:3, 3], 1.0)
-                        d = np.linalg.inv(T_pb) @ p_w - np.linalg.inv(fix.T_panel_base) @ p_w
-                        jump = np.linalg.norm(d[:3])
-                        verdict = monitor.fix(float(jump))
+                    _, fix, t_capture, turned_away_m = pending.pop(0)
+                    if watch_jumps:
+                        if fix is None:
+                            jump = turned_away_m
+                        else:
+                            p_w = np.append(T_panel_goal[:3, 3], 1.0)
+                            d = np.linalg.inv(T_pb) @ p_w - np.linalg.inv(fix.T_panel_base) @ p_w
+                            jump = float(np.linalg.norm(d[:3]))
+                        verdict = monitor.fix(jump, turned_away=fix is None)
                         if verdict.decision is Decision.BACK_OFF:
                             self._sup.note(self.robot.time_s, phase, verdict)
                             return _BackOff(q_prev, T_pb, verdict.reason, qd_sent)
+                else:
+                    fix = None
+                if fix is not None:
                     T_pb = fs.extrapolated(
                         fs.updated(T_pb, fix, T_panel_goal[:3, 3]), t_capture,
                         T_panel_goal[:3, 3],
@@ -959,7 +989,8 @@ class Executor:
                     verdict = monitor.update(reading, att.press_m + allowance)
                     if verdict.decision is Decision.BACK_OFF:
                         self._sup.note(self.robot.time_s, phase, verdict)
-                        return _BackOff(q_prev, T_pb, verdict.reason, qd_sent)
+                        return _BackOff(q_prev, T_pb, verdict.reason, qd_sent,
+                                                monitor.compression_rate_m_s)
             qd_sent = (q_cmd - q_prev) / dt
             self.robot.command_joints(q_cmd, qd_sent)
             self.robot.advance(dt)

@@ -113,6 +113,10 @@ class FixSource:
             ``localise_views``.
         view_occluded: The last check found the working interface's view occluded (None
             before any check, and after a check that could not tell).
+        turned_away_m: How far the last fix, a good one that the gate turned away, put the
+            working point (or the base, without one) from the estimate, m; None when the last
+            fix tried was accepted or failed on its own. Engaged, such a fix is a jump the
+            supervisor must hear of: the base surged faster than the gate widens.
         watch_views: Whether fixes check the working interface's view (the executor watches
             the way in, not the tool in the interface, which changes the view itself).
     """
@@ -147,6 +151,7 @@ class FixSource:
         self.interfaces = dict(interfaces or {})
         self.view_change = view_change or ViewChangeConfig()
         self.view_occluded: bool | None = None
+        self.turned_away_m: float | None = None
         self.watch_views = True
         self._last_view: tuple[float, np.ndarray, np.ndarray, str] | None = None
 
@@ -171,6 +176,7 @@ class FixSource:
         Returns:
             The accepted localisation, or None (counted as a failure).
         """
+        self.turned_away_m = None
         pair = self.robot.capture_stereo()
         q = self.robot.read_joints()
         if not self.images_usable(q, pair.left, pair.right):
@@ -256,6 +262,7 @@ class FixSource:
         """
         cfg = self.config
         tr = self.tracker
+        self.turned_away_m = None
         if tr is not None and tr.active:
             frame = self.robot.capture_left()
             q = self.robot.read_joints()
@@ -265,7 +272,7 @@ class FixSource:
             res = tr.track(frame.image, q, current, p_work)
             if res.ok:
                 if not self.accept(res, current, p_work):
-                    return None, 0.0, True
+                    return None, cfg.track_latency_s, True
                 ms = res.timings_ms["total"] + self._watch_view(frame.image, res, p_work)
                 refresh_ms = 0.0
                 if tr.n_points < cfg.track_min_points:
@@ -328,6 +335,7 @@ class FixSource:
         last accepted fix, on the base pose, or with ``p_work`` (3,), panel frame, on where the
         two put that working point in the base frame."""
         ok = res.ok
+        self.turned_away_m = None
         if ok and current is not None:
             d = np.linalg.inv(current) @ res.T_panel_base
             age = self.robot.time_s - self.last_fix_s
@@ -335,11 +343,15 @@ class FixSource:
             if p_work is None:
                 angle = math.degrees(Rotation.from_matrix(d[:3, :3]).magnitude())
                 rot_gate = self.config.gate_deg * gate / self.config.gate_m
-                ok = np.linalg.norm(d[:3, 3]) <= gate and angle <= rot_gate
+                off = float(np.linalg.norm(d[:3, 3]))
+                ok = off <= gate and angle <= rot_gate
             else:
                 b_cur = np.linalg.inv(current) @ np.append(p_work, 1.0)
                 b_new = np.linalg.inv(res.T_panel_base) @ np.append(p_work, 1.0)
-                ok = np.linalg.norm(b_cur[:3] - b_new[:3]) <= gate
+                off = float(np.linalg.norm(b_cur[:3] - b_new[:3]))
+                ok = off <= gate
+            if not ok:
+                self.turned_away_m = off
         if not ok:
             self.reloc_fails += 1
         return ok

@@ -311,6 +311,8 @@ class EngagementMonitor:
         self.config = config
         self._bias = np.asarray(tare.wrench, dtype=float).copy()
         self._compression: collections.deque[tuple[float, float]] = collections.deque()
+        self.compression_rate_m_s = 0.0
+        """How fast the float was being compressed at the last reading, m/s (>= 0)."""
 
     def load(self, reading: ToolReading) -> np.ndarray:
         """The wrench the site puts on the tool, bias removed, shape (6,)."""
@@ -340,7 +342,8 @@ class EngagementMonitor:
         if across > c.lateral_stroke_limit_m:
             return Verdict(Decision.BACK_OFF, f"float pushed {1e3 * across:.0f} mm across")
         compression = -float(s[2])
-        ahead = compression + self._compression_rate(reading.time_s, compression) * c.stop_time_s
+        self.compression_rate_m_s = self._compression_rate(reading.time_s, compression)
+        ahead = compression + self.compression_rate_m_s * c.stop_time_s
         if ahead > c.compression_limit_m:
             why = (f"float compressed {1e3 * compression:.0f} mm, {1e3 * ahead:.0f} mm in "
                    f"{c.stop_time_s:.2f} s at this rate")  # fmt: skip
@@ -383,8 +386,11 @@ class EngagementMonitor:
             return Verdict(Decision.BACK_OFF, why)
         return GO
 
-    def fix(self, innovation_m: float) -> Verdict:
-        """Check an engaged fix: ``innovation_m`` is how far it moved the working point."""
+    def fix(self, innovation_m: float, turned_away: bool = False) -> Verdict:
+        """Check an engaged fix: ``innovation_m`` is how far it moved the working point, or,
+        ``turned_away`` by the innovation gate, would have moved it (a surge faster than the
+        gate widens: the estimate is falling behind the base)."""
         if innovation_m > self.config.fix_jump_m:
-            return Verdict(Decision.BACK_OFF, f"fix jumped {1e3 * innovation_m:.0f} mm")
+            why = f"fix jumped {1e3 * innovation_m:.0f} mm"
+            return Verdict(Decision.BACK_OFF, why + (" (turned away by the gate)" * turned_away))
         return GO

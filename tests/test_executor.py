@@ -281,9 +281,15 @@ def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
 
     tracker = _FakeTracker(_fake_fix(far))
     fs = _fix_source_with(tracker, _fake_fix(far))
-    fix, _, gated = fs.on_the_fly(current, p_work)
+    fix, latency, gated = fs.on_the_fly(current, p_work)
     assert fix is None and gated and fs.stereo_calls == 0
     assert tracker.active and tracker.resets == 0 and fs.reloc_fails == 1
+    # How far it would have moved the working point, for the supervisor to judge once its
+    # processing is done; the next good fix clears it.
+    assert fs.turned_away_m == pytest.approx(0.05) and latency == fs.config.track_latency_s
+    tracker.result = _fake_fix(near)
+    fix, _, gated = fs.on_the_fly(current, p_work)
+    assert fix is not None and fs.turned_away_m is None
 
 
 def test_a_bad_camera_frame_is_logged_by_the_supervisor_of_the_run():
@@ -325,3 +331,18 @@ def test_a_blend_at_the_end_of_a_path_is_checked_for_as_long_as_it_runs(k_from_e
     still = np.repeat(q_end[None], 3, axis=0)
     w = blend_weights(q_from, q_to, k, still, TA40, dt, cfg.correction_time_s)
     assert w is not None and w[0] == 0.0 and w[-1] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    ("closing_mm_s", "expected_mm_s"),
+    [(0.0, 50.0), (20.0, 50.0), (80.0, 120.0), (115.0, 172.5), (400.0, 200.0)],
+)
+def test_a_back_off_outruns_what_closes_in_on_the_tool(closing_mm_s, expected_mm_s):
+    """A float being compressed faster than the usual retreat is left faster than it closes,
+    within the arm's reach of speed."""
+    from ta40_task.executor import ExecutorConfig
+
+    cfg = ExecutorConfig()
+    speed = cfg.retreat_speed(1e-3 * closing_mm_s)
+    assert speed == pytest.approx(1e-3 * expected_mm_s)
+    assert speed >= min(1e-3 * closing_mm_s, cfg.retreat_max_speed_m_s)

@@ -177,6 +177,28 @@ def test_a_fix_that_jumps_backs_off():
     assert mon.fix(0.035).decision is Decision.BACK_OFF
 
 
+def test_a_fix_the_gate_turned_away_is_judged_as_a_jump():
+    """A surge faster than the gate widens: every fix is turned away, and the estimate falls
+    behind the base (8414 of the gusty campaign met none for 2.4 s, and the stab bottomed)."""
+    mon = EngagementMonitor(CFG, reading())
+    assert mon.fix(0.015, turned_away=True).decision is Decision.GO
+    v = mon.fix(0.042, turned_away=True)
+    assert v.decision is Decision.BACK_OFF and "turned away by the gate" in v.reason
+    assert "gate" not in mon.fix(0.042).reason
+
+
+def test_the_monitor_reports_the_compression_rate_it_backed_off_on():
+    """The retreat must outrun what closes in on the tool: the monitor says how fast."""
+    mon = EngagementMonitor(CFG, reading())
+    dt = 1.0 / 60.0
+    for k in range(60):
+        v = mon.update(reading((0.0, 0.0, -(2.0 + 120.0 * k * dt)), t_s=k * dt), 0.0)
+        if v.decision is not Decision.GO:
+            break
+    assert v.decision is Decision.BACK_OFF
+    assert mon.compression_rate_m_s == pytest.approx(0.120, rel=1e-6)
+
+
 
 @pytest.mark.parametrize(("compression_mm", "seated"),
                          [(19.0, True), (4.0, True), (2.0, False), (0.0, False)])  # fmt: skip
