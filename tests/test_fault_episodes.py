@@ -64,7 +64,9 @@ def cameras_lamps_encoder() -> dict:
         {
             "camera_blackout": {"start_s": 6.5, "duration_s": 1.5, "cameras": "both"},
             "lamp_failure": {"start_s": 9.3, "side": "port"},
-            "encoder_glitch": {"start_s": 12.0, "duration_s": 1.0, "joint": 1, "mode": "jump"},
+            # Inside the engagement (entered at 12.5 s, seated by about 19 s); at 12 s the jump
+            # met the arm at the hold, in free water, where it is only stopped.
+            "encoder_glitch": {"start_s": 17.5, "duration_s": 1.0, "joint": 1, "mode": "jump"},
         }
     )
 
