@@ -172,6 +172,10 @@ class ExecutorConfig:
             float runs out of stroke before the arm gets away (a 115 mm/s surge bottomed a
             hot stab backing off at 50 mm/s, at 10 kN).
         retreat_max_speed_m_s: ... up to this.
+        retreat_accel_m_s2: A back-off's acceleration along the axis (its line is slowed if
+            that breaks a joint limit): a back-off from a surge must be at speed in a fraction
+            of the float's stroke.
+        retreat_jerk_m_s3: ... and its jerk.
     """
 
     control_dt_s: float = 1.0 / 60.0
@@ -196,6 +200,8 @@ class ExecutorConfig:
     retreat_speed_m_s: float = 0.05
     retreat_margin: float = 1.5
     retreat_max_speed_m_s: float = 0.2
+    retreat_accel_m_s2: float = 1.0
+    retreat_jerk_m_s3: float = 10.0
 
     def retreat_speed(self, closing_m_s: float) -> float:
         """The speed of a back-off (m/s) from a float compressed at ``closing_m_s`` (m/s)."""
@@ -253,6 +259,16 @@ class _BackOff:
     reason: str
     qd: np.ndarray | None = None
     closing_m_s: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class _Streamed:
+    """How a streamed move ended: GO (done), or why it stopped; the last command (positions
+    (6,) rad) and, if the arm was left moving, its velocities (6,) rad/s."""
+
+    verdict: Verdict
+    q: np.ndarray
+    qd: np.ndarray | None = None
 
 
 class Executor:
@@ -330,8 +346,10 @@ class Executor:
 
     # --- motion -----------------------------------------------------------------------------
 
-    def _stream(self, traj: JointTrajectory) -> Verdict:
-        """Stream a planned move; it stops (``_stop``) as soon as a joint does not follow."""
+    def _stream(self, traj: JointTrajectory, monitor: EngagementMonitor | None = None) -> _Streamed:
+        """Stream a planned move; it stops (``_stop``) as soon as a joint does not follow.
+        With ``monitor``, the tool is watched as in free water every step, and the move left
+        the moment it touches (moving: the retreat that follows brakes it)."""
         dt = self.config.control_dt_s
         q_read = None
         for k in range(len(traj.q)):
@@ -340,9 +358,12 @@ class Executor:
             q_before, q_read = q_read, self.robot.read_joints()
             verdict = self._sup.tracking(traj.q[k], q_read, q_before)
             if verdict.decision is not Decision.GO:
-                self._stop(traj.q[k], traj.qd[k])
-                return verdict
-        return Verdict(Decision.GO)
+                return _Streamed(verdict, self._stop(traj.q[k], traj.qd[k]))
+            if monitor is not None:
+                verdict = monitor.free_water(self.robot.read_tool())
+                if verdict.decision is Decision.BACK_OFF:
+                    return _Streamed(verdict, traj.q[k], traj.qd[k])
+        return _Streamed(Verdict(Decision.GO), traj.q[-1])
 
     def _stop(self, q: np.ndarray, qd: np.ndarray | None) -> np.ndarray:
         """Brake from the last command (positions (6,) rad, velocities (6,) rad/s; None is at
@@ -393,7 +414,7 @@ class Executor:
         self, traj: JointTrajectory, T_pb: np.ndarray, i: int
     ) -> ExecutionResult | None:
         """Stream a checked move; the result of the abort if a joint does not follow."""
-        verdict = self._stream(traj)
+        verdict = self._stream(traj).verdict
         if verdict.decision is Decision.GO:
             return None
         self._sup.note(self.robot.time_s, Phase.TRANSIT, verdict)
@@ -536,12 +557,10 @@ class Executor:
                 if t_back_off is not None:
                     self._retry_s += self.robot.time_s - t_back_off
                 if mode is Mode.CLOSED:
-                    q, T_pb, verdict = self._hold_for_entry(q, T_pb, program, i)
-                    if verdict.decision is Decision.BACK_OFF:
+                    q, T_pb, verdict, back = self._hold_for_entry(q, T_pb, program, i)
+                    if back is not None:
                         t_back_off = self.robot.time_s
-                        got = self._back_off_and_decide(
-                            _BackOff(q, T_pb, verdict.reason), program, retry_from, mode, i
-                        )
+                        got = self._back_off_and_decide(back, program, retry_from, mode, i)
                         if isinstance(got, ExecutionResult):
                             return got
                         q, T_pb = got
@@ -629,7 +648,8 @@ class Executor:
     # --- supervision ----------------------------------------------------------------------
 
     def _hold_for_entry(self, q, T_pb, program: TaskProgram, i: int):
-        """Hold in free water until the supervisor lets the tool in: ``(q, T_pb, verdict)``.
+        """Hold in free water until the supervisor lets the tool in: ``(q, T_pb, verdict,
+        back-off or None)``, the back-off when the tool touched while holding.
 
         While holding, the base is re-localised every ``hold_period_s`` (tracked when the
         tracker holds the panel) and the arm kept on its pose as each fix puts it."""
@@ -649,43 +669,58 @@ class Executor:
                     why = f"entering after {now - t0:.1f} s"
                     sup.note(now, Phase.HOLD, Verdict(Decision.GO, why))
                 # The line in starts on the interface axis as the latest estimate puts it.
-                return self._onto(q, T_pb, ref, ALIGN_M), T_pb, verdict
+                q, back = self._onto(q, T_pb, ref, ALIGN_M)
+                return q, T_pb, verdict, back
             if verdict.reason != last_reason or verdict.decision is Decision.ABORT:
                 sup.note(now, Phase.HOLD, verdict)
                 last_reason = verdict.reason
             if verdict.decision is Decision.ABORT:
-                return q, T_pb, verdict
-            touched = self._watched_hold(q, cfg.hold_period_s)
-            if touched is None:
+                return q, T_pb, verdict, None
+            back = self._watched_hold(q, T_pb, cfg.hold_period_s)
+            if back is None:
                 fix, latency_s, _ = fs.on_the_fly(T_pb, p_work)
-                touched = self._watched_hold(q, latency_s)  # processing
-            if touched is not None:
-                sup.note(self.robot.time_s, Phase.HOLD, touched)
-                return q, T_pb, touched
+                back = self._watched_hold(q, T_pb, latency_s)  # processing
+            if back is not None:
+                return q, T_pb, verdict, back
             if fix is None:
                 continue
             T_pb = fs.updated(T_pb, fix, p_work)
             # In free water a few mm off the hold pose cost nothing: the line in is planned
             # from the estimate; a larger drift is followed, so as not to leave the axis.
-            q = self._onto(q, T_pb, ref, HOLD_FOLLOW_M)
+            q, back = self._onto(q, T_pb, ref, HOLD_FOLLOW_M)
+            if back is not None:
+                return q, T_pb, verdict, back
 
     def _onto(
         self, q: np.ndarray, T_pb: np.ndarray, T_panel_tool: np.ndarray, tol_m: float
-    ) -> np.ndarray:
-        """Move (slowly, checked) onto the pose ``ref`` as the estimate ``T_pb`` puts it, if the
-        tool is further than ``tol_m`` from it; the joints the arm ends at."""
+    ) -> tuple[np.ndarray, _BackOff | None]:
+        """At the hold, move (slowly, checked, the tool watched as in free water) onto the
+        pose ``T_panel_tool`` as the estimate ``T_pb`` puts it, if the tool is further than
+        ``tol_m`` from it: the joints the arm ends at, and the back-off if the tool touched on
+        the way (a surge can throw the vehicle at the interface while the arm moves)."""
         T_goal = np.linalg.inv(T_pb) @ T_panel_tool
         T_now = fk(q, self.model) @ self.model.tool
         if np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]) <= tol_m:
-            return q
+            return q, None
         sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
-        if sol.ok and self._joint_move(q, sol.q, 0.2, T_pb, -1) is MotionStatus.OK:
-            return sol.q
-        return q
+        if not sol.ok:
+            return q, None
+        plan = plan_joint_move(q, sol.q, self.model, self.config.control_dt_s, speed_scale=0.2)
+        if not plan.ok or self._first_hit(plan.trajectory.q, T_pb) is not None:
+            return q, None  # a correction in free water is only left out
+        monitor = self._attempt.monitor
+        got = self._stream(plan.trajectory, monitor)
+        if got.verdict.decision is Decision.GO:
+            return sol.q, None
+        self._sup.note(self.robot.time_s, Phase.HOLD, got.verdict)
+        if got.verdict.decision is Decision.BACK_OFF and got.qd is not None:  # touched
+            return got.q, _BackOff(got.q, T_pb, got.verdict.reason, got.qd,
+                                   monitor.closing_m_s)  # fmt: skip
+        return got.q, _BackOff(got.q, T_pb, got.verdict.reason)
 
-    def _watched_hold(self, q: np.ndarray, seconds: float) -> Verdict | None:
-        """Hold ``q`` for ``seconds`` in free water, watching the tool: the back-off verdict
-        if it touches anything, else None."""
+    def _watched_hold(self, q: np.ndarray, T_pb: np.ndarray, seconds: float) -> _BackOff | None:
+        """Hold ``q`` for ``seconds`` in free water, watching the tool: the back-off (from the
+        estimate ``T_pb``) if it touches anything, else None."""
         dt = self.config.control_dt_s
         monitor = self._attempt.monitor
         self.robot.command_joints(q)
@@ -693,7 +728,8 @@ class Executor:
             self.robot.advance(dt)
             verdict = monitor.free_water(self.robot.read_tool())
             if verdict.decision is Decision.BACK_OFF:
-                return verdict
+                self._sup.note(self.robot.time_s, Phase.HOLD, verdict)
+                return _BackOff(q, T_pb, verdict.reason, None, monitor.closing_m_s)
         return None
 
     def _retreat(self, q, T_pb, program: TaskProgram, retry_from: int | None, mode: Mode,
@@ -712,8 +748,9 @@ class Executor:
         T_goal = pose_in_panel(program.poses[to], self.cad)
         if keep_rotation:  # a turned tool leaves as it is: turning back would turn the valve
             T_goal[:3, :3] = (T_pb @ fk(q, self.model) @ self.model.tool)[:3, :3]
-        seg = Line(type="line", to=to, speed_m_s=cfg.retreat_speed(closing_m_s), accel_m_s2=0.5,
-                   jerk_m_s3=5.0, track_period_s=0.6 if mode is Mode.CLOSED else 0.0)  # fmt: skip
+        seg = Line(type="line", to=to, speed_m_s=cfg.retreat_speed(closing_m_s),
+                   accel_m_s2=cfg.retreat_accel_m_s2, jerk_m_s3=cfg.retreat_jerk_m_s3,
+                   track_period_s=0.6 if mode is Mode.CLOSED else 0.0)  # fmt: skip
         got = self._fine_segment(i, seg, program, q, T_pb, mode, retreat=True, T_goal=T_goal)
         if isinstance(got, _BackOff):  # nothing better to do than go on out
             return got.q, got.T_panel_base
@@ -990,7 +1027,7 @@ class Executor:
                     if verdict.decision is Decision.BACK_OFF:
                         self._sup.note(self.robot.time_s, phase, verdict)
                         return _BackOff(q_prev, T_pb, verdict.reason, qd_sent,
-                                                monitor.compression_rate_m_s)
+                                                monitor.closing_m_s)
             qd_sent = (q_cmd - q_prev) / dt
             self.robot.command_joints(q_cmd, qd_sent)
             self.robot.advance(dt)

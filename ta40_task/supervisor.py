@@ -28,6 +28,10 @@ import numpy as np
 
 from ta40_task.robot_interface import ToolReading
 
+CLOSING_MIN_SPAN_S = 0.03
+"""Shortest span (about two control steps) a closing rate is taken over: the stroke's noise and
+resolution make a single step's difference meaningless."""
+
 
 class Decision(str, enum.Enum):
     """What the supervisor tells the executor to do."""
@@ -311,8 +315,11 @@ class EngagementMonitor:
         self.config = config
         self._bias = np.asarray(tare.wrench, dtype=float).copy()
         self._compression: collections.deque[tuple[float, float]] = collections.deque()
-        self.compression_rate_m_s = 0.0
-        """How fast the float was being compressed at the last reading, m/s (>= 0)."""
+        self.closing_m_s = 0.0
+        """How fast the float is being compressed at the last reading, m/s (>= 0): the
+        steepest rise to it from any reading of the last ``rate_window_s`` at least
+        ``CLOSING_MIN_SPAN_S`` before it. Unlike the window's mean rate (the rules'), it is
+        not diluted by the readings before a touch: what a retreat must outrun."""
 
     def load(self, reading: ToolReading) -> np.ndarray:
         """The wrench the site puts on the tool, bias removed, shape (6,)."""
@@ -342,8 +349,7 @@ class EngagementMonitor:
         if across > c.lateral_stroke_limit_m:
             return Verdict(Decision.BACK_OFF, f"float pushed {1e3 * across:.0f} mm across")
         compression = -float(s[2])
-        self.compression_rate_m_s = self._compression_rate(reading.time_s, compression)
-        ahead = compression + self.compression_rate_m_s * c.stop_time_s
+        ahead = compression + self._compression_rate(reading.time_s, compression) * c.stop_time_s
         if ahead > c.compression_limit_m:
             why = (f"float compressed {1e3 * compression:.0f} mm, {1e3 * ahead:.0f} mm in "
                    f"{c.stop_time_s:.2f} s at this rate")  # fmt: skip
@@ -363,7 +369,12 @@ class EngagementMonitor:
             hist.popleft()
         t0, c0 = hist[0]
         if t_s - t0 <= 0 or t_s - t0 > 2 * self.config.rate_window_s:
+            self.closing_m_s = 0.0
             return 0.0  # no reading in the window before this one (a new segment after a pause)
+        self.closing_m_s = max(
+            [0.0] + [(compression_m - ci) / (t_s - ti) for ti, ci in hist
+                     if t_s - ti >= CLOSING_MIN_SPAN_S]
+        )  # fmt: skip
         return max(0.0, (compression_m - c0) / (t_s - t0))
 
     def seated(self, reading: ToolReading, press_m: float) -> Verdict:
@@ -377,10 +388,13 @@ class EngagementMonitor:
         return GO
 
     def free_water(self, reading: ToolReading) -> Verdict:
-        """Check a reading where the tool should touch nothing (holding before an entry)."""
+        """Check a reading where the tool should touch nothing (holding before an entry); the
+        compression's rate is kept (``closing_m_s``), for the retreat."""
         c = self.config
         load = float(np.linalg.norm(self.load(reading)[:3]))
         stroke = float(np.linalg.norm(reading.stroke_m))
+        compression = -float(np.asarray(reading.stroke_m, dtype=float)[2])
+        self._compression_rate(reading.time_s, compression)
         if load > c.free_water_load_n or stroke > c.free_water_stroke_m:
             why = f"touched in free water ({load:.0f} N, float {1e3 * stroke:.0f} mm)"
             return Verdict(Decision.BACK_OFF, why)

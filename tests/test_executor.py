@@ -346,3 +346,57 @@ def test_a_back_off_outruns_what_closes_in_on_the_tool(closing_mm_s, expected_mm
     speed = cfg.retreat_speed(1e-3 * closing_mm_s)
     assert speed == pytest.approx(1e-3 * expected_mm_s)
     assert speed >= min(1e-3 * closing_mm_s, cfg.retreat_max_speed_m_s)
+
+
+class _ArmThrownOnThePanel:
+    """A fake arm that follows every command exactly; from ``touch_step`` on, its float is
+    pushed in 2 mm more every control step (a surge throwing the vehicle at the interface)."""
+
+    def __init__(self, touch_step: int):
+        self.time_s, self.steps, self.touch_step = 0.0, 0, touch_step
+        self.q = np.zeros(6)
+
+    def command_joints(self, q, qd=None):
+        self.q = np.array(q, dtype=float)
+
+    def advance(self, dt_s):
+        self.time_s += dt_s
+        self.steps += 1
+
+    def read_joints(self):
+        return self.q.copy()
+
+    def read_tool(self):
+        from ta40_task.robot_interface import ToolReading
+
+        pushed = max(0, self.steps - self.touch_step) * 0.002
+        return ToolReading(np.array([0.0, 0.0, -pushed]), np.zeros(6), self.time_s)
+
+
+def test_a_watched_move_in_free_water_is_left_the_moment_the_tool_touches():
+    """Moving at the hold, a tool thrown onto the interface stops the move at once: the
+    move ends where it was commanded then, still moving (the retreat brakes it), and the
+    compression's rate is known for the retreat to outrun it."""
+    from ta40_task.executor import Executor
+    from ta40_task.supervisor import Decision, EngagementMonitor, Supervisor
+
+    robot = _ArmThrownOnThePanel(touch_step=10)
+    ex = Executor(robot, None, None, None, None, np.eye(4), 0.5)
+    ex._sup = Supervisor(ex.config.supervisor, 0)
+    dt = ex.config.control_dt_s
+    t = np.arange(60) * dt
+    q = np.outer(t, np.full(6, 0.1))
+    traj = JointTrajectory(t, q, np.full_like(q, 0.1), np.zeros_like(q))
+    monitor = EngagementMonitor(ex.config.supervisor, robot.read_tool())
+    got = ex._stream(traj, monitor)
+    assert got.verdict.decision is Decision.BACK_OFF
+    assert "touched in free water" in got.verdict.reason
+    k = robot.steps - 1  # the float passes 3 mm on the second step after the touch
+    assert k == 11 and np.array_equal(got.q, q[k]) and np.array_equal(got.qd, traj.qd[k])
+    # 2 mm a step: the rate of the touch itself, not diluted by the readings before it.
+    assert monitor.closing_m_s == pytest.approx(0.002 / dt, rel=1e-6)
+    # Unwatched, the same move runs to its end.
+    robot = _ArmThrownOnThePanel(touch_step=10)
+    ex.robot = robot
+    got = ex._stream(traj)
+    assert got.verdict.decision is Decision.GO and np.array_equal(got.q, q[-1]) and got.qd is None

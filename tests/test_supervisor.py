@@ -196,7 +196,7 @@ def test_the_monitor_reports_the_compression_rate_it_backed_off_on():
         if v.decision is not Decision.GO:
             break
     assert v.decision is Decision.BACK_OFF
-    assert mon.compression_rate_m_s == pytest.approx(0.120, rel=1e-6)
+    assert mon.closing_m_s == pytest.approx(0.120, rel=1e-6)
 
 
 
