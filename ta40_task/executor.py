@@ -1002,7 +1002,8 @@ class Executor:
                     realised = p_read - p_plan + offset0
                 stroke = np.array(reading.stroke_m, dtype=float)
                 pressed = abs(stroke[2]) > RETREAT_PRESSED_M
-                if retreat and pressed and not _in_interface(T_pb @ T_bt, T_iface_panel):
+                if retreat and pressed and not _in_interface(T_pb @ T_bt, T_iface_panel,
+                                                             fs.doubt_m):  # fmt: skip
                     # Leaving a nose pressed on a face: friction, not a bore, holds it across;
                     # nothing to follow until it lifts off. In a bore or a funnel, the walls
                     # hold it: followed, or the vehicle drags the float to its stops.
@@ -1062,13 +1063,18 @@ class _Attempt:
     press_m: float = 0.0
 
 
-def _in_interface(T_panel_tool: np.ndarray, T_iface_panel: np.ndarray | None) -> bool:
-    """Whether the tool's TCP (pose (4, 4) in the panel frame) is behind the mouth of the
-    interface whose inverse pose is ``T_iface_panel`` (4, 4), as the estimate has them; False
-    without one."""
+def _in_interface(
+    T_panel_tool: np.ndarray, T_iface_panel: np.ndarray | None, doubt_m: float = 0.0
+) -> bool:
+    """Whether the tool's TCP (pose (4, 4) in the panel frame) may be behind the mouth of the
+    interface whose inverse pose is ``T_iface_panel`` (4, 4), as the estimate has them, give or
+    take ``doubt_m`` (m: how far the estimate may be off, ``FixSource.doubt_m``); False without
+    one. (In a surge the gate turns every fix away: the stab of 8778 of the gusty campaign was
+    35 mm deeper than the estimate had it, and leaving it pulled straight, unfollowed across,
+    the vehicle dragged it sideways at 2.6 kN.)"""
     if T_iface_panel is None:
         return False
-    return bool((T_iface_panel @ T_panel_tool)[2, 3] < 0.0)
+    return bool((T_iface_panel @ T_panel_tool)[2, 3] < doubt_m)
 
 
 def _engages(seg, program: TaskProgram, cad: PanelCAD) -> bool:

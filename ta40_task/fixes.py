@@ -117,6 +117,8 @@ class FixSource:
             working point (or the base, without one) from the estimate, m; None when the last
             fix tried was accepted or failed on its own. Engaged, such a fix is a jump the
             supervisor must hear of: the base surged faster than the gate widens.
+        doubt_m: How far the estimate may be off: the largest such turned-away innovation
+            since the last accepted fix, m (0 after one).
         watch_views: Whether fixes check the working interface's view (the executor watches
             the way in, not the tool in the interface, which changes the view itself).
     """
@@ -152,6 +154,7 @@ class FixSource:
         self.view_change = view_change or ViewChangeConfig()
         self.view_occluded: bool | None = None
         self.turned_away_m: float | None = None
+        self.doubt_m = 0.0
         self.watch_views = True
         self._last_view: tuple[float, np.ndarray, np.ndarray, str] | None = None
 
@@ -352,6 +355,9 @@ class FixSource:
                 ok = off <= gate
             if not ok:
                 self.turned_away_m = off
+                self.doubt_m = max(self.doubt_m, off)
+        if ok:
+            self.doubt_m = 0.0
         if not ok:
             self.reloc_fails += 1
         return ok

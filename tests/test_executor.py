@@ -287,9 +287,25 @@ def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
     # How far it would have moved the working point, for the supervisor to judge once its
     # processing is done; the next good fix clears it.
     assert fs.turned_away_m == pytest.approx(0.05) and latency == fs.config.track_latency_s
+    assert fs.doubt_m == pytest.approx(0.05)  # the estimate may be that far off
     tracker.result = _fake_fix(near)
     fix, _, gated = fs.on_the_fly(current, p_work)
-    assert fix is not None and fs.turned_away_m is None
+    assert fix is not None and fs.turned_away_m is None and fs.doubt_m == 0.0
+
+
+@pytest.mark.parametrize(("z_mm", "doubt_mm", "inside"),
+                         [(-5.0, 0.0, True), (5.0, 0.0, False), (20.0, 30.0, True),
+                          (40.0, 30.0, False)])  # fmt: skip
+def test_a_tool_may_be_in_its_interface_as_far_as_the_estimate_is_in_doubt(z_mm, doubt_mm, inside):
+    from ta40_task.executor import _in_interface
+
+    T_panel_iface = np.eye(4)
+    T_panel_iface[:3, 3] = (0.3, 0.2, 0.12)
+    T_panel_tool = T_panel_iface.copy()
+    T_panel_tool[2, 3] += 1e-3 * z_mm  # along the interface's axis, out of the panel
+    T_iface_panel = np.linalg.inv(T_panel_iface)
+    assert _in_interface(T_panel_tool, T_iface_panel, 1e-3 * doubt_mm) is inside
+    assert _in_interface(T_panel_tool, None, 1e-3 * doubt_mm) is False
 
 
 def test_a_bad_camera_frame_is_logged_by_the_supervisor_of_the_run():
