@@ -713,10 +713,9 @@ class Executor:
         if got.verdict.decision is Decision.GO:
             return sol.q, None
         self._sup.note(self.robot.time_s, Phase.HOLD, got.verdict)
-        if got.verdict.decision is Decision.BACK_OFF and got.qd is not None:  # touched
-            return got.q, _BackOff(got.q, T_pb, got.verdict.reason, got.qd,
-                                   monitor.closing_m_s)  # fmt: skip
-        return got.q, _BackOff(got.q, T_pb, got.verdict.reason)
+        # Left moving, the tool touched; stopped, a joint did not follow (nothing closes in).
+        closing = monitor.closing_m_s if got.qd is not None else 0.0
+        return got.q, _BackOff(got.q, T_pb, got.verdict.reason, got.qd, closing)
 
     def _watched_hold(self, q: np.ndarray, T_pb: np.ndarray, seconds: float) -> _BackOff | None:
         """Hold ``q`` for ``seconds`` in free water, watching the tool: the back-off (from the
