@@ -21,244 +21,60 @@ extrapolation) is ``ta40_task.fixes.FixSource``; the correction blend is
 from __future__ import annotations
 
 import dataclasses
-import enum
-import math
 from collections.abc import Callable
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from ta40_task.fixes import FixRecord, FixSource
+from ta40_task.execution import Cause, ExecutionResult, ExecutorConfig, Mode
+from ta40_task.fixes import FixSource
 from ta40_task.kinematics import RobotDescription, fk, ik
-from ta40_task.motion.blend import BLEND_HORIZON_STEPS, blend_weights, held
-from ta40_task.motion.cartesian import ik_path, plan_line
-from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
+from ta40_task.motion.compliance import FloatFollower
 from ta40_task.motion.joint import plan_joint_move, plan_stop
 from ta40_task.motion.trajectory import JointTrajectory, MotionStatus
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.plan_check import Collision, PlanChecker
 from ta40_task.robot_interface import RobotInterface
+from ta40_task.segment import (
+    Attempt,
+    BackOff,
+    SegmentContext,
+    SegmentFailure,
+    _engages,
+    run_fine_segment,
+)
 from ta40_task.supervisor import (
     Decision,
     EngagementMonitor,
     LoggedDecision,
     Phase,
     Supervisor,
-    SupervisorConfig,
     Verdict,
 )
-from ta40_task.tasks.plan import path_in_panel, plan_tool_path, pose_in_panel, tool_in_interface
+from ta40_task.tasks.plan import path_in_panel, pose_in_panel
 from ta40_task.tasks.schema import JointMove, Line, TaskProgram, ToolPath, Turn
 from ta40_task.tasks.survey_plan import (
     Q_REF,
     SurveyOrder,
     SurveyRig,
-    SurveySearch,
     SurveySite,
     survey_planner,
 )
-from ta40_task.vision.localise import Localisation, Localiser
+from ta40_task.vision.localise import Localiser
 from ta40_task.vision.rig import StereoCalibration
 from ta40_task.vision.track import PanelTracker
 
-MAX_BACKOFF = 4
-"""After failed on-the-fly fixes, the wait before the next grows up to this many periods."""
-TURN_FLOAT_ALLOWANCE_M = 0.018
-"""While turning, the float may take up this much more than its line left before the stall
-rule backs off (so 30 mm of its 40)."""
+__all__ = ["Cause", "ExecutionResult", "Executor", "ExecutorConfig", "Mode"]
+
 RETREAT_FROM_READ_RAD = 0.2
 """A stop brakes lagging joints from the encoders' reading when all are within this of their
 command (further, the encoders are not believed)."""
 LAGGING_RAD = 0.01
 """A joint further than this from its command lags it (healthy joints stay within it)."""
-RETREAT_PRESSED_M = 0.003
-"""Retreating, a float compressed further than this along the axis holds the nose on a stop;
-on a face or a lip (not behind an interface's mouth), it is pulled straight off before anything
-across is followed."""
-RETREAT_WAIT_STROKE_M = 0.012
-"""A retreat stops along its path while the float is pushed this far across ..."""
-RETREAT_WAIT_MAX_S = 5.0
-"""... for at most this long in all."""
 HOLD_FOLLOW_M = 0.005
 """While holding before an entry, the arm is moved back onto its pose once the estimate puts
 it this far off."""
 ALIGN_M = 0.0005
 """Before an entry, the arm is moved onto the axis if the estimate puts it further off."""
-
-
-class Mode(enum.Enum):
-    """Where the executor's base pose comes from."""
-
-    CLOSED = "closed"
-    """Localised by the wrist cameras (the product)."""
-    OPEN = "open"
-    """The nominal docking pose: the offline program replayed as if docked as planned."""
-    ORACLE = "oracle"
-    """The simulator's true base pose (diagnostics only)."""
-
-
-class Cause(enum.Enum):
-    """Why an execution stopped early (``NONE``: it ran to the end)."""
-
-    NONE = "none"
-    LOCALISATION = "localisation"
-    UNREACHABLE = "unreachable"
-    LIMITS = "limits"
-    COLLISION = "collision"
-    TOLERANCE = "tolerance"
-    TIMEOUT = "timeout"
-    BACK_OFF = "back_off"
-    """The supervisor backed off an engagement and had no retries left (arm at the stand-off)."""
-    HOLD = "hold"
-    """The conditions for entering never came within the hold budget (arm at the stand-off)."""
-    JOINT_TRACKING = "joint_tracking"
-    """A joint did not follow its command (a lagging servo, a jumping or stuck encoder)."""
-    PLAN_COLLISION = "plan_collision"
-    """A planned motion would hit the site, as the CAD puts it at the current estimate."""
-
-
-@dataclasses.dataclass(frozen=True)
-class ExecutorConfig:
-    """Executor settings.
-
-    Attributes:
-        control_dt_s: Control period.
-        settle_s: Hold before a capture, so that the arm is still.
-        correction_time_s: Shortest blend onto a path corrected by an on-the-fly
-            re-localisation (the joint limits may need a longer one).
-        full_update_max_deg: An on-the-fly fix whose base rotation is known to this (1 sigma)
-            replaces the estimate; a less certain one only moves the working point.
-        localisation_latency_s: Time from a capture to its estimate (the processing; the
-            simulation does not run while the executor computes, so this is where the time
-            goes). At rest the arm waits; on the fly it goes on along the old path meanwhile,
-            and the estimate, of the base at the capture, arrives late. The three latencies
-            cover every fix of 50 episodes run one at a time on the reference machine (2
-            cores; ``ta40 bench episode``): stereo p99 381 to 405 ms, at most 439.
-        survey_latency_s: The same for a survey fix, made with no estimate to start from
-            (the whole map searched; the arm waits at rest): p99 341 to 378 ms, at most 388.
-        survey_search: The survey views searched when the site's square-on view is not
-            feasible or gives no estimate (``tasks.survey_plan``).
-        survey_attempts: Most survey views localised from before the run aborts. A plain face
-            in turbid water may need six (two of three such generated sites that gave up
-            after four views localised by their sixth); each costs a few seconds in free water.
-        gate_m: A re-localisation further than this from the current estimate is rejected (the
-            base cannot have moved that far; close to the panel, few features can give a
-            confident but wrong pose).
-        gate_deg: Likewise for rotation.
-        gate_growth_m_s: The gate widens by this for every second since the last accepted
-            estimate (the base keeps drifting meanwhile; at 10 mm/s a good track 34 mm from
-            an estimate 2 s old was turned away).
-        drift_lead_s: On-the-fly fixes are extrapolated along the base's drift (its velocity
-            from the last two fixes at the working point) to this long after they take effect:
-            about a blend plus half a fix period, the middle of the time the estimate is used.
-            0 turns the extrapolation off.
-        drift_window_s: Two fixes further apart than this give no drift velocity.
-        drift_max_m_s: Drift velocities above this are taken as this (a bad pair of fixes must
-            not throw the arm).
-        track_latency_s: Time from a capture to the estimate for an on-the-fly fix made by
-            the tracker (one image, no feature search): p99 36 to 52 ms, at most 72. A refresh
-            of the tracker's points (``track_min_points``) runs after the estimate, p99 91 to
-            111 ms, well within the track period before the next capture.
-        track_min_points: A track that leaves the tracker fewer points than this is followed by
-            a feature search of the same image around the tracked pose, which gives it new ones
-            (the view closes in as the tool nears the interface, and points leave it).
-        supervisor: The supervisor's rules (go, hold, back off, retry, abort).
-        follow: How the arm follows the tool's float while engaged.
-        hold_period_s: While holding before an entry, the wait between fixes (besides their
-            processing).
-        retreat_speed_m_s: Speed of a back-off along the interface axis.
-        retreat_margin: A back-off from a float being compressed (the vehicle closing in)
-            leaves at this many times the compression's rate, if that is faster: slower, the
-            float runs out of stroke before the arm gets away (a 115 mm/s surge bottomed a
-            hot stab backing off at 50 mm/s, at 10 kN).
-        retreat_max_speed_m_s: ... up to this.
-        retreat_accel_m_s2: A back-off's acceleration along the axis (its line is slowed if
-            that breaks a joint limit): a back-off from a surge must be at speed in a fraction
-            of the float's stroke.
-        retreat_jerk_m_s3: ... and its jerk.
-    """
-
-    control_dt_s: float = 1.0 / 60.0
-    settle_s: float = 0.5
-    correction_time_s: float = 0.3
-    full_update_max_deg: float = 0.1
-    localisation_latency_s: float = 0.45
-    survey_latency_s: float = 0.4
-    survey_search: SurveySearch = dataclasses.field(default_factory=SurveySearch)
-    survey_attempts: int = 8
-    gate_m: float = 0.010
-    gate_deg: float = 0.5
-    gate_growth_m_s: float = 0.020
-    drift_lead_s: float = 0.5
-    drift_window_s: float = 1.5
-    drift_max_m_s: float = 0.05
-    track_latency_s: float = 0.08
-    track_min_points: int = 100
-    supervisor: SupervisorConfig = dataclasses.field(default_factory=SupervisorConfig)
-    follow: FloatFollowConfig = dataclasses.field(default_factory=FloatFollowConfig)
-    hold_period_s: float = 0.3
-    retreat_speed_m_s: float = 0.05
-    retreat_margin: float = 1.5
-    retreat_max_speed_m_s: float = 0.2
-    retreat_accel_m_s2: float = 1.0
-    retreat_jerk_m_s3: float = 10.0
-
-    def retreat_speed(self, closing_m_s: float) -> float:
-        """The speed of a back-off (m/s) from a float compressed at ``closing_m_s`` (m/s)."""
-        fast = min(self.retreat_margin * max(closing_m_s, 0.0), self.retreat_max_speed_m_s)
-        return max(self.retreat_speed_m_s, fast)
-
-
-@dataclasses.dataclass(frozen=True)
-class ExecutionResult:
-    """What the executor did.
-
-    Attributes:
-        completed: Every segment was carried out.
-        cause: Why it stopped early, or ``NONE``.
-        detail: An explanation.
-        T_panel_base: The last base estimate, (4, 4) (NaN if there was none).
-        relocalisations: Successful localisations made (tracked ones included).
-        localisation_failures: Failed attempts: fixes turned away by the gate, and stereo
-            localisations that failed (a failed track is followed by one, and counts only
-            through it).
-        segments_done: Segments carried out.
-        fixes: Every accepted localisation (``FixRecord``: its processing times are the
-            localiser's or tracker's own, without the image capture).
-        tracked: Accepted on-the-fly fixes that came from the tracker.
-        aborted: The supervisor stopped the task on purpose, with the arm backed off to the
-            stand-off (or never sent in).
-        retries: Engagements tried again after a back-off.
-        retry_time_s: Time from each back-off to the retried engagement's start, summed.
-        decisions: The supervisor's log: ``{t_s, phase, decision, reason}`` each.
-    """
-
-    completed: bool
-    cause: Cause
-    detail: str
-    T_panel_base: np.ndarray
-    relocalisations: int
-    localisation_failures: int
-    segments_done: int
-    fixes: tuple[FixRecord, ...] = ()
-    tracked: int = 0
-    aborted: bool = False
-    retries: int = 0
-    retry_time_s: float = 0.0
-    decisions: tuple[dict, ...] = ()
-
-
-@dataclasses.dataclass(frozen=True)
-class _BackOff:
-    """A fine segment stopped by the supervisor: the last command (positions (6,) rad, and
-    velocities (6,) rad/s, None at rest), the estimate, why, and how fast the float was being
-    compressed (m/s: the interface closing in on the tool)."""
-
-    q: np.ndarray
-    T_panel_base: np.ndarray
-    reason: str
-    qd: np.ndarray | None = None
-    closing_m_s: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -491,7 +307,7 @@ class Executor:
         self.fix_source.new_run()
         self._sup = Supervisor(self.config.supervisor, program.retries)
         self._retry_s = 0.0
-        self._attempt = _Attempt(
+        self._attempt = Attempt(
             EngagementMonitor(self.config.supervisor, self.robot.read_tool()),
             FloatFollower(self.config.follow, self.config.control_dt_s),
         )
@@ -549,7 +365,7 @@ class Executor:
             seg = program.segments[i]
             if i == watch:
                 self.fix_source.watch_views = True  # the way in is watched again
-                self._attempt = _Attempt(
+                self._attempt = Attempt(
                     EngagementMonitor(cfg.supervisor, self.robot.read_tool()),
                     FloatFollower(cfg.follow, cfg.control_dt_s),
                 )
@@ -596,7 +412,7 @@ class Executor:
                 )
                 if isinstance(result, ExecutionResult):
                     return result
-                if isinstance(result, _BackOff):
+                if isinstance(result, BackOff):
                     t_back_off = self.robot.time_s
                     got = self._back_off_and_decide(
                         result, program, retry_from, mode, i, turned=isinstance(seg, Turn)
@@ -613,7 +429,7 @@ class Executor:
         return self._result(Cause.NONE, "", T_pb, len(program.segments))
 
     def _back_off_and_decide(
-        self, back: _BackOff, program: TaskProgram, retry_from: int | None, mode: Mode, i: int,
+        self, back: BackOff, program: TaskProgram, retry_from: int | None, mode: Mode, i: int,
         turned: bool = False,
     ):  # fmt: skip
         """Retreat to the stand-off, then retry or abort: ``(q, T_pb)`` re-localised at the
@@ -693,7 +509,7 @@ class Executor:
 
     def _onto(
         self, q: np.ndarray, T_pb: np.ndarray, T_panel_tool: np.ndarray, tol_m: float
-    ) -> tuple[np.ndarray, _BackOff | None]:
+    ) -> tuple[np.ndarray, BackOff | None]:
         """At the hold, move (slowly, checked, the tool watched as in free water) onto the
         pose ``T_panel_tool`` as the estimate ``T_pb`` puts it, if the tool is further than
         ``tol_m`` from it: the joints the arm ends at, and the back-off if the tool touched on
@@ -715,9 +531,9 @@ class Executor:
         self._sup.note(self.robot.time_s, Phase.HOLD, got.verdict)
         # Left moving, the tool touched; stopped, a joint did not follow (nothing closes in).
         closing = monitor.closing_m_s if got.qd is not None else 0.0
-        return got.q, _BackOff(got.q, T_pb, got.verdict.reason, got.qd, closing)
+        return got.q, BackOff(got.q, T_pb, got.verdict.reason, got.qd, closing)
 
-    def _watched_hold(self, q: np.ndarray, T_pb: np.ndarray, seconds: float) -> _BackOff | None:
+    def _watched_hold(self, q: np.ndarray, T_pb: np.ndarray, seconds: float) -> BackOff | None:
         """Hold ``q`` for ``seconds`` in free water, watching the tool: the back-off (from the
         estimate ``T_pb``) if it touches anything, else None."""
         dt = self.config.control_dt_s
@@ -728,7 +544,7 @@ class Executor:
             verdict = monitor.free_water(self.robot.read_tool())
             if verdict.decision is Decision.BACK_OFF:
                 self._sup.note(self.robot.time_s, Phase.HOLD, verdict)
-                return _BackOff(q, T_pb, verdict.reason, None, monitor.closing_m_s)
+                return BackOff(q, T_pb, verdict.reason, None, monitor.closing_m_s)
         return None
 
     def _retreat(self, q, T_pb, program: TaskProgram, retry_from: int | None, mode: Mode,
@@ -751,7 +567,7 @@ class Executor:
                    accel_m_s2=cfg.retreat_accel_m_s2, jerk_m_s3=cfg.retreat_jerk_m_s3,
                    track_period_s=0.6 if mode is Mode.CLOSED else 0.0)  # fmt: skip
         got = self._fine_segment(i, seg, program, q, T_pb, mode, retreat=True, T_goal=T_goal)
-        if isinstance(got, _BackOff):  # nothing better to do than go on out
+        if isinstance(got, BackOff):  # nothing better to do than go on out
             return got.q, got.T_panel_base
         return got
 
@@ -787,313 +603,20 @@ class Executor:
             q = sol.q
         return q, new
 
-    def _fine_segment(self, i, seg, program, q, T_pb, mode, *, engaged=False, near=False,
-                      retreat=False, T_goal=None):  # fmt: skip
-        """A line or turn: planned for the current estimate, then followed in joint space. An
-        on-the-fly re-localisation (``Line.relocalise_at_m``) re-solves the rest of the path and
-        moves onto it with a jerk-limited blend; in ORACLE mode the path is re-solved every
-        step from the true base.
-
-        Engaged (in or entering an interface) or retreating from one, the arm follows the
-        tool's float; engaged, the supervisor watches the float and the wrist load every step
-        and every fix, and a ``_BackOff`` is returned the moment it says so. ``T_goal``
-        replaces the line's pose (panel frame)."""
-        cfg = self.config
-        dt = cfg.control_dt_s
-        fs = self.fix_source
-        tool_inv = np.linalg.inv(self.model.tool)
-        T_base_tool0 = fk(q, self.model) @ self.model.tool
-        T_panel_start = T_pb @ T_base_tool0
-        if isinstance(seg, Line):
-            T_panel_goal = T_goal if T_goal is not None else pose_in_panel(
-                program.poses[seg.to], self.cad)  # fmt: skip
-            pose_dist = float(np.linalg.norm(T_panel_goal[:3, 3] - T_panel_start[:3, 3]))
-            if seg.press_m > 0:
-                along = T_panel_goal[:3, 3] - T_panel_start[:3, 3]
-                T_panel_goal[:3, 3] += seg.press_m * along / max(np.linalg.norm(along), 1e-9)
-            speed = dict(
-                speed_m_s=seg.speed_m_s, accel_m_s2=seg.accel_m_s2, jerk_m_s3=seg.jerk_m_s3
-            )
-            fixes = sorted(seg.relocalise_at_m) if mode is Mode.CLOSED else []
-        elif isinstance(seg, ToolPath):
-            T_panel_goal = path_in_panel(seg, self.cad)[-1]
-            pose_dist = math.inf  # a path meets no stop: checked whole, never pressed
-            fixes = []
-        else:
-            assert isinstance(seg, Turn)
-            T_panel_goal = T_panel_start.copy()
-            T_panel_goal[:3, :3] = T_panel_start[:3, :3] @ Rotation.from_rotvec(
-                [0.0, 0.0, -math.radians(seg.angle_deg)]).as_matrix()  # fmt: skip
-            speed = dict(speed_m_s=0.01, angular_speed_rad_s=math.radians(seg.speed_deg_s))
-            fixes = []
-            pose_dist = 0.0
-        track = seg.track_period_s if mode is Mode.CLOSED else 0.0
-        if isinstance(seg, ToolPath):  # re-mapped with this estimate, re-timed in the limits
-            plan = plan_tool_path(seg, self.cad, self.model, np.linalg.inv(T_pb), q, dt)
-        else:
-            plan = plan_line(T_base_tool0, np.linalg.inv(T_pb) @ T_panel_goal, q, self.model,
-                             dt, **speed)  # fmt: skip
-        if not plan.ok:
-            cause = Cause.UNREACHABLE if plan.status is MotionStatus.UNREACHABLE else Cause.LIMITS
-            return self._result(cause, f"segment {i}: {plan.status.value} {plan.detail}", T_pb, i)
-        q_ref = plan.trajectory.q
-        # The path in the panel frame: what every correction must still follow.
-        T_panel_path = T_pb @ fk(q_ref, self.model) @ self.model.tool
-        travelled = np.linalg.norm(T_panel_path[:, :3, 3] - T_panel_path[0, :3, 3], axis=-1)
-        n = len(q_ref)
-        # Checked up to the pose: a press past it is meant to meet the stop.
-        clear = travelled <= pose_dist + 1e-3 if isinstance(seg, Line) else np.ones(n, bool)
-        in_iface = isinstance(seg, Turn) or tool_in_interface(T_panel_start, self.cad)
-        hit = self._first_hit(q_ref[clear], T_pb, in_interface=in_iface)
-        if hit is not None:
-            if retreat:  # leaving is still the best there is
-                why = f"retreating though the plan is not clear ({hit})"
-                self._sup.note(self.robot.time_s, Phase.RETREAT, Verdict(Decision.GO, why))
-            elif hit.sample == 0 and (engaged or near):
-                # Already touching the interface, as the estimate has it: leave, then retry.
-                return _BackOff(q, T_pb, f"segment {i}: touching at its start ({hit})")
-            else:
-                return self._refused(hit, T_pb, i)
-        frame = _end_frame(seg, program)
-        iface = self.cad.interfaces.get(frame) if frame is not None else None
-        T_iface_panel = np.linalg.inv(iface.T_panel_iface) if iface is not None else None
-        att = self._attempt if (engaged or retreat) else None
-        monitor = att.monitor if (att is not None and engaged) else None
-        follower = att.follower if att is not None else None
-        offset0 = follower.offset_base_m.copy() if follower is not None else np.zeros(3)
-        # Where the float should first meet a stop: the pose of a line (its press goes on
-        # past it); a turn keeps what its line left.
-        meets_stop = pose_dist - 0.005
-        press_before = att.press_m if att is not None else 0.0
-        # Approaching in free water, a fix that jumps is the gate's business, not a reason to
-        # back off: only contact is.
-        approaching = isinstance(seg, (Line, ToolPath)) and not _engages(seg, program, self.cad)
-        turning = isinstance(seg, Turn)
-        # Fixes made while turning are used only at the working point and may be 10 mm off at
-        # the interface: a jump there is no reason to back off.
-        watch_jumps = monitor is not None and not approaching and not turning
-        if retreat:
-            phase = Phase.RETREAT
-        elif isinstance(seg, Turn):
-            phase = Phase.TURN
-        else:
-            phase = Phase.APPROACH if approaching or not engaged else Phase.ENGAGE
-        q_from = q_ref
-        weights = np.ones(1)
-        blend_start = 0
-        q_prev = q
-        history = [q, q, q]  # the last commands: a correction must join them smoothly
-        qd_sent = np.zeros(6)  # the velocity sent with the last command
-        pending: list[tuple[int, Localisation, float]] = []  # fixes being processed
-        track_steps = max(1, round(track / dt)) if track > 0 else 0
-        last_capture = None  # step of the last on-the-fly capture
-        wait_steps = track_steps  # doubled after each failed fix (the view may be too small)
-        # At the end of the program, hold the end for the settle time (the tool is engaged); a
-        # segment that another follows hands over as soon as any correction has blended in, so
-        # that the next one starts from rest.
-        last = i == len(program.segments) - 1
-        hold = max(1, round(cfg.settle_s / dt)) if last else 1
-        step = -1
-        paused = 0  # control steps a retreat has waited for the float to centre
-        q_read = None  # the encoders after the last command
-        q_plan_prev = q  # the plan's part of the last command (without the float's offset)
-        hold_path = False
-        last_reading = None  # the tool's sensors at the last step
-        while True:
-            step += 0 if hold_path else 1
-            blending = step - blend_start < len(weights) - 1
-            if step >= n + hold and not blending:
-                break
-            k = min(step, n - 1)
-            if mode is Mode.ORACLE:
-                T_pb = self._measure(mode, T_pb)
-                sol = ik(np.linalg.inv(T_pb) @ T_panel_path[k] @ tool_inv, q_prev, self.model)
-                if not sol.ok:
-                    return self._result(Cause.UNREACHABLE, f"segment {i}: {sol.reason}", T_pb, i)
-                q_cmd = sol.q
-            else:
-                ending = step >= n + hold  # only letting a blend finish: no new fixes
-                due = bool(fixes) and travelled[k] >= fixes[0] and not ending
-                if due:
-                    fixes.pop(0)
-                elif (
-                    track_steps
-                    and not fixes
-                    and not ending
-                    and (last_capture is None or step - last_capture >= wait_steps)
-                ):
-                    due = True
-                if due:
-                    last_capture = step
-                    fix, latency_s, gated = fs.on_the_fly(T_pb, T_panel_goal[:3, 3])
-                    # Usable once processed; the arm goes on meanwhile. A fix that the gate
-                    # turned away is still a jump to judge, once processed, when engaged.
-                    due_at = step + round(latency_s / dt)
-                    if fix is not None:
-                        pending.append((due_at, fix, self.robot.time_s, None))
-                        wait_steps = track_steps
-                    else:
-                        if watch_jumps and fs.turned_away_m is not None:
-                            pending.append((due_at, None, self.robot.time_s, fs.turned_away_m))
-                        if not gated:
-                            wait_steps = min(MAX_BACKOFF * track_steps, 2 * wait_steps)
-                if pending and step >= pending[0][0] and not ending:
-                    _, fix, t_capture, turned_away_m = pending.pop(0)
-                    if watch_jumps:
-                        if fix is None:
-                            jump = turned_away_m
-                        else:
-                            p_w = np.append(T_panel_goal[:3, 3], 1.0)
-                            d = np.linalg.inv(T_pb) @ p_w - np.linalg.inv(fix.T_panel_base) @ p_w
-                            jump = float(np.linalg.norm(d[:3]))
-                        verdict = monitor.fix(jump, turned_away=fix is None)
-                        if verdict.decision is Decision.BACK_OFF:
-                            self._sup.note(self.robot.time_s, phase, verdict)
-                            return _BackOff(q_prev, T_pb, verdict.reason, qd_sent)
-                else:
-                    fix = None
-                if fix is not None:
-                    T_pb = fs.extrapolated(
-                        fs.updated(T_pb, fix, T_panel_goal[:3, 3]), t_capture,
-                        T_panel_goal[:3, 3],
-                    )  # fmt: skip
-                    q_new, bad = ik_path(
-                        np.linalg.inv(T_pb) @ T_panel_path[k:] @ tool_inv, q_prev, self.model
-                    )
-                    if bad is not None:
-                        why = f"segment {i}: sample {bad[0]} {bad[1]}"
-                        return self._result(Cause.UNREACHABLE, why, T_pb, i)
-                    # What is being commanded, step by step (the path's end held after it),
-                    # with the blend under way running on: the new blend starts from it.
-                    length = max(len(q_ref), step + BLEND_HORIZON_STEPS)
-                    q_from_s, q_ref_s = held(q_from, length), held(q_ref, length)
-                    j = np.arange(length)
-                    w_on = weights[np.clip(j - blend_start, 0, len(weights) - 1)][:, None]
-                    q_blended = q_from_s + w_on * (q_ref_s - q_from_s)
-                    q_target = q_ref_s.copy()
-                    q_target[step:] = held(q_new, length - step)
-                    w_new = blend_weights(
-                        q_blended, q_target, step, np.stack(history), self.model, dt,
-                        cfg.correction_time_s,
-                    )  # fmt: skip
-                    if w_new is not None:
-                        q_from, q_ref, weights, blend_start = q_blended, q_target, w_new, step
-                w = weights[min(step - blend_start, len(weights) - 1)]
-                at = min(step, len(q_ref) - 1)  # corrected plans run on past the path's end
-                q_cmd = q_from[at] + w * (q_ref[at] - q_from[at])
-            history = [*history[1:], q_cmd]  # the plan's commands: blends join them
-            q_plan_now = q_cmd
-            if follower is not None:
-                reading = last_reading = self.robot.read_tool()
-                if retreat:
-                    press = 0.0  # take back any push along the axis: the arm is leaving
-                elif isinstance(seg, Turn):
-                    press = press_before
-                elif travelled[k] >= meets_stop:
-                    press = max(0.0, float(travelled[k]) - pose_dist)
-                else:
-                    press = None
-                T_bt = fk(q_cmd, self.model) @ self.model.tool
-                realised = None
-                if q_read is not None and self._sup.encoders_trusted:
-                    p_read = (fk(q_read, self.model) @ self.model.tool)[:3, 3]
-                    p_plan = (fk(q_plan_prev, self.model) @ self.model.tool)[:3, 3]
-                    realised = p_read - p_plan + offset0
-                stroke = np.array(reading.stroke_m, dtype=float)
-                pressed = abs(stroke[2]) > RETREAT_PRESSED_M
-                if retreat and pressed and not _in_interface(T_pb @ T_bt, T_iface_panel,
-                                                             fs.doubt_m):  # fmt: skip
-                    # Leaving a nose pressed on a face: friction, not a bore, holds it across;
-                    # nothing to follow until it lifts off. In a bore or a funnel, the walls
-                    # hold it: followed, or the vehicle drags the float to its stops.
-                    stroke[:2] = 0.0
-                shift = follower.update(stroke, T_bt[:3, :3], press, realised) - offset0
-                if np.linalg.norm(shift) > 1e-6:
-                    T_bt[:3, 3] += shift
-                    sol = ik(T_bt @ tool_inv, q_prev, self.model)
-                    if sol.ok:
-                        q_cmd = sol.q
-                # A retreat waits, the float follower working, while the interface holds the
-                # tool hard across: pulling it out loaded is what jams it.
-                across = float(np.hypot(*reading.stroke_m[:2]))
-                hold_path = (retreat and not pressed and across > RETREAT_WAIT_STROKE_M
-                             and paused < RETREAT_WAIT_MAX_S / dt)  # fmt: skip
-                paused += hold_path
-                if monitor is not None:
-                    att.press_m = press or 0.0
-                    # A turn does not advance: the paddle may push the tool back into its float.
-                    allowance = TURN_FLOAT_ALLOWANCE_M if turning else 0.0
-                    verdict = monitor.update(reading, att.press_m + allowance)
-                    if verdict.decision is Decision.BACK_OFF:
-                        self._sup.note(self.robot.time_s, phase, verdict)
-                        return _BackOff(q_prev, T_pb, verdict.reason, qd_sent,
-                                                monitor.closing_m_s)
-            qd_sent = (q_cmd - q_prev) / dt
-            self.robot.command_joints(q_cmd, qd_sent)
-            self.robot.advance(dt)
-            q_prev = q_cmd
-            q_plan_prev = q_plan_now
-            q_before, q_read = q_read, self.robot.read_joints()
-            if not retreat:
-                verdict = self._sup.tracking(q_cmd, q_read, q_before)
-                if verdict.decision is not Decision.GO:
-                    self._sup.note(self.robot.time_s, phase, verdict)
-                    if engaged or near:
-                        return _BackOff(q_prev, T_pb, verdict.reason, qd_sent)
-                    self._stop(q_prev, qd_sent)
-                    why = f"segment {i}: {verdict.reason}; arm stopped in free water"
-                    return self._result(Cause.JOINT_TRACKING, why, T_pb, i, aborted=True)
-        if monitor is not None and isinstance(seg, Line) and seg.press_m > 0:
-            # The last reading, not a new one: a seated tool's episode is left as it was.
-            verdict = monitor.seated(last_reading, seg.press_m)
-            if verdict.decision is Decision.BACK_OFF:
-                self._sup.note(self.robot.time_s, phase, verdict)
-                return _BackOff(q_prev, T_pb, verdict.reason, qd_sent)
-        return q_prev, T_pb
-
-
-@dataclasses.dataclass
-class _Attempt:
-    """What one engagement carries from segment to segment: its monitor (with the tare taken
-    before it), the float follower's offset, and the press its line left."""
-
-    monitor: EngagementMonitor
-    follower: FloatFollower
-    press_m: float = 0.0
-
-
-def _in_interface(
-    T_panel_tool: np.ndarray, T_iface_panel: np.ndarray | None, doubt_m: float = 0.0
-) -> bool:
-    """Whether the tool's TCP (pose (4, 4) in the panel frame) may be behind the mouth of the
-    interface whose inverse pose is ``T_iface_panel`` (4, 4), as the estimate has them, give or
-    take ``doubt_m`` (m: how far the estimate may be off, ``FixSource.doubt_m``); False without
-    one. (In a surge the gate turns every fix away: the stab of 8778 of the gusty campaign was
-    35 mm deeper than the estimate had it, and leaving it pulled straight, unfollowed across,
-    the vehicle dragged it sideways at 2.6 kN.)"""
-    if T_iface_panel is None:
-        return False
-    return bool((T_iface_panel @ T_panel_tool)[2, 3] < doubt_m)
-
-
-def _engages(seg, program: TaskProgram, cad: PanelCAD) -> bool:
-    """A segment that goes into an interface: a line or a tool path to a pose behind its
-    mouth, or a turn."""
-    if isinstance(seg, Turn):
-        return True
-    if isinstance(seg, ToolPath):
-        return seg.frame in cad.interfaces and seg.points[-1][2] < 0.0
-    if not isinstance(seg, Line):
-        return False
-    ref = program.poses[seg.to]
-    return ref.frame in cad.interfaces and ref.xyz_m[2] < 0.0
-
-
-def _end_frame(seg, program: TaskProgram) -> str | None:
-    """The frame a line's or a path's end is given in (None for a turn)."""
-    if isinstance(seg, ToolPath):
-        return seg.frame
-    return program.poses[seg.to].frame if isinstance(seg, Line) else None
+    def _fine_segment(self, i, seg, program, q, T_pb, mode, **how):
+        """A line, turn or tool path under supervision (``segment.run_fine_segment``, whose
+        keywords ``how`` takes): ``(q, T_pb)``, the ``BackOff`` the supervisor called, or the
+        failed result."""
+        ctx = SegmentContext(
+            self.robot, self.model, self.cad, self.config, self.fix_source, self._sup,
+            self._attempt, self._first_hit, self._stop, self._measure,
+        )  # fmt: skip
+        got = run_fine_segment(ctx, i, seg, program, q, T_pb, mode, **how)
+        if not isinstance(got, SegmentFailure):
+            return got
+        if got.hit is not None:
+            return self._refused(got.hit, got.T_panel_base, i)
+        return self._result(got.cause, got.detail, got.T_panel_base, i, aborted=got.aborted)
 
 
 def _end_in_panel(seg, program: TaskProgram, cad: PanelCAD) -> np.ndarray:

@@ -28,7 +28,7 @@ from ta40_task.vision.occlusion import ViewChangeConfig, interface_change
 from ta40_task.vision.track import PanelTracker
 
 if TYPE_CHECKING:  # the executor owns a FixSource: its config is only a type here
-    from ta40_task.executor import ExecutorConfig
+    from ta40_task.execution import ExecutorConfig
 
 
 DIM_RATIO = 0.7

@@ -297,7 +297,7 @@ def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
                          [(-5.0, 0.0, True), (5.0, 0.0, False), (20.0, 30.0, True),
                           (40.0, 30.0, False)])  # fmt: skip
 def test_a_tool_may_be_in_its_interface_as_far_as_the_estimate_is_in_doubt(z_mm, doubt_mm, inside):
-    from ta40_task.executor import _in_interface
+    from ta40_task.segment import _in_interface
 
     T_panel_iface = np.eye(4)
     T_panel_iface[:3, 3] = (0.3, 0.2, 0.12)

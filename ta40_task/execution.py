@@ -1,0 +1,181 @@
+"""The executor's vocabulary: where its base pose comes from (``Mode``), why it stopped
+(``Cause``), its settings (``ExecutorConfig``) and what it did (``ExecutionResult``).
+
+Kept apart from ``ta40_task.executor`` so that the parts of the loop it delegates to
+(``ta40_task.segment``) share them without importing the executor; the executor re-exports
+them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+
+import numpy as np
+
+from ta40_task.fixes import FixRecord
+from ta40_task.motion.compliance import FloatFollowConfig
+from ta40_task.supervisor import SupervisorConfig
+from ta40_task.tasks.survey_plan import SurveySearch
+
+
+class Mode(enum.Enum):
+    """Where the executor's base pose comes from."""
+
+    CLOSED = "closed"
+    """Localised by the wrist cameras (the product)."""
+    OPEN = "open"
+    """The nominal docking pose: the offline program replayed as if docked as planned."""
+    ORACLE = "oracle"
+    """The simulator's true base pose (diagnostics only)."""
+
+
+class Cause(enum.Enum):
+    """Why an execution stopped early (``NONE``: it ran to the end)."""
+
+    NONE = "none"
+    LOCALISATION = "localisation"
+    UNREACHABLE = "unreachable"
+    LIMITS = "limits"
+    COLLISION = "collision"
+    TOLERANCE = "tolerance"
+    TIMEOUT = "timeout"
+    BACK_OFF = "back_off"
+    """The supervisor backed off an engagement and had no retries left (arm at the stand-off)."""
+    HOLD = "hold"
+    """The conditions for entering never came within the hold budget (arm at the stand-off)."""
+    JOINT_TRACKING = "joint_tracking"
+    """A joint did not follow its command (a lagging servo, a jumping or stuck encoder)."""
+    PLAN_COLLISION = "plan_collision"
+    """A planned motion would hit the site, as the CAD puts it at the current estimate."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ExecutorConfig:
+    """Executor settings.
+
+    Attributes:
+        control_dt_s: Control period.
+        settle_s: Hold before a capture, so that the arm is still.
+        correction_time_s: Shortest blend onto a path corrected by an on-the-fly
+            re-localisation (the joint limits may need a longer one).
+        full_update_max_deg: An on-the-fly fix whose base rotation is known to this (1 sigma)
+            replaces the estimate; a less certain one only moves the working point.
+        localisation_latency_s: Time from a capture to its estimate (the processing; the
+            simulation does not run while the executor computes, so this is where the time
+            goes). At rest the arm waits; on the fly it goes on along the old path meanwhile,
+            and the estimate, of the base at the capture, arrives late. The three latencies
+            cover every fix of 50 episodes run one at a time on the reference machine (2
+            cores; ``ta40 bench episode``): stereo p99 381 to 405 ms, at most 439.
+        survey_latency_s: The same for a survey fix, made with no estimate to start from
+            (the whole map searched; the arm waits at rest): p99 341 to 378 ms, at most 388.
+        survey_search: The survey views searched when the site's square-on view is not
+            feasible or gives no estimate (``tasks.survey_plan``).
+        survey_attempts: Most survey views localised from before the run aborts. A plain face
+            in turbid water may need six (two of three such generated sites that gave up
+            after four views localised by their sixth); each costs a few seconds in free water.
+        gate_m: A re-localisation further than this from the current estimate is rejected (the
+            base cannot have moved that far; close to the panel, few features can give a
+            confident but wrong pose).
+        gate_deg: Likewise for rotation.
+        gate_growth_m_s: The gate widens by this for every second since the last accepted
+            estimate (the base keeps drifting meanwhile; at 10 mm/s a good track 34 mm from
+            an estimate 2 s old was turned away).
+        drift_lead_s: On-the-fly fixes are extrapolated along the base's drift (its velocity
+            from the last two fixes at the working point) to this long after they take effect:
+            about a blend plus half a fix period, the middle of the time the estimate is used.
+            0 turns the extrapolation off.
+        drift_window_s: Two fixes further apart than this give no drift velocity.
+        drift_max_m_s: Drift velocities above this are taken as this (a bad pair of fixes must
+            not throw the arm).
+        track_latency_s: Time from a capture to the estimate for an on-the-fly fix made by
+            the tracker (one image, no feature search): p99 36 to 52 ms, at most 72. A refresh
+            of the tracker's points (``track_min_points``) runs after the estimate, p99 91 to
+            111 ms, well within the track period before the next capture.
+        track_min_points: A track that leaves the tracker fewer points than this is followed by
+            a feature search of the same image around the tracked pose, which gives it new ones
+            (the view closes in as the tool nears the interface, and points leave it).
+        supervisor: The supervisor's rules (go, hold, back off, retry, abort).
+        follow: How the arm follows the tool's float while engaged.
+        hold_period_s: While holding before an entry, the wait between fixes (besides their
+            processing).
+        retreat_speed_m_s: Speed of a back-off along the interface axis.
+        retreat_margin: A back-off from a float being compressed (the vehicle closing in)
+            leaves at this many times the compression's rate, if that is faster: slower, the
+            float runs out of stroke before the arm gets away (a 115 mm/s surge bottomed a
+            hot stab backing off at 50 mm/s, at 10 kN).
+        retreat_max_speed_m_s: ... up to this.
+        retreat_accel_m_s2: A back-off's acceleration along the axis (its line is slowed if
+            that breaks a joint limit): a back-off from a surge must be at speed in a fraction
+            of the float's stroke.
+        retreat_jerk_m_s3: ... and its jerk.
+    """
+
+    control_dt_s: float = 1.0 / 60.0
+    settle_s: float = 0.5
+    correction_time_s: float = 0.3
+    full_update_max_deg: float = 0.1
+    localisation_latency_s: float = 0.45
+    survey_latency_s: float = 0.4
+    survey_search: SurveySearch = dataclasses.field(default_factory=SurveySearch)
+    survey_attempts: int = 8
+    gate_m: float = 0.010
+    gate_deg: float = 0.5
+    gate_growth_m_s: float = 0.020
+    drift_lead_s: float = 0.5
+    drift_window_s: float = 1.5
+    drift_max_m_s: float = 0.05
+    track_latency_s: float = 0.08
+    track_min_points: int = 100
+    supervisor: SupervisorConfig = dataclasses.field(default_factory=SupervisorConfig)
+    follow: FloatFollowConfig = dataclasses.field(default_factory=FloatFollowConfig)
+    hold_period_s: float = 0.3
+    retreat_speed_m_s: float = 0.05
+    retreat_margin: float = 1.5
+    retreat_max_speed_m_s: float = 0.2
+    retreat_accel_m_s2: float = 1.0
+    retreat_jerk_m_s3: float = 10.0
+
+    def retreat_speed(self, closing_m_s: float) -> float:
+        """The speed of a back-off (m/s) from a float compressed at ``closing_m_s`` (m/s)."""
+        fast = min(self.retreat_margin * max(closing_m_s, 0.0), self.retreat_max_speed_m_s)
+        return max(self.retreat_speed_m_s, fast)
+
+
+@dataclasses.dataclass(frozen=True)
+class ExecutionResult:
+    """What the executor did.
+
+    Attributes:
+        completed: Every segment was carried out.
+        cause: Why it stopped early, or ``NONE``.
+        detail: An explanation.
+        T_panel_base: The last base estimate, (4, 4) (NaN if there was none).
+        relocalisations: Successful localisations made (tracked ones included).
+        localisation_failures: Failed attempts: fixes turned away by the gate, and stereo
+            localisations that failed (a failed track is followed by one, and counts only
+            through it).
+        segments_done: Segments carried out.
+        fixes: Every accepted localisation (``FixRecord``: its processing times are the
+            localiser's or tracker's own, without the image capture).
+        tracked: Accepted on-the-fly fixes that came from the tracker.
+        aborted: The supervisor stopped the task on purpose, with the arm backed off to the
+            stand-off (or never sent in).
+        retries: Engagements tried again after a back-off.
+        retry_time_s: Time from each back-off to the retried engagement's start, summed.
+        decisions: The supervisor's log: ``{t_s, phase, decision, reason}`` each.
+    """
+
+    completed: bool
+    cause: Cause
+    detail: str
+    T_panel_base: np.ndarray
+    relocalisations: int
+    localisation_failures: int
+    segments_done: int
+    fixes: tuple[FixRecord, ...] = ()
+    tracked: int = 0
+    aborted: bool = False
+    retries: int = 0
+    retry_time_s: float = 0.0
+    decisions: tuple[dict, ...] = ()
