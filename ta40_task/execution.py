@@ -1,21 +1,27 @@
 """The executor's vocabulary: where its base pose comes from (``Mode``), why it stopped
-(``Cause``), its settings (``ExecutorConfig``) and what it did (``ExecutionResult``).
+(``Cause``), its settings (``ExecutorConfig``), what it did (``ExecutionResult``), and what the
+parts of the loop share (``LoopContext``, ``Attempt``, ``BackOff``, ``Streamed``).
 
-Kept apart from ``ta40_task.executor`` so that the parts of the loop it delegates to
-(``ta40_task.segment``) share them without importing the executor; the executor re-exports
-them.
+Kept apart from ``ta40_task.executor`` so that the parts it delegates to (``ta40_task.entry``,
+``ta40_task.segment``) share them without importing it; the executor re-exports the first four.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+from collections.abc import Callable
 
 import numpy as np
 
-from ta40_task.fixes import FixRecord
-from ta40_task.motion.compliance import FloatFollowConfig
-from ta40_task.supervisor import SupervisorConfig
+from ta40_task.fixes import FixRecord, FixSource
+from ta40_task.kinematics import RobotDescription
+from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
+from ta40_task.motion.trajectory import JointTrajectory
+from ta40_task.panel.cad import PanelCAD
+from ta40_task.plan_check import Collision
+from ta40_task.robot_interface import RobotInterface
+from ta40_task.supervisor import EngagementMonitor, Supervisor, SupervisorConfig, Verdict
 from ta40_task.tasks.survey_plan import SurveySearch
 
 
@@ -179,3 +185,85 @@ class ExecutionResult:
     retries: int = 0
     retry_time_s: float = 0.0
     decisions: tuple[dict, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class BackOff:
+    """A segment, or the hold before an entry, stopped by the supervisor: the last command
+    (positions (6,) rad, and velocities (6,) rad/s, None at rest), the estimate
+    ``T_panel_base`` (4, 4), why, and how fast the float was being compressed (m/s: the
+    interface closing in on the tool)."""
+
+    q: np.ndarray
+    T_panel_base: np.ndarray
+    reason: str
+    qd: np.ndarray | None = None
+    closing_m_s: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Failure:
+    """A part of the loop that could not be carried out: the executor's cause, why, the
+    estimate ``T_panel_base`` (4, 4), and whether it is a deliberate stop with the arm in free
+    water (``aborted``). ``hit``: the plan was refused before anything moved, where it first
+    hits the site."""
+
+    cause: Cause
+    detail: str
+    T_panel_base: np.ndarray
+    aborted: bool = False
+    hit: Collision | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Streamed:
+    """How a streamed move ended: GO (done), or why it stopped; the last command (positions
+    (6,) rad) and, if the arm was left moving, its velocities (6,) rad/s."""
+
+    verdict: Verdict
+    q: np.ndarray
+    qd: np.ndarray | None = None
+
+
+@dataclasses.dataclass
+class Attempt:
+    """What one engagement carries from segment to segment: its monitor (with the tare taken
+    before it), the float follower's offset, and the press its line left."""
+
+    monitor: EngagementMonitor
+    follower: FloatFollower
+    press_m: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopContext:
+    """What the parts of the loop run with (``Executor`` builds it for each).
+
+    Attributes:
+        robot: The arm.
+        model: The kinematic model the controller knows, with the program's tool.
+        cad: The panel CAD.
+        config: The executor's settings.
+        fix_source: The base estimate's front end.
+        supervisor: The run's supervisor (tracking rule, log).
+        attempt: The engagement under way.
+        first_hit: Where joint samples ``(N, 6)`` first hit the site at an estimate, the tool
+            starting in an interface or not; None if clear.
+        stream: Streams a planned move, every step checked, the tool watched if a monitor
+            is given (``Executor._stream``).
+        stop: Brakes the arm from a last command (positions, velocities or None) to rest;
+            the joints it ends at.
+        measure: The base estimate in a mode, from the current one (ORACLE: the truth).
+    """
+
+    robot: RobotInterface
+    model: RobotDescription
+    cad: PanelCAD
+    config: ExecutorConfig
+    fix_source: FixSource
+    supervisor: Supervisor
+    attempt: Attempt
+    first_hit: Callable[[np.ndarray, np.ndarray, bool], Collision | None]
+    stream: Callable[[JointTrajectory, EngagementMonitor | None], Streamed]
+    stop: Callable[[np.ndarray, np.ndarray | None], np.ndarray]
+    measure: Callable[[Mode, np.ndarray], np.ndarray | None]

@@ -12,10 +12,18 @@ base is re-localised at checkpoints (at rest) and on the fly at the distances a 
 fresh estimate re-solves the rest of the path, and the arm moves onto it with a jerk-limited
 blend, so that it never jumps. The tool's compliance takes up what drift remains.
 
-What is here is the program loop and its supervision. The base estimate's front end (stereo
-and tracked fixes, the image checks, the innovation gate, the fix log and the drift
-extrapolation) is ``ta40_task.fixes.FixSource``; the correction blend is
-``ta40_task.motion.blend``.
+What is here is the program loop: its steps, engagements, back-offs, retries and checkpoints.
+The parts it delegates to, each over a ``LoopContext``:
+
+- ``ta40_task.survey_views``: the base found from the planned survey views;
+- ``ta40_task.entry``: the hold before an entry, until the supervisor lets the tool in;
+- ``ta40_task.segment``: a line, turn or tool path, corrected on the fly and watched;
+- ``ta40_task.fixes.FixSource``: the base estimate's front end (stereo and tracked fixes, the
+  image checks, the innovation gate, the fix log and the drift extrapolation);
+- ``ta40_task.supervisor``: the rules (go, hold, back off, retry, abort).
+
+Its vocabulary (``Mode``, ``Cause``, ``ExecutorConfig``, ``ExecutionResult``) is
+``ta40_task.execution``, re-exported here.
 """
 
 from __future__ import annotations
@@ -25,7 +33,18 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ta40_task.execution import Cause, ExecutionResult, ExecutorConfig, Mode
+from ta40_task.entry import hold_for_entry
+from ta40_task.execution import (
+    Attempt,
+    BackOff,
+    Cause,
+    ExecutionResult,
+    ExecutorConfig,
+    Failure,
+    LoopContext,
+    Mode,
+    Streamed,
+)
 from ta40_task.fixes import FixSource
 from ta40_task.kinematics import RobotDescription, fk, ik
 from ta40_task.motion.compliance import FloatFollower
@@ -34,14 +53,7 @@ from ta40_task.motion.trajectory import JointTrajectory, MotionStatus
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.plan_check import Collision, PlanChecker
 from ta40_task.robot_interface import RobotInterface
-from ta40_task.segment import (
-    Attempt,
-    BackOff,
-    SegmentContext,
-    SegmentFailure,
-    _engages,
-    run_fine_segment,
-)
+from ta40_task.segment import engages, run_fine_segment
 from ta40_task.supervisor import (
     Decision,
     EngagementMonitor,
@@ -50,6 +62,7 @@ from ta40_task.supervisor import (
     Supervisor,
     Verdict,
 )
+from ta40_task.survey_views import survey
 from ta40_task.tasks.plan import path_in_panel, pose_in_panel
 from ta40_task.tasks.schema import JointMove, Line, TaskProgram, ToolPath, Turn
 from ta40_task.tasks.survey_plan import (
@@ -70,23 +83,6 @@ RETREAT_FROM_READ_RAD = 0.2
 command (further, the encoders are not believed)."""
 LAGGING_RAD = 0.01
 """A joint further than this from its command lags it (healthy joints stay within it)."""
-HOLD_FOLLOW_M = 0.005
-"""While holding before an entry, the arm is moved back onto its pose once the estimate puts
-it this far off."""
-ALIGN_M = 0.0005
-"""Before an entry, the arm is moved onto the axis if the estimate puts it further off."""
-
-
-@dataclasses.dataclass(frozen=True)
-class _Streamed:
-    """How a streamed move ended: GO (done), or why it stopped; the last command (positions
-    (6,) rad) and, if the arm was left moving, its velocities (6,) rad/s."""
-
-    verdict: Verdict
-    q: np.ndarray
-    qd: np.ndarray | None = None
-
-
 class Executor:
     """Runs task programs on an arm through the robot interface.
 
@@ -162,7 +158,7 @@ class Executor:
 
     # --- motion -----------------------------------------------------------------------------
 
-    def _stream(self, traj: JointTrajectory, monitor: EngagementMonitor | None = None) -> _Streamed:
+    def _stream(self, traj: JointTrajectory, monitor: EngagementMonitor | None = None) -> Streamed:
         """Stream a planned move; it stops (``_stop``) as soon as a joint does not follow.
         With ``monitor``, the tool is watched as in free water every step, and the move left
         the moment it touches (moving: the retreat that follows brakes it)."""
@@ -174,12 +170,12 @@ class Executor:
             q_before, q_read = q_read, self.robot.read_joints()
             verdict = self._sup.tracking(traj.q[k], q_read, q_before)
             if verdict.decision is not Decision.GO:
-                return _Streamed(verdict, self._stop(traj.q[k], traj.qd[k]))
+                return Streamed(verdict, self._stop(traj.q[k], traj.qd[k]))
             if monitor is not None:
                 verdict = monitor.free_water(self.robot.read_tool())
                 if verdict.decision is Decision.BACK_OFF:
-                    return _Streamed(verdict, traj.q[k], traj.qd[k])
-        return _Streamed(Verdict(Decision.GO), traj.q[-1])
+                    return Streamed(verdict, traj.q[k], traj.qd[k])
+        return Streamed(Verdict(Decision.GO), traj.q[-1])
 
     def _stop(self, q: np.ndarray, qd: np.ndarray | None) -> np.ndarray:
         """Brake from the last command (positions (6,) rad, velocities (6,) rad/s; None is at
@@ -239,62 +235,19 @@ class Executor:
 
     # --- the survey -----------------------------------------------------------------------
 
-    def _survey(
-        self, q: np.ndarray, q_ref: np.ndarray
-    ) -> tuple[np.ndarray | None, np.ndarray] | ExecutionResult:
-        """Localise from the survey views, in ``SurveyOrder``; a view whose path is blocked is
-        skipped, and logged. Once two views have given no estimate, they are fused
-        (``FixSource.localise_views``) after each further failure.
-
-        Returns:
-            ``(T_panel_base or None, the joints the arm is at)``, or the result of a motion
-            that failed on the way.
-        """
-        cfg = self.config
+    def _survey(self, q: np.ndarray, q_ref: np.ndarray):
+        """Localise from the survey views planned for this site and rig (``survey_views``):
+        ``(T_panel_base or None, the joints the arm is at)``, or the failed result."""
         c, m = self.calib, self.localiser.map
         site = SurveySite(
             self.T_panel_dock, self.model,
             SurveyRig.from_cameras(c.T_flange_left, c.T_left_right, c.left, c.right),
             self.cad.size_m, m.points_panel, m.scale_px_per_mm, q_ref,
         )  # fmt: skip
-        planner = survey_planner(site, cfg.survey_search, self.survey_distance_m)
-        order = SurveyOrder(planner, cfg.survey_attempts)
-        weak: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # views that gave no fix
-        while (view := order.next()) is not None:
-            move = plan_joint_move(q, view.q, self.model, cfg.control_dt_s, speed_scale=0.5)
-            hit = self._first_hit(move.trajectory.q, self.T_panel_dock) if move.ok else None
-            if not move.ok or hit is not None:
-                why = f"survey view {view.describe()}: path {hit or move.status.value}; skipped"
-                self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, why))
-                continue
-            stopped = self._run_move(move.trajectory, self.T_panel_dock, 0)  # planned, checked
-            if stopped is not None:
-                return stopped
-            q = view.q
-            self._hold(q, cfg.settle_s)
-            fs = self.fix_source
-            fs.last_pair = None
-            fix = fs.localise()
-            self._hold(q, cfg.survey_latency_s)  # processing the pair
-            nearer = order.localised(view, fix is not None)
-            if fix is not None:
-                return fix.T_panel_base, q
-            if fs.last_pair is not None:
-                weak.append(fs.last_pair)
-            then = "views as near or nearer next" if nearer else "the next view by score"
-            why = f"survey view {view.describe()} gave no estimate; {then}"
-            self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, why))
-            if len(weak) >= 2:
-                fused = fs.localise_views(weak)
-                self._hold(q, cfg.survey_latency_s * len(weak))  # processing them all
-                if fused is not None:
-                    why = f"{len(weak)} weak survey views fused: the base from the last"
-                    self._sup.note(self.robot.time_s, Phase.SURVEY, Verdict(Decision.GO, why))
-                    return fused.T_panel_base, q
-        if not order.plan.ok:
-            self._sup.note(self.robot.time_s, Phase.SURVEY,
-                           Verdict(Decision.HOLD, order.plan.why_none()))  # fmt: skip
-        return None, q
+        planner = survey_planner(site, self.config.survey_search, self.survey_distance_m)
+        order = SurveyOrder(planner, self.config.survey_attempts)
+        got = survey(self._context(), q, order, self.T_panel_dock)
+        return self._failed(got, 0) if isinstance(got, Failure) else got
 
     # --- the program ----------------------------------------------------------------------
 
@@ -373,7 +326,11 @@ class Executor:
                 if t_back_off is not None:
                     self._retry_s += self.robot.time_s - t_back_off
                 if mode is Mode.CLOSED:
-                    q, T_pb, verdict, back = self._hold_for_entry(q, T_pb, program, i)
+                    entry = hold_for_entry(
+                        self._context(), q, T_pb, _pose_before(program, i, self.cad),
+                        _end_in_panel(seg, program, self.cad)[:3, 3],
+                    )  # fmt: skip
+                    q, T_pb, verdict, back = entry.q, entry.T_panel_base, entry.verdict, entry.back
                     if back is not None:
                         t_back_off = self.robot.time_s
                         got = self._back_off_and_decide(back, program, retry_from, mode, i)
@@ -463,90 +420,6 @@ class Executor:
 
     # --- supervision ----------------------------------------------------------------------
 
-    def _hold_for_entry(self, q, T_pb, program: TaskProgram, i: int):
-        """Hold in free water until the supervisor lets the tool in: ``(q, T_pb, verdict,
-        back-off or None)``, the back-off when the tool touched while holding.
-
-        While holding, the base is re-localised every ``hold_period_s`` (tracked when the
-        tracker holds the panel) and the arm kept on its pose as each fix puts it."""
-        cfg = self.config
-        sup, fs = self._sup, self.fix_source
-        ref = _pose_before(program, i, self.cad)
-        p_work = _end_in_panel(program.segments[i], program, self.cad)[:3, 3]
-        t0 = self.robot.time_s
-        last_reason = None
-        while True:
-            now = self.robot.time_s
-            last = fs.log[-1].time_s if fs.log else None
-            verdict = sup.entry(now, last, fs.last_sigma_m, fs.drift_at(p_work), now - t0,
-                                view_occluded=bool(fs.view_occluded))  # fmt: skip
-            if verdict.decision is Decision.GO:
-                if now > t0:
-                    why = f"entering after {now - t0:.1f} s"
-                    sup.note(now, Phase.HOLD, Verdict(Decision.GO, why))
-                # The line in starts on the interface axis as the latest estimate puts it.
-                q, back = self._onto(q, T_pb, ref, ALIGN_M)
-                return q, T_pb, verdict, back
-            if verdict.reason != last_reason or verdict.decision is Decision.ABORT:
-                sup.note(now, Phase.HOLD, verdict)
-                last_reason = verdict.reason
-            if verdict.decision is Decision.ABORT:
-                return q, T_pb, verdict, None
-            back = self._watched_hold(q, T_pb, cfg.hold_period_s)
-            if back is None:
-                fix, latency_s, _ = fs.on_the_fly(T_pb, p_work)
-                back = self._watched_hold(q, T_pb, latency_s)  # processing
-            if back is not None:
-                return q, T_pb, verdict, back
-            if fix is None:
-                continue
-            T_pb = fs.updated(T_pb, fix, p_work)
-            # In free water a few mm off the hold pose cost nothing: the line in is planned
-            # from the estimate; a larger drift is followed, so as not to leave the axis.
-            q, back = self._onto(q, T_pb, ref, HOLD_FOLLOW_M)
-            if back is not None:
-                return q, T_pb, verdict, back
-
-    def _onto(
-        self, q: np.ndarray, T_pb: np.ndarray, T_panel_tool: np.ndarray, tol_m: float
-    ) -> tuple[np.ndarray, BackOff | None]:
-        """At the hold, move (slowly, checked, the tool watched as in free water) onto the
-        pose ``T_panel_tool`` as the estimate ``T_pb`` puts it, if the tool is further than
-        ``tol_m`` from it: the joints the arm ends at, and the back-off if the tool touched on
-        the way (a surge can throw the vehicle at the interface while the arm moves)."""
-        T_goal = np.linalg.inv(T_pb) @ T_panel_tool
-        T_now = fk(q, self.model) @ self.model.tool
-        if np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]) <= tol_m:
-            return q, None
-        sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
-        if not sol.ok:
-            return q, None
-        plan = plan_joint_move(q, sol.q, self.model, self.config.control_dt_s, speed_scale=0.2)
-        if not plan.ok or self._first_hit(plan.trajectory.q, T_pb) is not None:
-            return q, None  # a correction in free water is only left out
-        monitor = self._attempt.monitor
-        got = self._stream(plan.trajectory, monitor)
-        if got.verdict.decision is Decision.GO:
-            return sol.q, None
-        self._sup.note(self.robot.time_s, Phase.HOLD, got.verdict)
-        # Left moving, the tool touched; stopped, a joint did not follow (nothing closes in).
-        closing = monitor.closing_m_s if got.qd is not None else 0.0
-        return got.q, BackOff(got.q, T_pb, got.verdict.reason, got.qd, closing)
-
-    def _watched_hold(self, q: np.ndarray, T_pb: np.ndarray, seconds: float) -> BackOff | None:
-        """Hold ``q`` for ``seconds`` in free water, watching the tool: the back-off (from the
-        estimate ``T_pb``) if it touches anything, else None."""
-        dt = self.config.control_dt_s
-        monitor = self._attempt.monitor
-        self.robot.command_joints(q)
-        for _ in range(max(0, round(seconds / dt))):
-            self.robot.advance(dt)
-            verdict = monitor.free_water(self.robot.read_tool())
-            if verdict.decision is Decision.BACK_OFF:
-                self._sup.note(self.robot.time_s, Phase.HOLD, verdict)
-                return BackOff(q, T_pb, verdict.reason, None, monitor.closing_m_s)
-        return None
-
     def _retreat(self, q, T_pb, program: TaskProgram, retry_from: int | None, mode: Mode,
                  i: int, keep_rotation: bool = False, qd=None,
                  closing_m_s: float = 0.0):  # fmt: skip
@@ -603,20 +476,26 @@ class Executor:
             q = sol.q
         return q, new
 
+    def _context(self) -> LoopContext:
+        """What the parts of the loop run with, for the run and attempt under way."""
+        return LoopContext(
+            self.robot, self.model, self.cad, self.config, self.fix_source, self._sup,
+            self._attempt, self._first_hit, self._stream, self._stop, self._measure,
+        )  # fmt: skip
+
     def _fine_segment(self, i, seg, program, q, T_pb, mode, **how):
         """A line, turn or tool path under supervision (``segment.run_fine_segment``, whose
         keywords ``how`` takes): ``(q, T_pb)``, the ``BackOff`` the supervisor called, or the
         failed result."""
-        ctx = SegmentContext(
-            self.robot, self.model, self.cad, self.config, self.fix_source, self._sup,
-            self._attempt, self._first_hit, self._stop, self._measure,
-        )  # fmt: skip
-        got = run_fine_segment(ctx, i, seg, program, q, T_pb, mode, **how)
-        if not isinstance(got, SegmentFailure):
-            return got
-        if got.hit is not None:
-            return self._refused(got.hit, got.T_panel_base, i)
-        return self._result(got.cause, got.detail, got.T_panel_base, i, aborted=got.aborted)
+        got = run_fine_segment(self._context(), i, seg, program, q, T_pb, mode, **how)
+        return self._failed(got, i) if isinstance(got, Failure) else got
+
+    def _failed(self, failure: Failure, i: int) -> ExecutionResult:
+        """The result of a part of the loop that failed at segment ``i``."""
+        if failure.hit is not None:
+            return self._refused(failure.hit, failure.T_panel_base, i)
+        return self._result(failure.cause, failure.detail, failure.T_panel_base, i,
+                            aborted=failure.aborted)  # fmt: skip
 
 
 def _end_in_panel(seg, program: TaskProgram, cad: PanelCAD) -> np.ndarray:
@@ -632,7 +511,7 @@ def _engagement(
     """``(first, retry_from)`` of the step made of segments ``lo`` to ``hi - 1``: its first
     segment that engages (None if none does), and the last checkpoint of the step before it,
     where a retry starts from (None if there is none)."""
-    first = next((i for i in range(lo, hi) if _engages(program.segments[i], program, cad)), None)
+    first = next((i for i in range(lo, hi) if engages(program.segments[i], program, cad)), None)
     if first is None:
         return None, None
     checkpoints = [i for i in range(lo, first) if getattr(program.segments[i], "checkpoint", False)]

@@ -22,22 +22,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ta40_task.execution import Cause, ExecutorConfig, Mode
-from ta40_task.fixes import FixSource
-from ta40_task.kinematics import RobotDescription, fk, ik
+from ta40_task.execution import BackOff, Cause, Failure, LoopContext, Mode
+from ta40_task.kinematics import fk, ik
 from ta40_task.motion.blend import BLEND_HORIZON_STEPS, blend_weights, held
 from ta40_task.motion.cartesian import ik_path, plan_line
-from ta40_task.motion.compliance import FloatFollower
 from ta40_task.motion.trajectory import MotionStatus
 from ta40_task.panel.cad import PanelCAD
-from ta40_task.plan_check import Collision
-from ta40_task.robot_interface import RobotInterface, ToolReading
-from ta40_task.supervisor import Decision, EngagementMonitor, Phase, Supervisor, Verdict
+from ta40_task.robot_interface import ToolReading
+from ta40_task.supervisor import Decision, Phase, Verdict
 from ta40_task.tasks.plan import path_in_panel, plan_tool_path, pose_in_panel, tool_in_interface
 from ta40_task.tasks.schema import Line, TaskProgram, ToolPath, Turn
 from ta40_task.vision.localise import Localisation
@@ -57,76 +53,8 @@ RETREAT_WAIT_MAX_S = 5.0
 """... for at most this long in all."""
 
 
-@dataclasses.dataclass(frozen=True)
-class BackOff:
-    """A segment stopped by the supervisor: the last command (positions (6,) rad, and
-    velocities (6,) rad/s, None at rest), the estimate ``T_panel_base`` (4, 4), why, and how
-    fast the float was being compressed (m/s: the interface closing in on the tool)."""
-
-    q: np.ndarray
-    T_panel_base: np.ndarray
-    reason: str
-    qd: np.ndarray | None = None
-    closing_m_s: float = 0.0
-
-
-@dataclasses.dataclass(frozen=True)
-class SegmentFailure:
-    """A segment that could not be carried out: the executor's cause, why, the estimate
-    ``T_panel_base`` (4, 4), and whether it is a deliberate stop with the arm in free water
-    (``aborted``). ``hit``: the plan was refused before anything moved, where it first hits
-    the site."""
-
-    cause: Cause
-    detail: str
-    T_panel_base: np.ndarray
-    aborted: bool = False
-    hit: Collision | None = None
-
-
-@dataclasses.dataclass
-class Attempt:
-    """What one engagement carries from segment to segment: its monitor (with the tare taken
-    before it), the float follower's offset, and the press its line left."""
-
-    monitor: EngagementMonitor
-    follower: FloatFollower
-    press_m: float = 0.0
-
-
-@dataclasses.dataclass(frozen=True)
-class SegmentContext:
-    """What a segment runs with.
-
-    Attributes:
-        robot: The arm.
-        model: The kinematic model the controller knows, with the program's tool.
-        cad: The panel CAD.
-        config: The executor's settings.
-        fix_source: The base estimate's front end.
-        supervisor: The run's supervisor (tracking rule, log).
-        attempt: The engagement under way.
-        first_hit: Where joint samples ``(N, 6)`` first hit the site at an estimate, the tool
-            starting in an interface or not; None if clear.
-        stop: Brakes the arm from a last command (positions, velocities or None) to rest;
-            the joints it ends at.
-        measure: The base estimate in a mode, from the current one (ORACLE: the truth).
-    """
-
-    robot: RobotInterface
-    model: RobotDescription
-    cad: PanelCAD
-    config: ExecutorConfig
-    fix_source: FixSource
-    supervisor: Supervisor
-    attempt: Attempt
-    first_hit: Callable[[np.ndarray, np.ndarray, bool], Collision | None]
-    stop: Callable[[np.ndarray, np.ndarray | None], np.ndarray]
-    measure: Callable[[Mode, np.ndarray], np.ndarray | None]
-
-
 def run_fine_segment(
-    ctx: SegmentContext,
+    ctx: LoopContext,
     i: int,
     seg: Line | Turn | ToolPath,
     program: TaskProgram,
@@ -138,7 +66,7 @@ def run_fine_segment(
     near: bool = False,
     retreat: bool = False,
     T_goal: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray] | BackOff | SegmentFailure:
+) -> tuple[np.ndarray, np.ndarray] | BackOff | Failure:
     """Carry out segment ``i`` of ``program`` from the joints ``q`` (6,) rad at the estimate
     ``T_pb`` (``T_panel_base``, (4, 4)).
 
@@ -212,7 +140,7 @@ def _plan(ctx, i, seg, program, q, T_pb, mode, touching_backs_off, retreat, T_go
                          **speed)  # fmt: skip
     if not plan.ok:
         cause = Cause.UNREACHABLE if plan.status is MotionStatus.UNREACHABLE else Cause.LIMITS
-        return SegmentFailure(cause, f"segment {i}: {plan.status.value} {plan.detail}", T_pb)
+        return Failure(cause, f"segment {i}: {plan.status.value} {plan.detail}", T_pb)
     q_ref = plan.trajectory.q
     # The path in the panel frame: what every correction must still follow.
     T_panel_path = T_pb @ fk(q_ref, model) @ model.tool
@@ -230,14 +158,14 @@ def _plan(ctx, i, seg, program, q, T_pb, mode, touching_backs_off, retreat, T_go
             return BackOff(q, T_pb, f"segment {i}: touching at its start ({hit})")
         else:
             why = f"segment {i}: the plan for the current estimate is not clear ({hit})"
-            return SegmentFailure(Cause.PLAN_COLLISION, why, T_pb, aborted=True, hit=hit)
+            return Failure(Cause.PLAN_COLLISION, why, T_pb, aborted=True, hit=hit)
     return _Planned(q_ref, T_panel_path, travelled, T_panel_goal, pose_dist, fixes, track)
 
 
 class _Follow:
     """Following a planned segment, step by step: its corrections, the float, the checks."""
 
-    def __init__(self, ctx: SegmentContext, i, seg, program, q, T_pb, mode, plan: _Planned,
+    def __init__(self, ctx: LoopContext, i, seg, program, q, T_pb, mode, plan: _Planned,
                  engaged: bool, near: bool, retreat: bool):  # fmt: skip
         cfg = ctx.config
         self.ctx, self.i, self.seg, self.mode, self.plan = ctx, i, seg, mode, plan
@@ -259,7 +187,7 @@ class _Follow:
         self.press_before = self.att.press_m if self.att is not None else 0.0
         # Approaching in free water, a fix that jumps is the gate's business, not a reason to
         # back off: only contact is.
-        approaching = isinstance(seg, (Line, ToolPath)) and not _engages(seg, program, ctx.cad)
+        approaching = isinstance(seg, (Line, ToolPath)) and not engages(seg, program, ctx.cad)
         self.turning = isinstance(seg, Turn)
         # Fixes made while turning are used only at the working point and may be 10 mm off at
         # the interface: a jump there is no reason to back off.
@@ -294,7 +222,7 @@ class _Follow:
         self.hold_path = False
         self.last_reading: ToolReading | None = None  # the tool's sensors at the last step
 
-    def run(self) -> tuple[np.ndarray, np.ndarray] | BackOff | SegmentFailure:
+    def run(self) -> tuple[np.ndarray, np.ndarray] | BackOff | Failure:
         n = len(self.plan.q_ref)
         step = -1
         while True:
@@ -320,14 +248,14 @@ class _Follow:
                 return stopped
         return self._end()
 
-    def _oracle_command(self, k: int) -> np.ndarray | SegmentFailure:
+    def _oracle_command(self, k: int) -> np.ndarray | Failure:
         """The path's sample ``k`` re-solved from the true base."""
         ctx = self.ctx
         self.T_pb = ctx.measure(self.mode, self.T_pb)
         T = np.linalg.inv(self.T_pb) @ self.plan.T_panel_path[k] @ self.tool_inv
         sol = ik(T, self.q_prev, ctx.model)
         if not sol.ok:
-            return SegmentFailure(Cause.UNREACHABLE, f"segment {self.i}: {sol.reason}", self.T_pb)
+            return Failure(Cause.UNREACHABLE, f"segment {self.i}: {sol.reason}", self.T_pb)
         return sol.q
 
     def _planned_command(self, step: int, k: int, ending: bool):
@@ -398,7 +326,7 @@ class _Follow:
             return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
         return fix
 
-    def _correct(self, fix: Localisation, step: int, k: int) -> SegmentFailure | None:
+    def _correct(self, fix: Localisation, step: int, k: int) -> Failure | None:
         """Take in a processed fix: the estimate extrapolated from its capture, the rest of
         the path re-solved, and a blend onto it from what is being commanded."""
         ctx, fs = self.ctx, self.ctx.fix_source
@@ -410,7 +338,7 @@ class _Follow:
         )  # fmt: skip
         if bad is not None:
             why = f"segment {self.i}: sample {bad[0]} {bad[1]}"
-            return SegmentFailure(Cause.UNREACHABLE, why, self.T_pb)
+            return Failure(Cause.UNREACHABLE, why, self.T_pb)
         # What is being commanded, step by step (the path's end held after it), with the blend
         # under way running on: the new blend starts from it.
         weights, blend_start = self.weights, self.blend_start
@@ -482,7 +410,7 @@ class _Follow:
                                monitor.closing_m_s)  # fmt: skip
         return q_cmd
 
-    def _send(self, q_cmd: np.ndarray, q_plan_now: np.ndarray) -> BackOff | SegmentFailure | None:
+    def _send(self, q_cmd: np.ndarray, q_plan_now: np.ndarray) -> BackOff | Failure | None:
         """Command ``q_cmd`` for a control step; the back-off or the stop if a joint does not
         follow it (not watched while retreating)."""
         ctx, sup = self.ctx, self.ctx.supervisor
@@ -502,7 +430,7 @@ class _Follow:
             return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
         ctx.stop(self.q_prev, self.qd_sent)
         why = f"segment {self.i}: {verdict.reason}; arm stopped in free water"
-        return SegmentFailure(Cause.JOINT_TRACKING, why, self.T_pb, aborted=True)
+        return Failure(Cause.JOINT_TRACKING, why, self.T_pb, aborted=True)
 
     def _end(self) -> tuple[np.ndarray, np.ndarray] | BackOff:
         """At the end of a line that presses past its pose, the tool must be seated."""
@@ -530,7 +458,7 @@ def _in_interface(
     return bool((T_iface_panel @ T_panel_tool)[2, 3] < doubt_m)
 
 
-def _engages(seg, program: TaskProgram, cad: PanelCAD) -> bool:
+def engages(seg, program: TaskProgram, cad: PanelCAD) -> bool:
     """A segment that goes into an interface: a line or a tool path to a pose behind its
     mouth, or a turn."""
     if isinstance(seg, Turn):

@@ -75,11 +75,11 @@ def test_only_sim_imports_pybullet():
 
 
 def test_executor_does_not_import_the_simulator():
-    for name in ("executor.py",):
+    for name in ("executor.py", "execution.py", "survey_views.py", "entry.py", "segment.py"):
         path = PKG / name
-        if path.exists():
-            bad = [n for n in imports_of(path) if n.startswith("ta40_task.sim") or n == "pybullet"]
-            assert not bad, f"{name} imports {bad}: the loop must not read simulator state"
+        assert path.exists(), f"{name}: the loop's module is gone; update this list"
+        bad = [n for n in imports_of(path) if n.startswith("ta40_task.sim") or n == "pybullet"]
+        assert not bad, f"{name} imports {bad}: the loop must not read simulator state"
 
 
 def module_file(name: str) -> Path | None:

@@ -1,0 +1,73 @@
+"""The survey: the base found from planned views before a program starts.
+
+The views come from ``tasks.survey_plan`` (searched over distance, aim, roll and tilt, scored by
+reach, clear paths and the map features each is predicted to see), in ``SurveyOrder``: after a
+view that gives no estimate, the next is one as near or nearer, or the next by score. Each view
+is reached by a checked Ruckig move (a blocked path skips the view, logged); the arm settles,
+one stereo pair is localised with no estimate to start from, and the arm waits while it is
+processed. Once two views have given no estimate, the weak views are fused in one refinement
+(``FixSource.localise_views``) after each further failure.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ta40_task.execution import Cause, Failure, LoopContext
+from ta40_task.motion.joint import plan_joint_move
+from ta40_task.supervisor import Decision, Phase, Verdict
+from ta40_task.tasks.survey_plan import SurveyOrder
+
+
+def survey(
+    ctx: LoopContext, q: np.ndarray, order: SurveyOrder, T_panel_dock: np.ndarray
+) -> tuple[np.ndarray | None, np.ndarray] | Failure:
+    """Localise from the views of ``order``, starting from the joints ``q`` (6,) rad, the
+    paths checked at the nominal dock ``T_panel_dock`` (4, 4).
+
+    Returns:
+        ``(T_panel_base or None, the joints the arm is at)``, or the failure of a move on the
+        way (a joint that did not follow: the arm stopped in free water).
+    """
+    cfg, fs, sup, robot = ctx.config, ctx.fix_source, ctx.supervisor, ctx.robot
+    weak: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # views that gave no fix
+    while (view := order.next()) is not None:
+        move = plan_joint_move(q, view.q, ctx.model, cfg.control_dt_s, speed_scale=0.5)
+        hit = ctx.first_hit(move.trajectory.q, T_panel_dock, False) if move.ok else None
+        if not move.ok or hit is not None:
+            why = f"survey view {view.describe()}: path {hit or move.status.value}; skipped"
+            sup.note(robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, why))
+            continue
+        verdict = ctx.stream(move.trajectory, None).verdict  # planned, checked
+        if verdict.decision is not Decision.GO:
+            sup.note(robot.time_s, Phase.TRANSIT, verdict)
+            why = f"segment 0: {verdict.reason}; arm stopped in free water"
+            return Failure(Cause.JOINT_TRACKING, why, T_panel_dock, aborted=True)
+        q = view.q
+        _hold(ctx, q, cfg.settle_s)
+        fs.last_pair = None
+        fix = fs.localise()
+        _hold(ctx, q, cfg.survey_latency_s)  # processing the pair
+        nearer = order.localised(view, fix is not None)
+        if fix is not None:
+            return fix.T_panel_base, q
+        if fs.last_pair is not None:
+            weak.append(fs.last_pair)
+        then = "views as near or nearer next" if nearer else "the next view by score"
+        why = f"survey view {view.describe()} gave no estimate; {then}"
+        sup.note(robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, why))
+        if len(weak) >= 2:
+            fused = fs.localise_views(weak)
+            _hold(ctx, q, cfg.survey_latency_s * len(weak))  # processing them all
+            if fused is not None:
+                why = f"{len(weak)} weak survey views fused: the base from the last"
+                sup.note(robot.time_s, Phase.SURVEY, Verdict(Decision.GO, why))
+                return fused.T_panel_base, q
+    if not order.plan.ok:
+        sup.note(robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, order.plan.why_none()))
+    return None, q
+
+
+def _hold(ctx: LoopContext, q: np.ndarray, seconds: float) -> None:
+    ctx.robot.command_joints(q)
+    ctx.robot.advance(seconds)

@@ -1,0 +1,123 @@
+"""The hold before an entry (``ta40_task.entry``), driven without the simulator: a fake arm that
+follows every command, a fake fix source, the real supervisor and monitor."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ta40_task.entry import HOLD_FOLLOW_M, hold_for_entry
+from ta40_task.execution import Attempt, ExecutorConfig
+from ta40_task.executor import Executor
+from ta40_task.fixes import FixKind, FixRecord
+from ta40_task.kinematics import fk
+from ta40_task.kinematics.robot import TA40
+from ta40_task.motion.compliance import FloatFollower
+from ta40_task.robot_interface import ToolReading
+from ta40_task.supervisor import Decision, EngagementMonitor, Phase, Supervisor
+from ta40_task.tasks.survey_plan import Q_REF
+
+
+class _Arm:
+    """Follows every command exactly. From ``touch_step`` on (None: never), its float is pushed
+    in 2 mm more every control step (a surge throwing the vehicle at the interface)."""
+
+    def __init__(self, touch_step: int | None = None):
+        self.time_s, self.steps, self.touch_step = 0.0, 0, touch_step
+        self.q = Q_REF.copy()
+
+    def command_joints(self, q, qd=None):
+        self.q = np.array(q, dtype=float)
+
+    def advance(self, dt_s):
+        self.time_s += dt_s
+        self.steps += round(dt_s / ExecutorConfig().control_dt_s)
+
+    def read_joints(self):
+        return self.q.copy()
+
+    def read_tool(self):
+        touch = self.touch_step
+        pushed = 0.0 if touch is None else max(0, self.steps - touch) * 0.002
+        return ToolReading(np.array([0.0, 0.0, -pushed]), np.zeros(6), self.time_s)
+
+
+class _Fixes:
+    """A fix source whose every on-the-fly fix puts the base at ``T_panel_base`` (4, 4)."""
+
+    def __init__(self, robot: _Arm, T_panel_base: np.ndarray):
+        self.robot, self.T = robot, T_panel_base
+        self.log: list[FixRecord] = []
+        self.last_sigma_m: float | None = None
+        self.view_occluded = False
+
+    def drift_at(self, p_work):
+        return np.zeros(3) if len(self.log) >= 2 else None
+
+    def on_the_fly(self, T_pb, p_work):
+        fix = FixRecord(self.robot.time_s, self.T.copy(), FixKind.TRACKED, 30.0)
+        self.log.append(fix)
+        self.last_sigma_m = 0.0005
+        return fix, 0.08, True
+
+    def updated(self, T_pb, fix, p_work):
+        return fix.T_panel_base
+
+
+def _context(robot: _Arm, fixes: _Fixes):
+    ex = Executor(robot, TA40, None, None, None, np.eye(4), 0.5)
+    cfg = ex.config
+    ex._sup = Supervisor(cfg.supervisor, 0)  # as a run starts
+    ex._attempt = Attempt(EngagementMonitor(cfg.supervisor, robot.read_tool()),
+                          FloatFollower(cfg.follow, cfg.control_dt_s))  # fmt: skip
+    return dataclasses.replace(ex._context(), fix_source=fixes), ex
+
+
+def _hold_pose(T_panel_base: np.ndarray) -> np.ndarray:
+    return T_panel_base @ fk(Q_REF, TA40) @ TA40.tool
+
+
+def test_the_tool_waits_in_free_water_for_a_fresh_certain_estimate_then_goes_in():
+    robot = _Arm()
+    ctx, ex = _context(robot, _Fixes(robot, np.eye(4)))
+    got = hold_for_entry(ctx, Q_REF, np.eye(4), _hold_pose(np.eye(4)), np.zeros(3))
+    assert got.verdict.decision is Decision.GO and got.back is None
+    np.testing.assert_array_equal(got.q, Q_REF)  # the estimate did not move: nor did the arm
+    log = ex.supervisor_log
+    assert log[0].decision is Decision.HOLD and "estimate too old" in log[0].reason
+    assert log[-1].decision is Decision.GO and log[-1].reason.startswith("entering after")
+    # Two fixes are needed for a drift speed; each costs a hold period and its processing.
+    cfg = ex.config
+    assert robot.time_s == pytest.approx(2 * (cfg.hold_period_s + 0.08), abs=cfg.control_dt_s)
+
+
+def test_a_fix_that_moves_the_hold_pose_moves_the_arm_onto_it():
+    robot = _Arm()
+    T_moved = np.eye(4)
+    T_moved[:3, 3] = (0.0, 2 * HOLD_FOLLOW_M, 0.0)  # the base found 10 mm off
+    ctx, _ = _context(robot, _Fixes(robot, T_moved))
+    T_panel_hold = _hold_pose(np.eye(4))
+    got = hold_for_entry(ctx, Q_REF, np.eye(4), T_panel_hold, np.zeros(3))
+    assert got.verdict.decision is Decision.GO and got.back is None
+    np.testing.assert_array_equal(got.T_panel_base, T_moved)
+    # Where the arm ended, the new estimate puts the tool on the hold pose.
+    T_panel_tool = got.T_panel_base @ fk(got.q, TA40) @ TA40.tool
+    np.testing.assert_allclose(T_panel_tool, T_panel_hold, atol=1e-6)
+    np.testing.assert_array_equal(robot.q, got.q)
+
+
+@pytest.mark.parametrize("touch_step", [3, 40])
+def test_a_tool_thrown_onto_the_interface_while_holding_backs_off_at_once(touch_step):
+    robot = _Arm(touch_step)
+    ctx, ex = _context(robot, _Fixes(robot, np.eye(4)))
+    got = hold_for_entry(ctx, Q_REF, np.eye(4), _hold_pose(np.eye(4)), np.zeros(3))
+    assert got.back is not None and "touched in free water" in got.back.reason
+    assert got.back.qd is None  # holding: the arm was at rest
+    # 2 mm a step: the rate of the touch itself, for the retreat to outrun it.
+    assert got.back.closing_m_s == pytest.approx(0.002 / ex.config.control_dt_s, rel=1e-6)
+    # Left at the second step past the touch (the float over 3 mm), nothing held on after it.
+    assert robot.steps == touch_step + 2
+    (touched,) = [d for d in ex.supervisor_log if d.decision is Decision.BACK_OFF]
+    assert touched.phase is Phase.HOLD
