@@ -214,6 +214,13 @@ class Failure:
     aborted: bool = False
     hit: Collision | None = None
 
+    @classmethod
+    def stopped(cls, i: int, reason: str, T_panel_base: np.ndarray) -> Failure:
+        """A joint that did not follow its command during segment ``i`` (``reason``): the arm
+        stopped in free water, at the estimate ``T_panel_base`` (4, 4)."""
+        why = f"segment {i}: {reason}; arm stopped in free water"
+        return cls(Cause.JOINT_TRACKING, why, T_panel_base, aborted=True)
+
 
 @dataclasses.dataclass(frozen=True)
 class Streamed:
@@ -267,3 +274,9 @@ class LoopContext:
     stream: Callable[[JointTrajectory, EngagementMonitor | None], Streamed]
     stop: Callable[[np.ndarray, np.ndarray | None], np.ndarray]
     measure: Callable[[Mode, np.ndarray], np.ndarray | None]
+
+
+def hold(robot: RobotInterface, q: np.ndarray, seconds: float) -> None:
+    """Command the joints ``q`` (6,) rad and let ``seconds`` pass."""
+    robot.command_joints(q)
+    robot.advance(seconds)

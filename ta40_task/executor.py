@@ -44,6 +44,7 @@ from ta40_task.execution import (
     LoopContext,
     Mode,
     Streamed,
+    hold,
 )
 from ta40_task.fixes import FixSource
 from ta40_task.kinematics import RobotDescription, fk, ik
@@ -83,6 +84,8 @@ RETREAT_FROM_READ_RAD = 0.2
 command (further, the encoders are not believed)."""
 LAGGING_RAD = 0.01
 """A joint further than this from its command lags it (healthy joints stay within it)."""
+
+
 class Executor:
     """Runs task programs on an arm through the robot interface.
 
@@ -204,10 +207,6 @@ class Executor:
         self.robot.command_joints(q)
         return q
 
-    def _hold(self, q: np.ndarray, seconds: float) -> None:
-        self.robot.command_joints(q)
-        self.robot.advance(seconds)
-
     def _joint_move(
         self, q0: np.ndarray, q1: np.ndarray, scale: float, T_pb: np.ndarray, i: int
     ) -> MotionStatus | ExecutionResult:
@@ -230,8 +229,7 @@ class Executor:
         if verdict.decision is Decision.GO:
             return None
         self._sup.note(self.robot.time_s, Phase.TRANSIT, verdict)
-        why = f"segment {i}: {verdict.reason}; arm stopped in free water"
-        return self._result(Cause.JOINT_TRACKING, why, T_pb, max(i, 0), aborted=True)
+        return self._failed(Failure.stopped(i, verdict.reason, T_pb), max(i, 0))
 
     # --- the survey -----------------------------------------------------------------------
 
@@ -429,7 +427,7 @@ class Executor:
         (``closing_m_s``): ``(q, T_pb)`` or a failed result."""
         cfg = self.config
         q = self._stop(q, qd)
-        self._hold(q, 2 * cfg.control_dt_s)
+        hold(self.robot, q, 2 * cfg.control_dt_s)
         to = program.segments[retry_from].to if retry_from is not None else None
         if to is None:
             return q, T_pb
@@ -464,10 +462,10 @@ class Executor:
         """Re-localise at rest and move onto the pose just reached (``T_panel_tool``, (4, 4),
         panel frame) as the new estimate puts it."""
         cfg = self.config
-        self._hold(q, cfg.settle_s)
+        hold(self.robot, q, cfg.settle_s)
         new = self._measure(mode, T_pb)
         if mode is Mode.CLOSED:
-            self._hold(q, cfg.localisation_latency_s)  # processing the pair
+            hold(self.robot, q, cfg.localisation_latency_s)  # processing the pair
         if new is None:
             return q, T_pb
         T_goal = np.linalg.inv(new) @ T_panel_tool

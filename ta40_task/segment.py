@@ -209,7 +209,6 @@ class _Follow:
         self.pending: list[tuple[int, Localisation | None, float, float | None]] = []
         self.track_steps = max(1, round(plan.track_s / dt)) if plan.track_s > 0 else 0
         self.last_capture: int | None = None  # step of the last on-the-fly capture
-        self._t_capture = 0.0  # when the fix being taken in was captured (s)
         self.wait_steps = self.track_steps  # doubled after each failed fix (the view may be small)
         # At the end of the program, hold the end for the settle time (the tool is engaged); a
         # segment that another follows hands over as soon as any correction has blended in, so
@@ -263,14 +262,14 @@ class _Follow:
         fix processed by now; or the back-off a fix called, or the failure. ``ending``: only
         letting a blend finish (no new fixes)."""
         self._capture_if_due(step, k, ending)
+        fix = None
         if self.pending and step >= self.pending[0][0] and not ending:
-            fix = self._judged()
-            if isinstance(fix, BackOff):
-                return fix
-        else:
-            fix = None
+            judged = self._judged()
+            if isinstance(judged, BackOff):
+                return judged
+            fix, t_capture = judged
         if fix is not None:
-            failed = self._correct(fix, step, k)
+            failed = self._correct(fix, t_capture, step, k)
             if failed is not None:
                 return failed
         w = self.weights[min(step - self.blend_start, len(self.weights) - 1)]
@@ -308,12 +307,13 @@ class _Follow:
             if not gated:
                 self.wait_steps = min(MAX_BACKOFF * self.track_steps, 2 * self.wait_steps)
 
-    def _judged(self) -> Localisation | BackOff | None:
-        """The oldest processed fix (None for one the gate turned away), once the monitor has
-        judged how far it moves the working point; the back-off if it jumps."""
-        _, fix, self._t_capture, turned_away_m = self.pending.pop(0)
+    def _judged(self) -> tuple[Localisation | None, float] | BackOff:
+        """The oldest processed fix (None for one the gate turned away) and its capture time
+        (s), once the monitor has judged how far it moves the working point; the back-off if it
+        jumps."""
+        _, fix, t_capture, turned_away_m = self.pending.pop(0)
         if not self.watch_jumps:
-            return fix
+            return fix, t_capture
         if fix is None:
             jump = turned_away_m
         else:
@@ -324,14 +324,14 @@ class _Follow:
         if verdict.decision is Decision.BACK_OFF:
             self.ctx.supervisor.note(self.ctx.robot.time_s, self.phase, verdict)
             return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
-        return fix
+        return fix, t_capture
 
-    def _correct(self, fix: Localisation, step: int, k: int) -> Failure | None:
+    def _correct(self, fix: Localisation, t_capture: float, step: int, k: int) -> Failure | None:
         """Take in a processed fix: the estimate extrapolated from its capture, the rest of
         the path re-solved, and a blend onto it from what is being commanded."""
         ctx, fs = self.ctx, self.ctx.fix_source
         p_goal = self.plan.T_panel_goal[:3, 3]
-        self.T_pb = fs.extrapolated(fs.updated(self.T_pb, fix, p_goal), self._t_capture, p_goal)
+        self.T_pb = fs.extrapolated(fs.updated(self.T_pb, fix, p_goal), t_capture, p_goal)
         q_new, bad = ik_path(
             np.linalg.inv(self.T_pb) @ self.plan.T_panel_path[k:] @ self.tool_inv, self.q_prev,
             ctx.model,
@@ -429,8 +429,7 @@ class _Follow:
         if self.engaged or self.near:
             return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
         ctx.stop(self.q_prev, self.qd_sent)
-        why = f"segment {self.i}: {verdict.reason}; arm stopped in free water"
-        return Failure(Cause.JOINT_TRACKING, why, self.T_pb, aborted=True)
+        return Failure.stopped(self.i, verdict.reason, self.T_pb)
 
     def _end(self) -> tuple[np.ndarray, np.ndarray] | BackOff:
         """At the end of a line that presses past its pose, the tool must be seated."""

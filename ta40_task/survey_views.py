@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ta40_task.execution import Cause, Failure, LoopContext
+from ta40_task.execution import Failure, LoopContext, hold
 from ta40_task.motion.joint import plan_joint_move
 from ta40_task.supervisor import Decision, Phase, Verdict
 from ta40_task.tasks.survey_plan import SurveyOrder
@@ -41,13 +41,12 @@ def survey(
         verdict = ctx.stream(move.trajectory, None).verdict  # planned, checked
         if verdict.decision is not Decision.GO:
             sup.note(robot.time_s, Phase.TRANSIT, verdict)
-            why = f"segment 0: {verdict.reason}; arm stopped in free water"
-            return Failure(Cause.JOINT_TRACKING, why, T_panel_dock, aborted=True)
+            return Failure.stopped(0, verdict.reason, T_panel_dock)
         q = view.q
-        _hold(ctx, q, cfg.settle_s)
+        hold(robot, q, cfg.settle_s)
         fs.last_pair = None
         fix = fs.localise()
-        _hold(ctx, q, cfg.survey_latency_s)  # processing the pair
+        hold(robot, q, cfg.survey_latency_s)  # processing the pair
         nearer = order.localised(view, fix is not None)
         if fix is not None:
             return fix.T_panel_base, q
@@ -58,7 +57,7 @@ def survey(
         sup.note(robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, why))
         if len(weak) >= 2:
             fused = fs.localise_views(weak)
-            _hold(ctx, q, cfg.survey_latency_s * len(weak))  # processing them all
+            hold(robot, q, cfg.survey_latency_s * len(weak))  # processing them all
             if fused is not None:
                 why = f"{len(weak)} weak survey views fused: the base from the last"
                 sup.note(robot.time_s, Phase.SURVEY, Verdict(Decision.GO, why))
@@ -66,8 +65,3 @@ def survey(
     if not order.plan.ok:
         sup.note(robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, order.plan.why_none()))
     return None, q
-
-
-def _hold(ctx: LoopContext, q: np.ndarray, seconds: float) -> None:
-    ctx.robot.command_joints(q)
-    ctx.robot.advance(seconds)
