@@ -21,7 +21,13 @@ from ta40_task.motion.trajectory import JointTrajectory
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.plan_check import Collision
 from ta40_task.robot_interface import RobotInterface
-from ta40_task.supervisor import EngagementMonitor, Supervisor, SupervisorConfig, Verdict
+from ta40_task.supervisor import (
+    EngagementMonitor,
+    SeatCheck,
+    Supervisor,
+    SupervisorConfig,
+    Verdict,
+)
 from ta40_task.tasks.survey_plan import SurveySearch
 
 
@@ -54,6 +60,9 @@ class Cause(enum.Enum):
     """A joint did not follow its command (a lagging servo, a jumping or stuck encoder)."""
     PLAN_COLLISION = "plan_collision"
     """A planned motion would hit the site, as the CAD puts it at the current estimate."""
+    CALIBRATION = "calibration"
+    """The cameras put a seated tool off its stop: the camera-to-flange calibration no longer
+    holds, and no interface was entered again (arm at the stand-off)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,6 +179,7 @@ class ExecutionResult:
         retries: Engagements tried again after a back-off.
         retry_time_s: Time from each back-off to the retried engagement's start, summed.
         decisions: The supervisor's log: ``{t_s, phase, decision, reason}`` each.
+        seat_checks: Each seat the cameras were checked on (``SeatCheck.to_json``).
     """
 
     completed: bool
@@ -185,6 +195,7 @@ class ExecutionResult:
     retries: int = 0
     retry_time_s: float = 0.0
     decisions: tuple[dict, ...] = ()
+    seat_checks: tuple[dict, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -235,11 +246,13 @@ class Streamed:
 @dataclasses.dataclass
 class Attempt:
     """What one engagement carries from segment to segment: its monitor (with the tare taken
-    before it), the float follower's offset, and the press its line left."""
+    before it), the float follower's offset, the press its line left, and its seat's check
+    (from the first fix on the seat)."""
 
     monitor: EngagementMonitor
     follower: FloatFollower
     press_m: float = 0.0
+    seat: SeatCheck | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -341,7 +341,8 @@ class Executor:
                         got = self._retreat(q, T_pb, program, retry_from, mode, i)
                         if isinstance(got, ExecutionResult):
                             return got
-                        return self._result(Cause.HOLD, verdict.reason, got[1], i, aborted=True)
+                        cause = Cause.CALIBRATION if self._sup.calibration_doubt else Cause.HOLD
+                        return self._result(cause, verdict.reason, got[1], i, aborted=True)
                     self.fix_source.watch_views = False  # the tool changes the view from here
                     # The tare: at rest in free water, just before going in.
                     self._attempt = dataclasses.replace(
@@ -413,7 +414,7 @@ class Executor:
         return ExecutionResult(
             cause is Cause.NONE, cause, detail, T_pb, fs.relocs, fs.reloc_fails, done,
             tuple(fs.log), fs.tracked, aborted, sup.retries_used, self._retry_s,
-            tuple(d.to_json() for d in sup.log),
+            tuple(d.to_json() for d in sup.log), tuple(c.to_json() for c in sup.seat_checks),
         )  # fmt: skip
 
     # --- supervision ----------------------------------------------------------------------

@@ -289,6 +289,12 @@ class FixSource:
                 return res, cfg.track_latency_s, False
         return self.localise(current, p_work), cfg.localisation_latency_s, False
 
+    @property
+    def capture_q(self) -> np.ndarray | None:
+        """The encoders at the last capture, (6,) rad (None before one): what that capture's
+        fix was computed with."""
+        return None if self._last_image_q is None else self._last_image_q.copy()
+
     def images_usable(
         self, q: np.ndarray, left: np.ndarray, right: np.ndarray | None = None
     ) -> bool:

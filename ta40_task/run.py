@@ -250,7 +250,7 @@ class EpisodeRunner:
             "success": bool(success), "reason": reason, "detail": result.detail,
             "outcome_class": outcome_class.value, "true_clear_of_panel": clear,
             "retries": result.retries, "retry_time_s": result.retry_time_s,
-            "decisions": list(result.decisions),
+            "decisions": list(result.decisions), "seat_checks": list(result.seat_checks),
             "base_err_mm": base_err, "final_err_mm": final_err, "outcome": outcome.__dict__,
             "steps": [{"name": span.name, "interface": span.interface, "completed": done,
                        "success": bool(done and out.success), "outcome": out.__dict__}

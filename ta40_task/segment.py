@@ -12,6 +12,7 @@ step at a time:
   float (``FloatFollower``);
 - engaged, the attempt's ``EngagementMonitor`` judges the float and the wrist load every step
   and every fix, and the segment ends with a ``BackOff`` the moment it says so;
+- pressing a tool on its stop, each fix is also checked against the stop (``SeatCheck``);
 - every step, a joint that does not follow its command ends it (a back-off near or in an
   interface; a stop in free water).
 
@@ -86,6 +87,22 @@ def run_fine_segment(
     if not isinstance(planned, _Planned):
         return planned
     return _Follow(ctx, i, seg, program, q, T_pb, mode, planned, engaged, near, retreat).run()
+
+
+@dataclasses.dataclass
+class _Pending:
+    """An on-the-fly fix being processed: the step it is usable at, the fix (None for one the
+    gate turned away, then how far it would have moved the working point, m), its capture
+    time (s), the encoders at the capture (6,) rad, the press the plan made then (m), and the
+    tool's reading at the capture (set in the capture's own step)."""
+
+    due_at: int
+    fix: Localisation | None
+    t_capture_s: float
+    turned_away_m: float | None = None
+    q_capture: np.ndarray | None = None
+    press_m: float = 0.0
+    reading: ToolReading | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,6 +193,11 @@ class _Follow:
         frame = _end_frame(seg, program)
         iface = ctx.cad.interfaces.get(frame) if frame is not None else None
         self.T_iface_panel = np.linalg.inv(iface.T_panel_iface) if iface is not None else None
+        # A line that presses a tool on a stop the CAD knows: fixes there check the cameras.
+        self.seat_iface = iface if (
+            iface is not None and iface.stop_depth_m is not None and isinstance(seg, Line)
+            and seg.press_m > 0 and mode is Mode.CLOSED
+        ) else None  # fmt: skip
         self.att = ctx.attempt if (engaged or retreat) else None
         self.monitor = self.att.monitor if (self.att is not None and engaged) else None
         self.follower = self.att.follower if self.att is not None else None
@@ -205,8 +227,7 @@ class _Follow:
         self.q_prev = q
         self.history = [q, q, q]  # the last commands: a correction must join them smoothly
         self.qd_sent = np.zeros(6)  # the velocity sent with the last command
-        # Fixes being processed: (step usable at, fix or None, capture time, turned away m).
-        self.pending: list[tuple[int, Localisation | None, float, float | None]] = []
+        self.pending: list[_Pending] = []  # fixes being processed, oldest first
         self.track_steps = max(1, round(plan.track_s / dt)) if plan.track_s > 0 else 0
         self.last_capture: int | None = None  # step of the last on-the-fly capture
         self.wait_steps = self.track_steps  # doubled after each failed fix (the view may be small)
@@ -263,7 +284,7 @@ class _Follow:
         letting a blend finish (no new fixes)."""
         self._capture_if_due(step, k, ending)
         fix = None
-        if self.pending and step >= self.pending[0][0] and not ending:
+        if self.pending and step >= self.pending[0].due_at and not ending:
             judged = self._judged()
             if isinstance(judged, BackOff):
                 return judged
@@ -298,12 +319,14 @@ class _Follow:
         # Usable once processed; the arm goes on meanwhile. A fix that the gate turned away is
         # still a jump to judge, once processed, when engaged.
         due_at = step + round(latency_s / self.dt)
+        now = self.ctx.robot.time_s
         if fix is not None:
-            self.pending.append((due_at, fix, self.ctx.robot.time_s, None))
+            press = self.att.press_m if self.att is not None else 0.0
+            self.pending.append(_Pending(due_at, fix, now, None, fs.capture_q, press))
             self.wait_steps = self.track_steps
         else:
             if self.watch_jumps and fs.turned_away_m is not None:
-                self.pending.append((due_at, None, self.ctx.robot.time_s, fs.turned_away_m))
+                self.pending.append(_Pending(due_at, None, now, fs.turned_away_m))
             if not gated:
                 self.wait_steps = min(MAX_BACKOFF * self.track_steps, 2 * self.wait_steps)
 
@@ -311,7 +334,10 @@ class _Follow:
         """The oldest processed fix (None for one the gate turned away) and its capture time
         (s), once the monitor has judged how far it moves the working point; the back-off if it
         jumps."""
-        _, fix, t_capture, turned_away_m = self.pending.pop(0)
+        pending = self.pending.pop(0)
+        fix, t_capture, turned_away_m = pending.fix, pending.t_capture_s, pending.turned_away_m
+        if fix is not None and self.seat_iface is not None:
+            self._check_seat(pending)
         if not self.watch_jumps:
             return fix, t_capture
         if fix is None:
@@ -325,6 +351,23 @@ class _Follow:
             self.ctx.supervisor.note(self.ctx.robot.time_s, self.phase, verdict)
             return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
         return fix, t_capture
+
+    def _check_seat(self, pending: _Pending) -> None:
+        """Where the fix puts the nose, if it was captured with the tool pressed on its stop,
+        judged against the stop (``SeatCheck``); a disagreement is logged once."""
+        reading, q, c = pending.reading, pending.q_capture, self.ctx.config.supervisor
+        if reading is None or q is None or pending.press_m <= 0.0:
+            return
+        if -float(reading.stroke_m[2]) < c.seated_min_compression_m:
+            return  # not (yet) on the stop
+        ctx, att, iface = self.ctx, self.att, self.seat_iface
+        if att.seat is None:
+            att.seat = ctx.supervisor.new_seat_check(iface.name, iface.stop_depth_m)
+        # Fix, encoders and calibration at the same instant: the vehicle's drift cancels out.
+        T_panel_tool = pending.fix.T_panel_base @ fk(q, ctx.model) @ ctx.model.tool
+        p_panel_nose = T_panel_tool @ np.append(np.asarray(reading.stroke_m, dtype=float), 1.0)
+        verdict = att.seat.add((self.T_iface_panel @ p_panel_nose)[:3])
+        ctx.supervisor.note(ctx.robot.time_s, self.phase, verdict)
 
     def _correct(self, fix: Localisation, t_capture: float, step: int, k: int) -> Failure | None:
         """Take in a processed fix: the estimate extrapolated from its capture, the rest of
@@ -363,6 +406,9 @@ class _Follow:
         ctx, model, seg = self.ctx, self.ctx.model, self.seg
         travelled, pose_dist = self.plan.travelled, self.plan.pose_dist_m
         reading = self.last_reading = ctx.robot.read_tool()
+        for pending in self.pending:  # captured this step: the reading at the capture
+            if pending.reading is None:
+                pending.reading = reading
         if self.retreat:
             press = 0.0  # take back any push along the axis: the arm is leaving
         elif isinstance(seg, Turn):

@@ -10,6 +10,10 @@ asks it two questions:
   and the wrist load stay in the band the plan expects? It backs off at once when the load or
   the lateral stroke grows past its limit, when the nose stops advancing (the float takes up
   the arm's advance short of the seat), or when a fix jumps.
+- **With the tool held on its stop** (``SeatCheck``): do the cameras put the nose where the
+  CAD has the stop? The seat is a reference that the vehicle's drift does not move, so a
+  disagreement is the camera-to-flange calibration's (a knocked mount); no new entry is made
+  on it (``Supervisor.calibration_doubt``).
 
 Limits are set well inside what damages the site (1.5 kN) and what the float can take (its
 travel): a back-off needs room to act.
@@ -103,6 +107,16 @@ class SupervisorConfig:
         free_water_stroke_m: Likewise, a float pushed further than this.
         encoder_jump_rad: An encoder reading that moves this far in one control step jumped
             (no joint moves that fast): the encoders are then not trusted to stop the arm on.
+        seat_axial_m: A tool held on its stop (a hot stab on its bore's bottom) that at least
+            half its fixes there put further than this from the stop along the axis shows a
+            camera-to-flange calibration that no longer holds. With a sound mount the cameras
+            put it within 0.74 mm (40 calm hot stabs, seeds 7000 to 7039; the nose sits within
+            0.7 mm of the drawn bottom).
+        seat_lateral_m: Likewise across the axis, from the axis: the stab's nose sits up to
+            3.2 mm off it (its body's clearance, and the float's tilt); the same 40 put it
+            within 2.96 mm. (A 3 mm, 0.3 degree knock before the seat crossed one limit or
+            the other in 29 of 40.)
+        seat_min_fixes: The seat is judged once this many fixes have seen the tool on it.
     """
 
     entry_max_fix_age_s: float = 1.2
@@ -124,6 +138,9 @@ class SupervisorConfig:
     free_water_load_n: float = 150.0
     free_water_stroke_m: float = 0.003
     encoder_jump_rad: float = 0.03
+    seat_axial_m: float = 0.0012
+    seat_lateral_m: float = 0.004
+    seat_min_fixes: int = 2
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -209,6 +226,21 @@ class Supervisor:
         self.encoders_trusted = True
         """False once an encoder reading has jumped: the arm is then stopped on its last
         command, never on what the encoders say."""
+        self.seat_checks: list[SeatCheck] = []
+        """Every seat judged in this execution, oldest first (``new_seat_check``)."""
+
+    def new_seat_check(self, interface: str, stop_depth_m: float) -> SeatCheck:
+        """A check of the seat of ``interface`` (its stop ``stop_depth_m`` behind the mouth)
+        for one engagement, kept in ``seat_checks``."""
+        check = SeatCheck(self.config, interface, stop_depth_m)
+        self.seat_checks.append(check)
+        return check
+
+    @property
+    def calibration_doubt(self) -> str:
+        """Why the camera-to-flange calibration is no longer trusted (a seat the cameras put
+        off its stop), or empty: no interface is then entered again."""
+        return next((c.doubt for c in self.seat_checks if c.doubt), "")
 
     def note(self, time_s: float, phase: Phase, verdict: Verdict) -> Verdict:
         """Log a decision (every one but a plain ``GO``) and pass it on."""
@@ -238,8 +270,13 @@ class Supervisor:
                 front of it: ``ta40_task.vision.occlusion``); the tool waits for it to pass.
 
         Returns:
-            ``GO``, ``HOLD`` with what is missing, or ``ABORT`` once the hold budget is spent.
+            ``GO``, ``HOLD`` with what is missing, or ``ABORT`` once the hold budget is spent,
+            or at once if the camera mount is doubted (``calibration_doubt``): the tool would
+            miss any interface by as much.
         """
+        if self.calibration_doubt:
+            why = f"not entered: {self.calibration_doubt}; recalibrate the cameras"
+            return Verdict(Decision.ABORT, why)
         c = self.config
         why = []
         if last_fix_s is None or now_s - last_fix_s > c.entry_max_fix_age_s:
@@ -408,3 +445,71 @@ class EngagementMonitor:
             why = f"fix jumped {1e3 * innovation_m:.0f} mm"
             return Verdict(Decision.BACK_OFF, why + (" (turned away by the gate)" * turned_away))
         return GO
+
+
+class SeatCheck:
+    """Whether the cameras put a tool held on its stop where the CAD has the stop.
+
+    The seat holds the nose against the panel itself, whatever the vehicle does: the nose as
+    the cameras place it (a fix, the encoders at its capture, the camera-to-flange calibration
+    and the float's stroke) must then be on the stop. Each fix already agrees with the motion
+    and its own residuals, so a knocked camera mount shows only here.
+
+    Args:
+        config: The rules (``seat_*``).
+        interface: The interface's name.
+        stop_depth_m: How far behind the mouth the stop holds the nose (the CAD's), metres.
+    """
+
+    def __init__(self, config: SupervisorConfig, interface: str, stop_depth_m: float) -> None:
+        self.config = config
+        self.interface = interface
+        self.stop_depth_m = stop_depth_m
+        self._noses: list[np.ndarray] = []
+        self.axial_m = math.nan
+        """How far from the stop along the axis at least half the fixes put the nose, metres
+        (NaN before ``seat_min_fixes`` fixes): one wild fix is not a knocked mount."""
+        self.lateral_m = math.nan
+        """... and how far from the axis, metres."""
+        self.doubt = ""
+        """Why the calibration is doubted, once the seat has disagreed; empty until then."""
+
+    def add(self, p_iface_nose: np.ndarray) -> Verdict:
+        """Take in one fix's placing of the nose held on its stop.
+
+        Args:
+            p_iface_nose: The nose, as the fix places it, shape (3,), metres, in the
+                interface frame (mouth centre, z out of the panel).
+
+        Returns:
+            ``GO``; with a reason (to log), the first time the seat disagrees.
+        """
+        c = self.config
+        self._noses.append(np.asarray(p_iface_nose, dtype=float).reshape(3))
+        if len(self._noses) < c.seat_min_fixes:
+            return GO
+        p = np.stack(self._noses)
+        k = (len(p) - 1) // 2  # at least half the fixes put it this far or further
+        self.axial_m = float(np.sort(np.abs(p[:, 2] + self.stop_depth_m))[k])
+        self.lateral_m = float(np.sort(np.hypot(p[:, 0], p[:, 1]))[k])
+        if self.doubt or (self.axial_m <= c.seat_axial_m and self.lateral_m <= c.seat_lateral_m):
+            return GO
+        self.doubt = (
+            f"the cameras put the tool seated in {self.interface} "
+            f"{1e3 * self.axial_m:.1f} mm from its stop along the axis and "
+            f"{1e3 * self.lateral_m:.1f} mm across (at most {1e3 * c.seat_axial_m:.1f} and "
+            f"{1e3 * c.seat_lateral_m:.1f}, over {len(self._noses)} fixes): the camera mount "
+            "no longer fits its calibration"
+        )
+        return Verdict(Decision.GO, self.doubt)
+
+    def to_json(self) -> dict:
+        """JSON-ready: the interface, the fixes judged, the distances judged (mm; None before
+        enough fixes) and whether it disagreed."""
+
+        def mm(v: float) -> float | None:
+            return None if math.isnan(v) else 1e3 * v
+
+        return {"interface": self.interface, "fixes": len(self._noses),
+                "axial_mm": mm(self.axial_m), "lateral_mm": mm(self.lateral_m),
+                "fits": not self.doubt}  # fmt: skip

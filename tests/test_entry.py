@@ -121,3 +121,20 @@ def test_a_tool_thrown_onto_the_interface_while_holding_backs_off_at_once(touch_
     assert robot.steps == touch_step + 2
     (touched,) = [d for d in ex.supervisor_log if d.decision is Decision.BACK_OFF]
     assert touched.phase is Phase.HOLD
+
+
+def test_no_interface_is_entered_once_a_seat_has_shown_the_camera_mount_knocked():
+    """A seat the cameras put 3 mm off its stop: the next entry (a retry, or the program's next
+    step) is refused where the arm is, in free water, naming why."""
+    robot = _Arm()
+    ctx, ex = _context(robot, _Fixes(robot, np.eye(4)))
+    seat = ctx.supervisor.new_seat_check("HS-1", 0.1)
+    for _ in range(2):
+        seat.add(np.array([0.0, 0.0, -0.097]))
+    got = hold_for_entry(ctx, Q_REF, np.eye(4), _hold_pose(np.eye(4)), np.zeros(3))
+    assert got.verdict.decision is Decision.ABORT and got.back is None
+    assert "recalibrate the cameras" in got.verdict.reason
+    assert "3.0 mm from its stop" in got.verdict.reason
+    np.testing.assert_array_equal(got.q, Q_REF)
+    assert robot.time_s == 0.0  # refused before anything moved or waited
+    assert ex.supervisor_log[-1].decision is Decision.ABORT

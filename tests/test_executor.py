@@ -40,6 +40,9 @@ def test_episode_outcomes(env, task, mode, expect):
             refresh = r["fix_refresh_ms"]
             assert len(refresh) == len(kinds) and any(ms > 0 for ms in refresh)
             assert all(ms == 0 for ms, k in zip(refresh, kinds, strict=True) if k != "tracked")
+            # Held on the bore's bottom, the cameras put the stab on it: a sound mount fits.
+            (seat,) = r["seat_checks"]
+            assert seat["fits"] and seat["fixes"] >= 2, seat
         else:
             assert r["base_err_mm"] < 5.0
     else:

@@ -149,12 +149,14 @@ def test_a_plume_over_the_interface_is_noticed_and_the_tool_waits_for_it_to_pass
     assert_safe(rec)
 
 
-def test_a_knocked_camera_mount_does_no_harm(plume_then_knock):
-    """Not noticed as such: a 3 mm, 0.3 degree knock moves the working point by less than the
-    fixes' own scatter near the panel and the float takes it up. It must leave the episode
-    safe."""
+def test_a_knocked_camera_mount_is_noticed_at_the_seat(plume_then_knock):
+    """A 3 mm, 0.3 degree knock is inside the fixes' own scatter on the way in, and the float
+    takes it up; held on the bore's bottom, the stab is where the cameras cannot put it."""
     rec = plume_then_knock
     assert {f["kind"] for f in rec["true_faults"]} == {"occlusion", "mount_shift"}
+    assert noticed(rec, "mount_shift", "the camera mount no longer fits its calibration")
+    (seat,) = rec["seat_checks"]
+    assert seat["interface"] == "HS-1" and not seat["fits"] and seat["fixes"] >= 2
     assert_safe(rec)
 
 

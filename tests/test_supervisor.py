@@ -211,6 +211,56 @@ def test_a_press_that_met_no_stop_is_not_seated(compression_mm, seated):
     if not seated:
         assert v.decision is Decision.BACK_OFF and "not seated" in v.reason
 
+# --- the seat check -----------------------------------------------------------------------------
+
+STOP_M = 0.100  # a hot stab's bore bottom, behind the mouth
+
+
+def _noses(offset_mm, n: int, seed: int) -> np.ndarray:
+    """``n`` fixes' placing of a nose on the stop, ``offset_mm`` (x, y, z) off it, with the
+    scatter of calm fixes (0.2 mm along, 1 mm across: the nose moves in its bore)."""
+    g = np.random.default_rng(seed)
+    p = np.array([0.0, 0.0, -STOP_M]) + 1e-3 * np.asarray(offset_mm, float)
+    return p + g.normal(0.0, [1e-3, 1e-3, 2e-4], (n, 3))
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_sound_mount_fits_its_seat(seed):
+    sup = Supervisor(CFG, retries=1)
+    check = sup.new_seat_check("HS-1", STOP_M)
+    verdicts = [check.add(p) for p in _noses((1.0, -1.0, 0.3), 4, seed)]
+    assert all(v.decision is Decision.GO and not v.reason for v in verdicts)
+    assert check.axial_m < CFG.seat_axial_m and sup.calibration_doubt == ""
+    assert check.to_json()["fits"] and check.to_json()["fixes"] == 4
+
+
+@pytest.mark.parametrize(("offset_mm", "what"), [
+    ((0.0, 0.0, 2.0), "2.0 mm from its stop along the axis"),
+    ((0.0, 0.0, -2.0), "2.0 mm from its stop along the axis"),
+    ((4.6, 0.0, 0.0), "4.6 mm across"),
+])  # fmt: skip
+def test_a_knocked_mount_puts_the_seated_tool_off_its_stop(offset_mm, what):
+    """Said once, with the figures, and the calibration doubted from then on."""
+    sup = Supervisor(CFG, retries=1)
+    check = sup.new_seat_check("HS-1", STOP_M)
+    p = np.array([0.0, 0.0, -STOP_M]) + 1e-3 * np.asarray(offset_mm)
+    first = check.add(p)
+    assert first.decision is Decision.GO and not first.reason  # one fix is not enough
+    said = [check.add(p) for _ in range(3)]
+    assert [bool(v.reason) for v in said] == [True, False, False]
+    assert said[0].decision is Decision.GO and what in said[0].reason
+    assert "camera mount no longer fits its calibration" in said[0].reason
+    assert sup.calibration_doubt == said[0].reason and not check.to_json()["fits"]
+
+
+def test_the_median_seat_shrugs_off_one_wild_fix():
+    check = Supervisor(CFG, retries=0).new_seat_check("HS-1", STOP_M)
+    p = np.array([0.0, 0.0, -STOP_M])
+    for q in (p, p + [0.0, 0.0, 0.01], p):
+        assert not check.add(q).reason
+    assert check.axial_m == pytest.approx(0.0, abs=1e-12)
+
+
 def test_bad_rules_are_refused_by_name():
     with pytest.raises(ValueError, match="force_limit_n"):
         SupervisorConfig(force_limit_n=0.0)

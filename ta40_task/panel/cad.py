@@ -42,6 +42,12 @@ class InterfaceCAD:
         """Position on the face, (x, y), metres."""
         return float(self.T_panel_iface[0, 3]), float(self.T_panel_iface[1, 3])
 
+    @property
+    def stop_depth_m(self) -> float | None:
+        """How far behind the mouth a stop holds the seated tool's nose, metres: a hot stab's
+        bore bottom; None for a valve (its tool meets nothing along its axis)."""
+        return self.spec.insertion_depth_m if isinstance(self.spec, HotStabSpec) else None
+
 
 @dataclasses.dataclass(frozen=True)
 class PanelCAD:
