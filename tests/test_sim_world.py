@@ -202,6 +202,40 @@ def test_oracle_inserts_the_hot_stab(env):
     assert out.max_force_n < ENV.site.damage_force_n
 
 
+def _contact_wrench_one_at_a_time(client, body, links, T_world_point) -> np.ndarray:
+    """The wrench summed one contact at a time (the form ``contact_wrench`` must equal)."""
+    import pybullet
+
+    R, o = T_world_point[:3, :3], T_world_point[:3, 3]
+    f_sum, m_sum = np.zeros(3), np.zeros(3)
+    for pt in pybullet.getContactPoints(bodyA=body, physicsClientId=client.id):
+        if pt[3] in set(links):
+            f = pt[9] * np.asarray(pt[7]) + pt[10] * np.asarray(pt[11]) + pt[12] * np.asarray(
+                pt[13])  # fmt: skip
+            f_sum += f
+            m_sum += np.cross(np.asarray(pt[5]) - o, f)
+    return np.concatenate([R.T @ f_sum, R.T @ m_sum])
+
+
+def test_the_tool_wrench_gives_the_bits_of_one_contact_at_a_time():
+    """Pressed on the bore's bottom (dozens of contacts), and in free water (none)."""
+    with SubseaWorld(DOCKED, seed=3, tool=ToolKind.HOT_STAB) as w:
+        c, body, links = w._client, w.arm.body, w._tool_links
+        seen = 0
+        move_to(w, "HS-1", T_iface_tool(z=0.06))
+        x, z = 0.0, 0.06
+        # Free water, in the bore, pushed on its wall, on the bottom, pressed on it.
+        for x_to, z_to in ((0.0, 0.06), (0.0, -0.05), (0.004, -0.05), (0.0, -0.105), (0.0, -0.12)):
+            line(w, "HS-1", lambda s, x=x, z=z, x_to=x_to, z_to=z_to: T_iface_tool(
+                x=x + s * (x_to - x), z=z + s * (z_to - z)), 1.0, 0.2)  # fmt: skip
+            x, z = x_to, z_to
+            T = w.true_T_world_tool()
+            got = c.contact_wrench(body, links, T)
+            assert np.array_equal(got, _contact_wrench_one_at_a_time(c, body, links, T))
+            seen += bool(np.any(got))
+        assert seen >= 3  # it was tried with contacts
+
+
 def test_stab_outside_the_funnel_capture_collides_and_fails():
     with SubseaWorld(ENV, seed=3, tool=ToolKind.HOT_STAB) as w:
         move_to(w, "HS-1", T_iface_tool(x=0.015, z=0.06))

@@ -809,14 +809,19 @@ class BulletClient:
         wanted = set(links)
         f_sum = np.zeros(3)
         m_sum = np.zeros(3)
-        for pt in pybullet.getContactPoints(bodyA=body, physicsClientId=self.id):
-            if pt[3] not in wanted:
-                continue
+        pts = [pt for pt in pybullet.getContactPoints(bodyA=body, physicsClientId=self.id)
+               if pt[3] in wanted]  # fmt: skip
+        if pts:
+            # All contacts at once (a seated tool has dozens each step); each force and moment
+            # is summed in turn, as one at a time would.
+            mag = np.array([(pt[9], pt[10], pt[12]) for pt in pts])
+            dirs = np.array([(pt[7], pt[11], pt[13]) for pt in pts])  # (k, 3, 3)
             # Normal on B points from B to A: it pushes A. Friction directions as reported.
-            f = pt[9] * np.asarray(pt[7]) + pt[10] * np.asarray(pt[11]) + pt[12] * np.asarray(
-                pt[13])  # fmt: skip
-            f_sum += f
-            m_sum += np.cross(np.asarray(pt[5]) - o, f)
+            f = mag[:, 0:1] * dirs[:, 0] + mag[:, 1:2] * dirs[:, 1] + mag[:, 2:3] * dirs[:, 2]
+            m = np.cross(np.array([pt[5] for pt in pts]) - o, f)
+            for f_k, m_k in zip(f, m, strict=True):
+                f_sum += f_k
+                m_sum += m_k
         return np.concatenate([R.T @ f_sum, R.T @ m_sum])
 
     def render(

@@ -521,6 +521,7 @@ class SubseaWorld:
         arm = self.arm
         gains = self._servo_gains
         T_world_bases = self._motion.sample(n)  # (n, 4, 4): one draw for all the steps
+        forces: dict[int, float] | None = None  # the contacts at the last step
         if self._faults.has_gusts:
             T_world_bases = self._add_gusts(T_world_bases)
         for T_world_base in T_world_bases:
@@ -546,16 +547,20 @@ class SubseaWorld:
             t0 = time.perf_counter()
             c.step()
             self.wall_times.physics_s += time.perf_counter() - t0
-            for body, f in c.contact_forces(arm.body).items():
+            forces = c.contact_forces(arm.body)
+            for body, f in forces.items():
                 if f > self._max_force.get(body, 0.0):
                     self._max_force[body] = f
-        self._filter_wrench(n * self.dt_s)
+        self._filter_wrench(n * self.dt_s, touching=forces is None or bool(forces))
 
-    def _filter_wrench(self, dt_s: float) -> None:
-        """The F/T sensor's anti-alias filter, sampled once a control step."""
+    def _filter_wrench(self, dt_s: float, touching: bool) -> None:
+        """The F/T sensor's anti-alias filter, sampled once a control step; ``touching``: the
+        arm has a contact at the last step (else the wrench is zero, and not asked for)."""
         tau = self.config.arm.tool_sensors.filter_time_s
-        wrench = self._client.contact_wrench(self.arm.body, self._tool_links,
-                                             self.true_T_world_tool())  # fmt: skip
+        wrench = np.zeros(6)
+        if touching:
+            wrench = self._client.contact_wrench(self.arm.body, self._tool_links,
+                                                 self.true_T_world_tool())  # fmt: skip
         alpha = 1.0 if tau <= 0 else 1.0 - math.exp(-dt_s / tau)
         self._wrench_filtered = self._wrench_filtered + alpha * (wrench - self._wrench_filtered)
 
