@@ -171,6 +171,82 @@ def bench_sim(env: str = "subsea_panel", seed: int = 0, steps: int = 2400, pairs
     }
 
 
+# --- env.step against panda-gym -------------------------------------------------------------------
+
+
+def _time_steps(env, steps: int, rng: np.random.Generator, seed: int) -> float:
+    """Wall time of ``steps`` random-action ``env.step`` calls (resets excluded), seconds."""
+    env.reset(seed=seed)
+    elapsed = 0.0
+    for _ in range(steps):
+        action = rng.uniform(-1.0, 1.0, env.action_space.shape).astype(env.action_space.dtype)
+        t0 = time.perf_counter()
+        _, _, terminated, truncated, _ = env.step(action)
+        elapsed += time.perf_counter() - t0
+        if terminated or truncated:
+            env.reset()
+    return elapsed
+
+
+def bench_env(env: str = "subsea_panel", seed: int = 0, steps: int = 200, rounds: int = 5) -> dict:
+    """``env.step`` with state observations and random actions, against panda-gym's
+    ``PandaPush-v3`` in the same process where it is installed (``pip install .[bench]``).
+
+    Each round times ``steps`` steps of each environment in turn (resets not counted); the
+    figures are the medians over the rounds.
+
+    Returns:
+        The JSON-ready summary: per environment its steps/s and simulated seconds per wall
+        second, and their ratio to PandaPush-v3 (None without panda-gym).
+    """
+    import gymnasium as gym
+
+    from ta40_task.config import load_env
+    from ta40_task.env import SubseaPanelEnv
+
+    rng = np.random.default_rng(seed)
+    cfg = load_env(env)
+    # Resets are not timed: they need not localise (the steps are the same without it).
+    ours = SubseaPanelEnv(cfg, obs_mode="state", localise_on_reset=False)
+    envs: dict[str, gym.Env] = {cfg.id: ours}
+    periods = {cfg.id: ours.control_period_s}
+    try:
+        import panda_gym  # noqa: F401  (registers PandaPush-v3)
+
+        panda = gym.make("PandaPush-v3")
+        envs["PandaPush-v3"] = panda
+        periods["PandaPush-v3"] = float(panda.unwrapped.sim.dt)
+    except ImportError:
+        pass
+    times: dict[str, list[float]] = {name: [] for name in envs}
+    try:
+        for r in range(rounds):
+            for name, e in envs.items():
+                times[name].append(_time_steps(e, steps, rng, seed + r))
+    finally:
+        for e in envs.values():
+            e.close()
+    out: dict[str, dict] = {}
+    for name, ts in times.items():
+        wall = float(np.median(ts))
+        out[name] = {
+            "control_period_s": periods[name],
+            "steps_per_s": steps / wall,
+            "sim_s_per_wall_s": steps * periods[name] / wall,
+        }
+    ref = out.get("PandaPush-v3")
+    ratio = out[cfg.id]["sim_s_per_wall_s"] / ref["sim_s_per_wall_s"] if ref else None
+    return {
+        "benchmark": "env",
+        "seed": seed,
+        "steps_per_round": steps,
+        "rounds": rounds,
+        "envs": out,
+        "sim_s_per_wall_s_vs_panda": ratio,
+        "versions": package_versions("ta40_task", "numpy", "pybullet", "gymnasium", "panda-gym"),
+    }
+
+
 # --- the episode's stage budget -----------------------------------------------------------------
 
 STAGES = ("physics", "render", "composite", "water", "sim_other", "controller",

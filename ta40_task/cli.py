@@ -97,6 +97,16 @@ def build_parser() -> argparse.ArgumentParser:
     b_sim.add_argument("--json", action="store_true", help="print the summary as JSON")
     b_sim.set_defaults(func=_cmd_bench_sim)
 
+    b_env = bench_sub.add_parser(
+        "env", help="env.step with state observations, against panda-gym's PandaPush-v3"
+    )
+    b_env.add_argument("--env", default="subsea_panel", help="environment id, name or YAML path")
+    b_env.add_argument("--seed", type=_non_negative_int, default=0)
+    b_env.add_argument("--steps", type=_positive_int, default=200, help="steps per round")
+    b_env.add_argument("--rounds", type=_positive_int, default=5, help="rounds, alternated")
+    b_env.add_argument("--json", action="store_true", help="print the summary as JSON")
+    b_env.set_defaults(func=_cmd_bench_env)
+
     b_ep = bench_sub.add_parser(
         "episode", help="an episode's wall time by stage, and fixes against their budgets"
     )
@@ -519,6 +529,22 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
         for key in ("physics_steps_per_s", "real_time_factor", "stereo_pair_ms",
                     "stereo_pair_water_ms"):  # fmt: skip
             print(f"{key:<22}  {result[key]:.1f}")
+    return 0
+
+
+def _cmd_bench_env(args: argparse.Namespace) -> int:
+    from ta40_task.bench import bench_env
+
+    result = bench_env(args.env, args.seed, args.steps, args.rounds)
+    if args.json:
+        _print_json(result)
+    else:
+        for name, f in result["envs"].items():
+            print(f"{name:<24}  {f['steps_per_s']:.0f} steps/s  "
+                  f"{f['sim_s_per_wall_s']:.1f} simulated s per wall s")  # fmt: skip
+        ratio = result["sim_s_per_wall_s_vs_panda"]
+        print("against PandaPush-v3: " + ("not installed (pip install .[bench])" if ratio is None
+                                          else f"{ratio:.2f}x"))  # fmt: skip
     return 0
 
 

@@ -1,4 +1,5 @@
-"""The ta40 command: JSON contract of `ta40 bench ik` and one-line errors."""
+"""The ta40 command: JSON contracts of `ta40 bench ik` and `ta40 bench env`, and one-line
+errors."""
 
 from __future__ import annotations
 
@@ -45,6 +46,23 @@ def test_bench_ik_json_contract():
     assert 0.0 <= result["pybullet_solved_fraction"] <= 1.0
     assert result["speedup"] == pytest.approx(result["analytic_per_s"] / result["pybullet_per_s"])
     assert {"python", "numpy", "pybullet", "ta40_task"} <= result["versions"].keys()
+
+
+def test_bench_env_json_contract():
+    """Our environment's figures always; panda-gym's only where it is installed."""
+    proc = run_cli("bench", "env", "--json", "--steps", "3", "--rounds", "2", "--seed", "4")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["benchmark"] == "env" and result["rounds"] == 2 and result["seed"] == 4
+    ours = result["envs"]["SubseaPanel-v0"]
+    assert ours["control_period_s"] == pytest.approx(0.1)
+    assert ours["sim_s_per_wall_s"] == pytest.approx(ours["steps_per_s"] * 0.1)
+    panda = result["envs"].get("PandaPush-v3")
+    if panda is None:
+        assert result["sim_s_per_wall_s_vs_panda"] is None
+    else:
+        assert result["sim_s_per_wall_s_vs_panda"] == pytest.approx(
+            ours["sim_s_per_wall_s"] / panda["sim_s_per_wall_s"])  # fmt: skip
 
 
 @pytest.mark.parametrize(
