@@ -111,11 +111,12 @@ class SupervisorConfig:
             half its fixes there put further than this from the stop along the axis shows a
             camera-to-flange calibration that no longer holds. With a sound mount the cameras
             put it within 0.74 mm (40 calm hot stabs, seeds 7000 to 7039; the nose sits within
-            0.7 mm of the drawn bottom).
+            0.7 mm of the drawn bottom), and within 1.08 mm in gusts (53 seats of the gusty
+            campaign, seeds 8800 on).
         seat_lateral_m: Likewise across the axis, from the axis: the stab's nose sits up to
             3.2 mm off it (its body's clearance, and the float's tilt); the same 40 put it
-            within 2.96 mm. (A 3 mm, 0.3 degree knock before the seat crossed one limit or
-            the other in 29 of 40.)
+            within 2.96 mm, the 53 in gusts within 3.59 mm. (A 3 mm, 0.3 degree knock before
+            the seat crossed one limit or the other in 28 of 40.)
         seat_min_fixes: The seat is judged once this many fixes have seen the tool on it.
     """
 
@@ -138,7 +139,7 @@ class SupervisorConfig:
     free_water_load_n: float = 150.0
     free_water_stroke_m: float = 0.003
     encoder_jump_rad: float = 0.03
-    seat_axial_m: float = 0.0012
+    seat_axial_m: float = 0.0015
     seat_lateral_m: float = 0.004
     seat_min_fixes: int = 2
 
@@ -471,6 +472,8 @@ class SeatCheck:
         (NaN before ``seat_min_fixes`` fixes): one wild fix is not a knocked mount."""
         self.lateral_m = math.nan
         """... and how far from the axis, metres."""
+        self.beyond_m = math.nan
+        """The fixes' median depth of the nose past the stop, metres (< 0: short of it)."""
         self.doubt = ""
         """Why the calibration is doubted, once the seat has disagreed; empty until then."""
 
@@ -491,12 +494,14 @@ class SeatCheck:
         p = np.stack(self._noses)
         k = (len(p) - 1) // 2  # at least half the fixes put it this far or further
         self.axial_m = float(np.sort(np.abs(p[:, 2] + self.stop_depth_m))[k])
+        self.beyond_m = -float(np.median(p[:, 2] + self.stop_depth_m))
         self.lateral_m = float(np.sort(np.hypot(p[:, 0], p[:, 1]))[k])
         if self.doubt or (self.axial_m <= c.seat_axial_m and self.lateral_m <= c.seat_lateral_m):
             return GO
+        where = "past" if self.beyond_m > 0 else "short of"
         self.doubt = (
             f"the cameras put the tool seated in {self.interface} "
-            f"{1e3 * self.axial_m:.1f} mm from its stop along the axis and "
+            f"{1e3 * self.axial_m:.1f} mm {where} its stop along the axis and "
             f"{1e3 * self.lateral_m:.1f} mm across (at most {1e3 * c.seat_axial_m:.1f} and "
             f"{1e3 * c.seat_lateral_m:.1f}, over {len(self._noses)} fixes): the camera mount "
             "no longer fits its calibration"
@@ -504,12 +509,13 @@ class SeatCheck:
         return Verdict(Decision.GO, self.doubt)
 
     def to_json(self) -> dict:
-        """JSON-ready: the interface, the fixes judged, the distances judged (mm; None before
-        enough fixes) and whether it disagreed."""
+        """JSON-ready: the interface, the fixes judged, the distances judged and the median
+        depth past the stop (mm; None before enough fixes), and whether it disagreed."""
 
         def mm(v: float) -> float | None:
             return None if math.isnan(v) else 1e3 * v
 
         return {"interface": self.interface, "fixes": len(self._noses),
                 "axial_mm": mm(self.axial_m), "lateral_mm": mm(self.lateral_m),
+                "past_stop_mm": mm(self.beyond_m),
                 "fits": not self.doubt}  # fmt: skip

@@ -134,7 +134,7 @@ def test_no_interface_is_entered_once_a_seat_has_shown_the_camera_mount_knocked(
     got = hold_for_entry(ctx, Q_REF, np.eye(4), _hold_pose(np.eye(4)), np.zeros(3))
     assert got.verdict.decision is Decision.ABORT and got.back is None
     assert "recalibrate the cameras" in got.verdict.reason
-    assert "3.0 mm from its stop" in got.verdict.reason
+    assert "3.0 mm short of its stop" in got.verdict.reason
     np.testing.assert_array_equal(got.q, Q_REF)
     assert robot.time_s == 0.0  # refused before anything moved or waited
     assert ex.supervisor_log[-1].decision is Decision.ABORT

@@ -235,8 +235,8 @@ def test_a_sound_mount_fits_its_seat(seed):
 
 
 @pytest.mark.parametrize(("offset_mm", "what"), [
-    ((0.0, 0.0, 2.0), "2.0 mm from its stop along the axis"),
-    ((0.0, 0.0, -2.0), "2.0 mm from its stop along the axis"),
+    ((0.0, 0.0, 2.0), "2.0 mm short of its stop along the axis"),
+    ((0.0, 0.0, -2.0), "2.0 mm past its stop along the axis"),
     ((4.6, 0.0, 0.0), "4.6 mm across"),
 ])  # fmt: skip
 def test_a_knocked_mount_puts_the_seated_tool_off_its_stop(offset_mm, what):
