@@ -193,13 +193,15 @@ class _Follow:
         frame = _end_frame(seg, program)
         iface = ctx.cad.interfaces.get(frame) if frame is not None else None
         self.T_iface_panel = np.linalg.inv(iface.T_panel_iface) if iface is not None else None
-        # A line that presses a tool on a stop the CAD knows: fixes there check the cameras.
-        self.seat_iface = iface if (
-            iface is not None and iface.stop_depth_m is not None and isinstance(seg, Line)
-            and seg.press_m > 0 and mode is Mode.CLOSED
-        ) else None  # fmt: skip
         self.att = ctx.attempt if (engaged or retreat) else None
         self.monitor = self.att.monitor if (self.att is not None and engaged) else None
+        # A watched line that presses a tool on a stop the CAD knows (not a retreat leaving
+        # it): its fixes there check the cameras.
+        self.seat_iface = iface if (
+            self.monitor is not None and not retreat and iface is not None
+            and iface.stop_depth_m is not None
+            and isinstance(seg, Line) and seg.press_m > 0 and mode is Mode.CLOSED
+        ) else None  # fmt: skip
         self.follower = self.att.follower if self.att is not None else None
         follower = self.follower
         self.offset0 = follower.offset_base_m.copy() if follower is not None else np.zeros(3)
