@@ -448,6 +448,10 @@ def _block(records: list[dict]) -> dict:
         "steps": _steps_block(records),
         "retries": sum(int(r.get("retries", 0)) for r in records),
         "retry_time_s": summary_stats([r["retry_time_s"] for r in records if r.get("retries")]),
+        # Seats the cameras were checked on, and those that put the tool off its stop (the
+        # camera mount no longer fitting its calibration; none in records from before).
+        "seat_checks": sum(len(r.get("seat_checks", [])) for r in records),
+        "seats_doubted": sum(not c["fits"] for r in records for c in r.get("seat_checks", [])),
         "base_err_mm": {
             "survey_fix": summary_stats(first_fix),
             "final_estimate": summary_stats([r["base_err_mm"] for r in records]),

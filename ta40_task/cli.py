@@ -344,6 +344,9 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             rows.append((f"step {k + 1} ({st['interface']})",
                          f"{st['successes']}/{summary['episodes']} succeeded, "
                          f"{st['completed']} carried out: {st['name']}"))  # fmt: skip
+    if summary["seat_checks"]:
+        rows.append(("camera mount", f"{summary['seats_doubted']} of {summary['seat_checks']} "
+                                     "seats put the tool off its stop"))  # fmt: skip
     fix = summary["base_err_mm"]["survey_fix"]
     if fix["n"]:
         rows.append(("survey fix error", f"median {fix['median']:.2f} mm, p95 {fix['p95']:.2f} mm"))

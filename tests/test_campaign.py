@@ -73,6 +73,21 @@ def test_summary_plots_and_refusal_to_overwrite(tmp_path):
     assert len(read_records(out / EPISODES_FILE)) == 3  # nothing lost
 
 
+def test_the_summary_counts_the_seats_that_doubted_the_camera_mount():
+    from ta40_task.campaign import _block
+
+    def rec(*fits):
+        return {"success": True, "reason": "none", "outcome_class": "success", "retries": 0,
+                "retry_time_s": 0.0, "base_err_mm": 0.5, "fixes": [],
+                "seat_checks": [{"interface": "HS-1", "fits": f} for f in fits]}  # fmt: skip
+
+    block = _block([rec(True), rec(False), rec(), rec(True, False), {**rec(), "seat_checks": []}])
+    assert block["seat_checks"] == 4 and block["seats_doubted"] == 2
+    old = rec()
+    del old["seat_checks"]  # a record from before the check
+    assert _block([old])["seat_checks"] == 0
+
+
 def test_kill_9_then_resume_holds_each_seed_once(tmp_path):
     out = tmp_path / "c"
     cmd = [sys.executable, "-m", "ta40_task.cli", "campaign", "--env", "subsea_panel_docked",
