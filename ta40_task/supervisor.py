@@ -110,13 +110,13 @@ class SupervisorConfig:
         seat_axial_m: A tool held on its stop (a hot stab on its bore's bottom) that at least
             half its fixes there put further than this from the stop along the axis shows a
             camera-to-flange calibration that no longer holds. With a sound mount the cameras
-            put it within 0.74 mm (40 calm hot stabs, seeds 7000 to 7039; the nose sits within
-            0.7 mm of the drawn bottom), and within 1.08 mm in gusts (53 seats of the gusty
-            campaign, seeds 8800 on).
+            put it within 1.19 mm (137 calm seats: hot stabs of seeds 7000 to 7039 and 9900 to
+            9999; the nose itself sits within 0.7 mm of the drawn bottom), and within 1.09 mm
+            in gusts (94 seats, seeds 8800 to 8899).
         seat_lateral_m: Likewise across the axis, from the axis: the stab's nose sits up to
-            3.2 mm off it (its body's clearance, and the float's tilt); the same 40 put it
-            within 2.96 mm, the 53 in gusts within 3.59 mm. (A 3 mm, 0.3 degree knock before
-            the seat crossed one limit or the other in 28 of 40.)
+            3.2 mm off it (its body's clearance, and the float's tilt); the same seats put it
+            within 3.25 mm calm and 3.59 mm in gusts. (A 3 mm, 0.3 degree knock before the seat
+            crossed one limit or the other in 28 of 40, seeds 7000 to 7039.)
         seat_min_fixes: The seat is judged once this many fixes have seen the tool on it.
     """
 
