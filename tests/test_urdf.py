@@ -239,23 +239,6 @@ def test_matrix_to_quaternion_in_each_branch(axis_angle):
     assert np.abs(back - np.copysign(1.0, q[3]) * q).max() < 1e-12
 
 
-def test_a_batch_of_quaternions_has_the_bits_of_one_at_a_time():
-    """Every branch (random rotations, each axis's half turn, near-half turns) and poses."""
-    rng = np.random.default_rng(11)
-    quats = rng.normal(size=(4000, 4))
-    near = np.zeros((9, 4))
-    for k in range(3):  # half turns about each axis, and a hair short of them either way
-        near[3 * k:3 * k + 3, k] = 1.0
-        near[3 * k + 1, 3], near[3 * k + 2, 3] = 1e-9, -1e-9
-    R = quat_xyzw_to_matrix(np.concatenate([quats, near, [[0.0, 0.0, 0.0, 1.0]]]))
-    T = np.tile(np.eye(4), (len(R), 1, 1))
-    T[:, :3, :3] = R
-    for batch in (R, T, R.reshape(-1, 2, 3, 3)[:5]):
-        got = matrix_to_quat_xyzw(batch)
-        want = np.array([matrix_to_quat_xyzw(m) for m in batch.reshape(-1, *batch.shape[-2:])])
-        assert np.array_equal(got.reshape(-1, 4), want)
-
-
 @pytest.mark.parametrize("kind", [ToolKind.HOT_STAB, ToolKind.TORQUE_TOOL])
 def test_tool_urdfs_match_the_generator_and_fk(kind):
     from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool

@@ -139,47 +139,16 @@ def quat_xyzw_to_matrix(quat: Sequence[float] | np.ndarray) -> np.ndarray:
     return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
 
 
-SCALAR_QUATS_BELOW = 8
-"""Fewer rotations than this are converted one at a time, over Python floats."""
-
-
 def matrix_to_quat_xyzw(T: np.ndarray) -> np.ndarray:
-    """Rotation matrices to unit quaternions in (x, y, z, w) order (Shepperd's method).
+    """Rotation matrix to a unit quaternion in (x, y, z, w) order (Shepperd's method).
 
     Args:
-        T: Rotations, shape (..., 3, 3), or poses, shape (..., 4, 4).
+        T: Rotation, shape (3, 3), or pose, shape (4, 4).
 
     Returns:
-        Quaternions, shape (..., 4), (x, y, z, w), with ``w >= 0``; each has the bits of
-        ``_quat_xyzw_of_rows`` of its matrix.
+        Quaternion, shape (4,), (x, y, z, w), with ``w >= 0``.
     """
-    R = np.asarray(T, dtype=float)[..., :3, :3]
-    if R.size <= 9 * SCALAR_QUATS_BELOW:  # NumPy's per-call cost would dominate
-        flat = [_quat_xyzw_of_rows(m) for m in R.reshape(-1, 3, 3).tolist()]
-        return np.array(flat).reshape(R.shape[:-2] + (4,))
-    r00, r01, r02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
-    r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
-    r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
-    trace = r00 + r11 + r22
-    # The same operations, in the same order, as the scalar form's four cases.
-    first = trace >= np.maximum(np.maximum(r00, r11), r22)
-    second = ~first & (r00 >= np.maximum(r11, r22))
-    third = ~first & ~second & (r11 >= r22)
-    with np.errstate(invalid="ignore", divide="ignore"):  # the cases not taken
-        cases = []
-        s = 2.0 * np.sqrt(1.0 + trace)
-        cases.append(((r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, s / 4))
-        s = 2.0 * np.sqrt(1.0 + r00 - r11 - r22)
-        cases.append((s / 4, (r01 + r10) / s, (r02 + r20) / s, (r21 - r12) / s))
-        s = 2.0 * np.sqrt(1.0 + r11 - r00 - r22)
-        cases.append(((r01 + r10) / s, s / 4, (r12 + r21) / s, (r02 - r20) / s))
-        s = 2.0 * np.sqrt(1.0 + r22 - r00 - r11)
-        cases.append(((r02 + r20) / s, (r12 + r21) / s, s / 4, (r10 - r01) / s))
-    q = [np.select([first, second, third], [c[k] for c in cases[:3]], cases[3][k])
-         for k in range(4)]  # fmt: skip
-    norm = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    sign = np.where(q[3] < 0, -1.0, 1.0)
-    return np.stack([sign * x / norm for x in q], axis=-1)
+    return np.array(_quat_xyzw_of_rows(np.asarray(T, dtype=float)[:3, :3].tolist()))
 
 
 def _quat_xyzw_of_rows(rows: list[list[float]]) -> list[float]:
@@ -803,21 +772,6 @@ class BulletClient:
             body: Body id.
             T_world_base: Pose of the base link frame in the world, shape (4, 4), metres.
         """
-        self.reset_base(body, *self.base_poses(body, np.asarray(T_world_base)[None])[0])
-
-    def base_poses(
-        self, body: int, T_world_bases: np.ndarray
-    ) -> list[tuple[list[float], list[float]]]:
-        """What ``reset_base`` takes to put a body's URDF base link frame at each of some poses
-        (a physics step's worth of them at once: the per-step work is then only the call).
-
-        Args:
-            body: Body id.
-            T_world_bases: Poses of the base link frame in the world, shape (n, 4, 4), metres.
-
-        Returns:
-            ``(position, quaternion (x, y, z, w))`` of PyBullet's base (its COM frame) for each.
-        """
         T_link_com = self._base_com_offsets.get(body)
         if T_link_com is None:  # fixed per body: look it up once
             dyn = pybullet.getDynamicsInfo(body, BASE_LINK_INDEX, physicsClientId=self.id)
@@ -825,15 +779,8 @@ class BulletClient:
                 dyn[_DYNAMICS_LOCAL_INERTIAL_POSITION], dyn[_DYNAMICS_LOCAL_INERTIAL_ORIENTATION]
             )
             self._base_com_offsets[body] = T_link_com
-        T = np.asarray(T_world_bases, dtype=float) @ T_link_com
-        if T.ndim != 3 or T.shape[1:] != (4, 4) or not math.isfinite(T.sum()):
-            raise ValueError(f"expected finite (n, 4, 4) poses, got shape {T.shape}")
-        return list(zip(T[:, :3, 3].tolist(), matrix_to_quat_xyzw(T).tolist(), strict=True))
-
-    def reset_base(self, body: int, position: list[float], quat_xyzw: list[float]) -> None:
-        """Teleport a body's PyBullet base (its COM frame) to a pose (``base_poses``)."""
-        pybullet.resetBasePositionAndOrientation(body, position, quat_xyzw,
-                                                 physicsClientId=self.id)  # fmt: skip
+        pos, orn = matrix_to_pose(np.asarray(T_world_base, dtype=float) @ T_link_com)
+        pybullet.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.id)
 
     def contact_forces(self, body: int) -> dict[int, float]:
         """Sum of the normal contact forces between a body and each body it touches, newtons,

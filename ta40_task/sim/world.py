@@ -524,16 +524,13 @@ class SubseaWorld:
         forces: dict[int, float] | None = None  # the contacts at the last step
         if self._faults.has_gusts:
             T_world_bases = self._add_gusts(T_world_bases)
-        arm_poses = c.base_poses(arm.body, T_world_bases)
-        rov_poses = c.base_poses(self.rov_body, T_world_bases @ self._T_base_body)
-        for T_world_base, arm_pose, rov_pose in zip(T_world_bases, arm_poses, rov_poses,
-                                                    strict=True):  # fmt: skip
+        for T_world_base in T_world_bases:
             self._time_s += self.dt_s
             self._steps += 1
             if self._time_s >= self._next_servo_change_s:
                 self._update_servo_limits()
-            c.reset_base(arm.body, *arm_pose)
-            c.reset_base(self.rov_body, *rov_pose)
+            c.set_base_pose(arm.body, T_world_base)
+            c.set_base_pose(self.rov_body, T_world_base @ self._T_base_body)
             self._record_base(T_world_base)
             self._servo.advance()
             c.servo_joints(
