@@ -393,11 +393,24 @@ class FixSource:
             return fix.T_panel_base
         return at_working_point(T_prior, fix.T_panel_base, p_work)
 
-    def extrapolated(self, T_new: np.ndarray, t_capture: float, p_work: np.ndarray) -> np.ndarray:
+    def extrapolated(
+        self,
+        T_new: np.ndarray,
+        t_capture: float,
+        p_work: np.ndarray,
+        z_base_held: np.ndarray | None = None,
+    ) -> np.ndarray:
         """An updated estimate (4, 4), captured at ``t_capture`` (s), moved along the base's
         drift to ``drift_lead_s`` after now: the velocity is that of the working point
         ``p_work`` (3,), panel frame, as seen from the base, between the previous update
-        (``last_update``) and this one, which becomes the previous."""
+        (``last_update``) and this one, which becomes the previous.
+
+        ``z_base_held`` (3,), a unit axis in the base frame: the move's component along it is
+        dropped when positive (a move the other way, or across, is kept). Engaged in an
+        interface, the float, read every control step, follows the vehicle along the interface's
+        axis better than fixes 0.6 s apart; a drift carried on past a gust's turn drove a seated
+        stab into its stop.
+        """
         cfg = self.config
         prev, self.last_update = self.last_update, (t_capture, T_new)
         if prev is None or cfg.drift_lead_s <= 0:
@@ -410,8 +423,13 @@ class FixSource:
         speed = float(np.linalg.norm(v))
         if speed > cfg.drift_max_m_s:
             v *= cfg.drift_max_m_s / speed
+        move_base = v * (self.robot.time_s - t_capture + cfg.drift_lead_s)
+        if z_base_held is not None:
+            along = float(move_base @ z_base_held)
+            if along > 0.0:
+                move_base = move_base - along * z_base_held
         shift = np.eye(4)
-        shift[:3, 3] = -v * (self.robot.time_s - t_capture + cfg.drift_lead_s)
+        shift[:3, 3] = -move_base
         return T_new @ shift
 
     def drift_at(self, p_work: np.ndarray) -> np.ndarray | None:

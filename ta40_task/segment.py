@@ -376,7 +376,11 @@ class _Follow:
         the path re-solved, and a blend onto it from what is being commanded."""
         ctx, fs = self.ctx, self.ctx.fix_source
         p_goal = self.plan.T_panel_goal[:3, 3]
-        self.T_pb = fs.extrapolated(fs.updated(self.T_pb, fix, p_goal), t_capture, p_goal)
+        T_upd = fs.updated(self.T_pb, fix, p_goal)
+        z_base_in = None  # engaged: no drift carried on into the interface
+        if self.monitor is not None and self.T_iface_panel is not None:
+            z_base_in = -(np.linalg.inv(T_upd) @ np.linalg.inv(self.T_iface_panel))[:3, 2]
+        self.T_pb = fs.extrapolated(T_upd, t_capture, p_goal, z_base_in)
         q_new, bad = ik_path(
             np.linalg.inv(self.T_pb) @ self.plan.T_panel_path[k:] @ self.tool_inv, self.q_prev,
             ctx.model,

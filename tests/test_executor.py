@@ -197,6 +197,38 @@ def test_fixes_are_extrapolated_along_the_drift():
     assert np.array_equal(fs.extrapolated(T_at(3.6, v), 3.6, p_work), T_at(3.6, v))
 
 
+def test_an_engaged_extrapolation_never_carries_the_work_inwards():
+    """With a held axis, the drift's move of the working point along it is dropped when it
+    points in, kept when it points out, and the move across is kept either way."""
+    import types
+
+    from ta40_task.executor import ExecutorConfig
+    from ta40_task.fixes import FixSource
+
+    rng = np.random.default_rng(15)
+    p_work = np.array([0.1, -0.2, 0.05])
+    robot = types.SimpleNamespace(time_s=3.0)
+    fs = FixSource(robot, None, ExecutorConfig(), None, on_image_fault=lambda why: None)
+    for _ in range(50):
+        z = rng.normal(size=3)
+        z /= np.linalg.norm(z)
+        v = rng.uniform(-0.02, 0.02, size=3)  # below drift_max_m_s: not capped
+        T_prev, T_new = np.eye(4), np.eye(4)
+        T_prev[:3, 3] = rng.uniform(-1.0, 1.0, size=3)
+        T_new[:3, 3] = T_prev[:3, 3] - v * 0.5  # the base sees the panel move by -v
+        moves = []
+        for held in (None, z):
+            fs.last_update = (2.0, T_prev)
+            got = fs.extrapolated(T_new, 2.5, p_work, held)
+            p = np.append(p_work, 1.0)
+            moves.append((np.linalg.inv(got) @ p - np.linalg.inv(T_new) @ p)[:3])
+        free, held_move = moves
+        np.testing.assert_allclose(free, v * (0.5 + fs.config.drift_lead_s), atol=1e-12)
+        assert float(held_move @ z) == pytest.approx(min(float(free @ z), 0.0), abs=1e-12)
+        across = free - float(free @ z) * z
+        np.testing.assert_allclose(held_move - float(held_move @ z) * z, across, atol=1e-12)
+
+
 def _fake_fix(T_panel_base, ok=True):
     import types
 
