@@ -379,7 +379,7 @@ class _Follow:
         T_upd = fs.updated(self.T_pb, fix, p_goal)
         z_base_in = None  # engaged: no drift carried on into the interface
         if self.monitor is not None and self.T_iface_panel is not None:
-            z_base_in = -(np.linalg.inv(T_upd) @ np.linalg.inv(self.T_iface_panel))[:3, 2]
+            z_base_in = _inward_axis(T_upd, self.T_iface_panel)
         self.T_pb = fs.extrapolated(T_upd, t_capture, p_goal, z_base_in)
         q_new, bad = ik_path(
             np.linalg.inv(self.T_pb) @ self.plan.T_panel_path[k:] @ self.tool_inv, self.q_prev,
@@ -507,6 +507,13 @@ def _in_interface(
     if T_iface_panel is None:
         return False
     return bool((T_iface_panel @ T_panel_tool)[2, 3] < doubt_m)
+
+
+def _inward_axis(T_panel_base: np.ndarray, T_iface_panel: np.ndarray) -> np.ndarray:
+    """The unit direction (3,), base frame, from an interface's mouth into it, for the base
+    estimate ``T_panel_base`` (4, 4) and the interface's inverse pose ``T_iface_panel`` (4, 4)
+    (its z axis points out of the panel)."""
+    return -(np.linalg.inv(T_panel_base) @ np.linalg.inv(T_iface_panel))[:3, 2]
 
 
 def engages(seg, program: TaskProgram, cad: PanelCAD) -> bool:

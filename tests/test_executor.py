@@ -343,6 +343,29 @@ def test_a_tool_may_be_in_its_interface_as_far_as_the_estimate_is_in_doubt(z_mm,
     assert _in_interface(T_panel_tool, None, 1e-3 * doubt_mm) is False
 
 
+def test_the_inward_axis_points_from_the_mouth_into_the_interface():
+    """A point moved along it, seen from the base, goes deeper behind the mouth."""
+    from scipy.spatial.transform import Rotation
+
+    from ta40_task.segment import _in_interface, _inward_axis
+
+    rng = np.random.default_rng(16)
+    for _ in range(20):
+        T_panel_iface, T_panel_base = np.eye(4), np.eye(4)
+        T_panel_iface[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+        T_panel_iface[:3, 3] = rng.uniform(-0.5, 0.5, 3)
+        T_panel_base[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+        T_panel_base[:3, 3] = rng.uniform(-2.0, 2.0, 3)
+        T_iface_panel = np.linalg.inv(T_panel_iface)
+        z_base = _inward_axis(T_panel_base, T_iface_panel)
+        assert np.linalg.norm(z_base) == pytest.approx(1.0, abs=1e-12)
+        T_base_tool = np.linalg.inv(T_panel_base) @ T_panel_iface  # at the mouth
+        T_base_tool[:3, 3] += 0.01 * z_base
+        T_panel_tool = T_panel_base @ T_base_tool
+        assert (T_iface_panel @ T_panel_tool)[2, 3] == pytest.approx(-0.01, abs=1e-12)
+        assert _in_interface(T_panel_tool, T_iface_panel)
+
+
 def test_a_bad_camera_frame_is_logged_by_the_supervisor_of_the_run():
     """The fix source reports a bad frame to the executor, which logs it with the supervisor
     of the run under way (``run`` replaces it), as the cameras' HOLD."""
