@@ -227,6 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
     sites.add_argument("--closed", type=_positive_int, default=1, help="closed-loop episodes each")
     sites.add_argument("--open", type=_non_negative_int, default=1, help="open-loop episodes each")
     sites.add_argument("--workers", type=_positive_int, default=2)
+    sites.add_argument("--rigs", type=_non_negative_int, default=0,
+                       help="a fleet of this many rigs that the sites share in turn, "
+                            "calibrated once per rig and water (0: each site its own)")  # fmt: skip
     sites.add_argument("--out", type=Path, required=True,
                        help="output directory (sites already recorded there are kept)")  # fmt: skip
     sites.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -271,7 +274,8 @@ def _cmd_sites(args: argparse.Namespace) -> int:
     from ta40_task.sites import SiteTrial, run_trial
 
     trial = SiteTrial(count=args.count, seed=args.seed, task=TaskName(args.task),
-                      closed=args.closed, open=args.open, workers=args.workers)  # fmt: skip
+                      closed=args.closed, open=args.open, workers=args.workers,
+                      rigs=args.rigs)  # fmt: skip
     summary = run_trial(trial, args.out)
     if args.json:
         _print_json(summary)
@@ -281,7 +285,7 @@ def _cmd_sites(args: argparse.Namespace) -> int:
         print(f"{a['sites']} sites: {a['feasible']} feasible ({a['feasible_fraction']:.0%}); "
               f"closed-loop success on them "
               f"{'n/a' if rate is None else f'{rate:.0%}'}; {a['damaged_closed']} damaged "
-              f"closed-loop; "
+              f"closed-loop; {summary['calibration_sessions']} calibration sessions; "
               f"summary in {args.out / 'summary.json'}")  # fmt: skip
     return 0
 

@@ -230,6 +230,11 @@ class CamerasConfig(_Model):
     near_m: float = Field(default=0.05, gt=0.0)
     far_m: float = Field(default=20.0, gt=0.0)
     survey_distance_m: float = Field(default=1.0, gt=0.2, le=3.0)
+    calibrated_at: str | None = Field(default=None, min_length=1)
+    """The environment (a file stem beside this file, a packaged one, or a path) at whose site
+    the rig is calibrated; ``None`` is this environment's own site. A calibration session belongs
+    to the rig, the arm and the water, so the environments that name the same site, with the
+    same rig, arm and water, share one calibration."""
 
     @model_validator(mode="after")
     def _clip(self) -> CamerasConfig:
@@ -335,6 +340,8 @@ class EnvConfig(_Model):
         content = self.model_dump(mode="json")
         if not self.faults.any_configured:  # hashes of files without faults stay as they were
             del content["faults"]
+        if content["cameras"]["calibrated_at"] is None:  # likewise before calibration sites
+            del content["cameras"]["calibrated_at"]
         texture = content["site"]["panel"]["texture"]
         if texture["style"] == TextureStyleName.RICH.value:  # likewise before texture styles
             del texture["style"]
@@ -389,9 +396,18 @@ def _read_raw(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     base = raw.pop("base", None)
     if base is None:
         return raw
-    sibling = path.parent / f"{base}.yaml"
-    base_path = sibling if sibling.is_file() else resolve_env_path(str(base))
-    return deep_merge(_read_raw(base_path, (*seen, path.resolve())), raw)
+    return deep_merge(_read_raw(related_env_path(str(base), path), (*seen, path.resolve())), raw)
+
+
+def related_env_path(name: str, source: Path) -> Path:
+    """An environment that a file names (its ``base``, its ``cameras.calibrated_at``): a file
+    stem beside ``source`` first, then what ``resolve_env_path`` finds.
+
+    Raises:
+        EnvConfigError: If there is no such environment.
+    """
+    sibling = Path(source).parent / f"{name}.yaml"
+    return sibling if sibling.is_file() else resolve_env_path(name)
 
 
 def _describe(err: dict) -> str:
@@ -429,4 +445,12 @@ def load_env(env: str | Path) -> EnvConfig:
         tex_path = (path.parent / tex.file).resolve()
         if not tex_path.is_file():
             raise EnvConfigError(f"{path}: site.panel.texture.file: {tex.file} does not exist")
+    if cfg.cameras.calibrated_at is not None:
+        try:
+            related_env_path(cfg.cameras.calibrated_at, path)
+        except EnvConfigError:
+            raise EnvConfigError(
+                f"{path}: cameras.calibrated_at: no environment {cfg.cameras.calibrated_at!r}; "
+                f"expected a file stem beside it or one of {available_envs()}"
+            ) from None
     return cfg

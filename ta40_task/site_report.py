@@ -3,7 +3,8 @@
 From the environment file alone (the panel CAD, the rig's design values, the arm's model and the
 docking envelope) it reports:
 - the survey views found (``tasks.survey_plan``), and what ruled the others out;
-- the calibration views the rig's session can plan (``sim.calibration_site.plan_views``);
+- the calibration views the rig's session can plan where it runs, this site or the one its
+  ``cameras.calibrated_at`` names (``sim.calibration_site.plan_views``);
 - for each interface, from how much of the docking envelope the arm reaches the shipped
   program's poses for its kind, with the joint-limit and singularity margins (``reach_map.png``
   draws it over the face); and the same for each of the user's own programs, per interface it
@@ -159,7 +160,11 @@ def site_report(
         ta40_task.errors.TA40Error: For a bad environment file (one line naming the file and
             field).
     """
-    from ta40_task.sim.calibration_site import CalibrationSiteError, plan_views
+    from ta40_task.sim.calibration_site import (
+        CalibrationSiteError,
+        calibration_session_config,
+        plan_views,
+    )
     from ta40_task.sim.drift import DockingEnvelope
     from ta40_task.sim.urdf import robot_with_tool
     from ta40_task.sim.world import SubseaWorld, default_cache_dir
@@ -187,16 +192,18 @@ def site_report(
               "best": [v.describe() for v in plan.viewpoints[:5]]}  # fmt: skip
     if not plan.ok:
         warnings.append(plan.why_none())
-    # Calibration views, planned as the session plans them.
-    calibration: dict = {}
-    with SubseaWorld(cfg, 0, cache_dir=cache) as world:
-        q_start = world.read_joints()
+    # Calibration views, planned as the session plans them, where the session runs.
+    session = calibration_session_config(cfg)
+    with SubseaWorld(session, 0, cache_dir=cache) as world:
         try:
-            qs = plan_views(cfg, world.robot, q_start, 30, np.random.default_rng(0))
+            qs = plan_views(session, world.robot, world.read_joints(), 30,
+                            np.random.default_rng(0))  # fmt: skip
             calibration = {"views_planned": len(qs), "asked": 30}
         except CalibrationSiteError as e:
             calibration = {"views_planned": 0, "asked": 30, "refused": str(e)}
             warnings.append(f"calibration: {e}")
+    calibration["at"] = "this site" if cfg.cameras.calibrated_at is None else session.id
+    with SubseaWorld(cfg, 0, cache_dir=cache) as world:
         view = world.capture_stereo().left.rgb
     grey = cv2.cvtColor(view, cv2.COLOR_RGB2GRAY)
     saturated = float(np.mean(grey >= 250))

@@ -22,6 +22,7 @@ A site is an environment file (YAML) like any other: ``ta40 campaign --env site.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import time
@@ -76,28 +77,12 @@ def _interfaces(g: np.random.Generator, size_m: tuple[float, float], task: TaskN
     return out
 
 
-def generate_site(g: np.random.Generator, task: TaskName, index: int, base: EnvConfig) -> dict:
-    """Draw one site: the overrides of ``base`` that make it (see the module's table).
-
-    Args:
-        g: The only source of randomness.
-        task: The program the site must serve (its interface is always on the face).
-        index: The site's number, for its id.
-        base: The environment the site varies.
+def draw_rig(g: np.random.Generator, base: EnvConfig) -> dict:
+    """Draw one stereo rig around ``base``'s (see the module's table).
 
     Returns:
-        The environment file's content: ``base``, ``id``, ``description`` and the overrides,
-        JSON- and YAML-ready, plus ``site_params``: what was drawn, for the trial's records
-        (not part of the environment file).
+        The ``cameras`` overrides of an environment file, JSON- and YAML-ready.
     """
-    p = base.site.panel.T_world_panel
-    xyz = [float(g.uniform(1.75, 2.0)), float(g.uniform(-0.2, 0.2)), float(g.uniform(1.05, 1.35))]
-    rpy = [p.rpy_deg[0] + float(g.uniform(-5.0, 5.0)), p.rpy_deg[1],
-           p.rpy_deg[2] + float(g.uniform(-10.0, 10.0))]  # fmt: skip
-    size = (round(float(g.uniform(1.0, 1.5)), 3), round(float(g.uniform(0.7, 1.0)), 3))
-    style = str(g.choice(TEXTURE_STYLES))
-    texture = {"seed": int(g.integers(0, 2**31 - 1)), "px_per_mm": 2.0,
-               "grime": round(float(g.uniform(0.3, 0.9)), 3), "style": style}  # fmt: skip
     cams = base.cameras
     m = cams.T_flange_left
     mount_xyz = [float(v + g.uniform(-0.015, 0.015)) for v in m.xyz_m]
@@ -112,6 +97,47 @@ def generate_site(g: np.random.Generator, task: TaskName, index: int, base: EnvC
                  cx=round(left["cx"] + float(g.uniform(-4, 4)), 2),
                  cy=round(left["cy"] + float(g.uniform(-4, 4)), 2))  # fmt: skip
     right["fy"] = right["fx"]
+    return {
+        "baseline_m": baseline,
+        "T_flange_left": {"xyz_m": [round(v, 4) for v in mount_xyz],
+                          "rpy_deg": [round(v, 3) for v in mount_rpy]},
+        "left": left, "right": right,
+    }  # fmt: skip
+
+
+def generate_site(
+    g: np.random.Generator, task: TaskName, index: int, base: EnvConfig, rig: dict | None = None
+) -> dict:
+    """Draw one site: the overrides of ``base`` that make it (see the module's table).
+
+    Every site's rig is calibrated at ``base``'s site (``cameras.calibrated_at``), so that the
+    sites sharing a rig and a water share one calibration.
+
+    Args:
+        g: The only source of randomness.
+        task: The program the site must serve (its interface is always on the face).
+        index: The site's number, for its id.
+        base: The environment the site varies.
+        rig: The site's rig (``draw_rig``), from a fleet that sites share; ``None`` draws the
+            site's own. Either way ``g`` draws the same numbers, so the rest of the site is the
+            same.
+
+    Returns:
+        The environment file's content: ``base``, ``id``, ``description`` and the overrides,
+        JSON- and YAML-ready, plus ``site_params``: what was drawn, for the trial's records
+        (not part of the environment file).
+    """
+    p = base.site.panel.T_world_panel
+    xyz = [float(g.uniform(1.75, 2.0)), float(g.uniform(-0.2, 0.2)), float(g.uniform(1.05, 1.35))]
+    rpy = [p.rpy_deg[0] + float(g.uniform(-5.0, 5.0)), p.rpy_deg[1],
+           p.rpy_deg[2] + float(g.uniform(-10.0, 10.0))]  # fmt: skip
+    size = (round(float(g.uniform(1.0, 1.5)), 3), round(float(g.uniform(0.7, 1.0)), 3))
+    style = str(g.choice(TEXTURE_STYLES))
+    texture = {"seed": int(g.integers(0, 2**31 - 1)), "px_per_mm": 2.0,
+               "grime": round(float(g.uniform(0.3, 0.9)), 3), "style": style}  # fmt: skip
+    own_rig = draw_rig(g, base)  # drawn even from a fleet, so that g's later draws are the same
+    rig = own_rig if rig is None else rig
+    baseline = rig["baseline_m"]
     water = str(g.choice(WATERS))
     interfaces = _interfaces(g, size, task)
     site_id = f"Site{index:04d}-v0"
@@ -123,15 +149,10 @@ def generate_site(g: np.random.Generator, task: TaskName, index: int, base: EnvC
         "size_m": list(size), "texture": texture, "interfaces": interfaces,
         "as_built": {"seed": int(g.integers(0, 2**31 - 1))},
     }  # fmt: skip
-    cameras = {
-        "baseline_m": baseline,
-        "T_flange_left": {"xyz_m": [round(v, 4) for v in mount_xyz],
-                          "rpy_deg": [round(v, 3) for v in mount_rpy]},
-        "left": left, "right": right,
-    }  # fmt: skip
+    cameras = {**rig, "calibrated_at": Path(base.source).stem if base.source else "subsea_panel"}
     params = {
         "style": style, "baseline_mm": 1e3 * baseline, "water": water,
-        "interfaces": len(interfaces), "fx_px": left["fx"], "panel_xyz_m": xyz,
+        "interfaces": len(interfaces), "fx_px": rig["left"]["fx"], "panel_xyz_m": xyz,
         "panel_yaw_deg": rpy[2] - p.rpy_deg[2],
     }  # fmt: skip
     return {
@@ -207,6 +228,21 @@ def _trial(args: tuple) -> dict:
     return trial_site(*args)
 
 
+def _session_key(path: Path) -> str:
+    """The calibration a site's rig shares (its cache file's name)."""
+    from ta40_task.sim.calibration_site import calibration_cache_key, calibration_session_config
+
+    return calibration_cache_key(calibration_session_config(load_env(path)), 0)
+
+
+def _calibrate(path: Path) -> None:
+    """Calibrate a site's rig into the cache; a refusal is the site's, recorded by its trial."""
+    from ta40_task.sim.calibration_site import calibration_for_env
+
+    with contextlib.suppress(TA40Error):
+        calibration_for_env(str(path), seed=0)
+
+
 def summarise(records: list[dict]) -> dict:
     """The trial's figures: verdicts, success on feasible sites, damage, refusals, per class."""
 
@@ -259,6 +295,9 @@ class SiteTrial:
         open: Open-loop episodes per site.
         workers: Processes.
         base: The environment the sites vary.
+        rigs: A fleet of this many rigs that the sites share in turn (site ``i`` has rig
+            ``i % rigs``, drawn from ``[seed, 1, i % rigs]``), calibrated once per rig and water;
+            0 gives every site its own rig.
     """
 
     count: int
@@ -268,14 +307,17 @@ class SiteTrial:
     open: int = 1
     workers: int = 1
     base: str = "subsea_panel"
+    rigs: int = 0
 
     def __post_init__(self) -> None:
         for name in ("count", "closed", "workers"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise SiteTrialError(f"--{name}: expected a whole number >= 1, got {v!r}")
-        if isinstance(self.open, bool) or not isinstance(self.open, int) or self.open < 0:
-            raise SiteTrialError(f"--open: expected a whole number >= 0, got {self.open!r}")
+        for name in ("open", "rigs"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise SiteTrialError(f"--{name}: expected a whole number >= 0, got {v!r}")
 
 
 def run_trial(trial: SiteTrial, out: Path) -> dict:
@@ -297,21 +339,29 @@ def run_trial(trial: SiteTrial, out: Path) -> dict:
                 done[r["site"]] = r
             except (json.JSONDecodeError, KeyError):
                 continue  # a line cut short by a kill: that site runs again
+    fleet = [draw_rig(np.random.default_rng([trial.seed, 1, r]), base) for r in range(trial.rigs)]
     jobs = []
+    sessions: dict[str, Path] = {}
     for i in range(trial.count):
-        site = generate_site(np.random.default_rng([trial.seed, i]), trial.task, i, base)
+        rig = fleet[i % trial.rigs] if fleet else None
+        site = generate_site(np.random.default_rng([trial.seed, i]), trial.task, i, base, rig)
         path = write_site(site, out / "sites")
+        sessions.setdefault(_session_key(path), path)
         if path.name not in done:
             jobs.append((path, site["site_params"], trial.task.value, trial.seed * 1000 + i,
                          trial.closed, trial.open))  # fmt: skip
     records = list(done.values())
+    # One calibration session per rig and water, before the sites, not once per site.
+    todo = list(sessions.values()) if jobs else []
     with log.open("a") as f:
         if trial.workers == 1:
+            list(map(_calibrate, todo))
             results = map(_trial, jobs)
         else:
             import multiprocessing as mp
 
             pool = mp.get_context("spawn").Pool(trial.workers)
+            pool.map(_calibrate, todo, chunksize=1)
             results = pool.imap_unordered(_trial, jobs)
         for rec in results:
             f.write(json.dumps(rec) + "\n")
@@ -322,7 +372,8 @@ def run_trial(trial: SiteTrial, out: Path) -> dict:
             pool.join()
     summary = {"command": "sites", "count": trial.count, "seed": trial.seed,
                "task": trial.task.value, "closed_per_site": trial.closed,
-               "open_per_site": trial.open, **summarise(records)}  # fmt: skip
+               "open_per_site": trial.open, "rigs": trial.rigs,
+               "calibration_sessions": len(sessions), **summarise(records)}  # fmt: skip
     text = json.dumps(summary, indent=2)
     write_atomic(out / "summary.json", lambda tmp: Path(tmp).write_text(text))
     return summary

@@ -73,7 +73,7 @@ def test_the_summary_judges_the_verdict_on_feasible_sites_only():
     assert s["infeasible_reasons"] == ["waypoint seated: unreachable"]
 
 
-@pytest.mark.parametrize("field, value", [("count", 0), ("closed", 0), ("open", -1),
+@pytest.mark.parametrize("field, value", [("count", 0), ("closed", 0), ("open", -1), ("rigs", -2),
                                           ("workers", True)])  # fmt: skip
 def test_bad_trials_name_the_argument(field, value):
     kwargs = {"count": 2, "seed": 0, "task": TaskName.HOT_STAB} | {field: value}
@@ -120,3 +120,39 @@ def test_the_site_report_gives_the_reach_of_the_users_own_programs(tmp_path):
     with pytest.raises(TA40Error, match="V-101"):
         site_report("subsea_panel_manifold", tmp_path / "s", tasks=("valve_turn",))
     assert not (tmp_path / "s").exists()
+
+
+def test_sites_sharing_a_rig_and_a_water_share_one_calibration(tmp_path):
+    from ta40_task.sim.calibration_site import calibration_cache_key, calibration_session_config
+    from ta40_task.sites import draw_rig
+
+    fleet = [draw_rig(np.random.default_rng([5, 1, r]), BASE) for r in range(2)]
+    keys: dict[tuple, set] = {}
+    for i in range(12):
+        g = np.random.default_rng([5, i])
+        own = generate_site(np.random.default_rng([5, i]), TaskName.HOT_STAB, i, BASE)
+        site = generate_site(g, TaskName.HOT_STAB, i, BASE, fleet[i % 2])
+        # The fleet replaces the rig only: the rest of the site is drawn the same.
+        assert site["site"] == own["site"] and site["water"] == own["water"]
+        cfg = load_env(write_site(site, tmp_path / f"{i}"))
+        session = calibration_session_config(cfg)
+        # The session runs at the base's site, with the site's rig and water.
+        assert session.site == BASE.site and session.water == cfg.water
+        assert session.cameras.baseline_m == fleet[i % 2]["baseline_m"]
+        keys.setdefault((i % 2, cfg.water.type), set()).add(calibration_cache_key(session, 0))
+    assert all(len(k) == 1 for k in keys.values())
+    assert len(set().union(*keys.values())) == len(keys)  # another rig or water: another file
+    # A site with the reference rig and water, calibrated at the reference site, shares its file.
+    ref = BASE.with_overrides({"cameras": {"calibrated_at": "subsea_panel"},
+                               "site": {"panel": {"size_m": [1.4, 0.9]}}})  # fmt: skip
+    assert calibration_cache_key(calibration_session_config(ref), 0) == calibration_cache_key(
+        calibration_session_config(BASE), 0)
+
+
+def test_a_calibration_site_that_does_not_exist_is_named(tmp_path):
+    from ta40_task.config import EnvConfigError
+
+    path = tmp_path / "site.yaml"
+    path.write_text("base: subsea_panel\nid: Mine-v0\ncameras:\n  calibrated_at: nowhere\n")
+    with pytest.raises(EnvConfigError, match=r"site.yaml: cameras.calibrated_at: .*'nowhere'"):
+        load_env(path)

@@ -44,7 +44,7 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ta40_task.config import EnvConfig, load_env
+from ta40_task.config import EnvConfig, load_env, related_env_path
 from ta40_task.errors import TA40Error
 from ta40_task.faults import FaultsConfig
 from ta40_task.fileio import write_atomic
@@ -756,6 +756,31 @@ def _score(world: SubseaWorld, outcome: CalibrationOutcome) -> dict:
     }
 
 
+def calibration_session_config(config: EnvConfig) -> EnvConfig:
+    """The world a rig's calibration session runs in: the environment's own, or the site it
+    names in ``cameras.calibrated_at``, with this environment's rig, arm and water. The
+    environment's injected faults are the dive's, not the session's.
+
+    Args:
+        config: The environment whose rig is calibrated.
+
+    Returns:
+        The session's environment: the same for every environment that names the same site
+        with the same rig, arm and water, so their calibration is shared.
+
+    Raises:
+        EnvConfigError: If the named site does not load.
+    """
+    config = config.model_copy(update={"faults": FaultsConfig()})
+    name = config.cameras.calibrated_at
+    if name is None:
+        return config
+    site = load_env(related_env_path(name, Path(config.source or ".")))
+    cameras = config.cameras.model_copy(update={"calibrated_at": None})
+    update = {"cameras": cameras, "arm": config.arm, "water": config.water}
+    return site.model_copy(update={**update, "faults": FaultsConfig()})
+
+
 def run_calibration(
     config: EnvConfig,
     seed: int,
@@ -769,7 +794,8 @@ def run_calibration(
     """A full calibration session in the simulator, then scored against the true rig.
 
     Args:
-        config: The environment (its cameras, vehicle, water and drift).
+        config: The environment (its cameras, vehicle, water and drift); the session runs at
+            ``calibration_session_config(config)``.
         seed: Seeds the world (docking, drift, encoder and image noise) and the view plan.
         n_views: Arm poses to visit.
         water: Apply the underwater image model to the captures.
@@ -796,8 +822,7 @@ def run_calibration(
         raise CalibrationSiteError(f"n_views: expected an integer of at least 4, got {n_views!r}")
     settings = settings or CalibrationSettings()
     spec = settings.spec
-    # The session is before the dive: the environment's injected faults are the dive's.
-    config = config.model_copy(update={"faults": FaultsConfig()})
+    config = calibration_session_config(config)
     T_base_face = settings.mount.T_base_face(config)
     with SubseaWorld(config, seed, cache_dir=cache_dir) as world:
         board = world.add_textured_plate(
@@ -873,7 +898,8 @@ def calibration_for_env(
     Files live in ``<cache root>/calibration/<env id>_<key>.json`` (``StereoCalibration.save``),
     with the session's report beside them (``..._report.json``); the key hashes the config, the
     seed, ``n_views``, ``water`` and ``CALIBRATION_VERSION``. An unreadable cache file is
-    recomputed.
+    recomputed. The config hashed is the session's (``calibration_session_config``), so the
+    environments calibrated at one site with one rig, arm and water find one file.
 
     Args:
         env_name_or_config: An environment name or path (``load_env``), or a loaded config.
@@ -891,7 +917,7 @@ def calibration_for_env(
         if isinstance(env_name_or_config, EnvConfig)
         else load_env(env_name_or_config)
     )
-    config = config.model_copy(update={"faults": FaultsConfig()})  # see run_calibration
+    config = calibration_session_config(config)
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     key = calibration_cache_key(config, seed, n_views, water, frame_errors)
     path = root / "calibration" / f"{key}.json"
