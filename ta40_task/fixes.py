@@ -406,10 +406,10 @@ class FixSource:
         (``last_update``) and this one, which becomes the previous.
 
         ``z_base_held`` (3,), a unit axis in the base frame: the move's component along it is
-        dropped when positive (a move the other way, or across, is kept). Engaged in an
-        interface, the float, read every control step, follows the vehicle along the interface's
-        axis better than fixes 0.6 s apart; a drift carried on past a gust's turn drove a seated
-        stab into its stop.
+        dropped when positive (a move the other way, or across, is kept). The executor holds the
+        interface's inward axis from the watched approach on: there the float, read every control
+        step, follows the vehicle along the axis better than fixes 0.6 s apart; a drift carried
+        on past a gust's turn drove a seated stab into its stop.
         """
         cfg = self.config
         prev, self.last_update = self.last_update, (t_capture, T_new)

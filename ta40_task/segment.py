@@ -377,7 +377,7 @@ class _Follow:
         ctx, fs = self.ctx, self.ctx.fix_source
         p_goal = self.plan.T_panel_goal[:3, 3]
         T_upd = fs.updated(self.T_pb, fix, p_goal)
-        z_base_in = None  # engaged: no drift carried on into the interface
+        z_base_in = None  # watched (the approach on): no drift carried on into the interface
         if self.monitor is not None and self.T_iface_panel is not None:
             z_base_in = _inward_axis(T_upd, self.T_iface_panel)
         self.T_pb = fs.extrapolated(T_upd, t_capture, p_goal, z_base_in)

@@ -97,10 +97,13 @@ def test_a_sweep_reaches_a_fault_field():
 def test_config_hash_of_files_without_faults_ignores_the_section():
     content = ENV.model_dump(mode="json", exclude={"faults"})
     del content["site"]["panel"]["texture"]["style"]  # a rich face, as before texture styles
+    del content["cameras"]["calibrated_at"]  # its own site, as before calibration sites
     text = json.dumps(content, sort_keys=True)
     assert ENV.config_hash() == hashlib.sha256(text.encode()).hexdigest()[:16]
     plain = ENV.with_overrides({"site": {"panel": {"texture": {"style": "plain"}}}})
     assert plain.config_hash() != ENV.config_hash()
+    elsewhere = ENV.with_overrides({"cameras": {"calibrated_at": "subsea_panel"}})
+    assert elsewhere.config_hash() != ENV.config_hash()
 
 
 def test_schedule_is_drawn_from_the_seed_within_its_ranges():
