@@ -469,6 +469,7 @@ class SubseaWorld:
         a = cfg.arm
         self._servo_gains = (a.position_gain, a.velocity_gain, self.robot.torque_max_nm)
         self._compliance_servo = None
+        self._compliance_set = False
         if compliance is not None:
             # Force-limited centring motors: rigid below the breakaway force, yielding above.
             n = len(self.arm.compliance_indices)
@@ -536,14 +537,19 @@ class SubseaWorld:
             c.servo_joints(
                 arm.body, arm.joint_indices, self._servo.q_ref, self._servo.qd_ref, *gains
             )
-            if self._compliance_servo is not None:
+            if self._compliance_servo is not None and not self._compliance_set:
+                # Constant targets: PyBullet keeps a motor's setting, so it is set once, at the
+                # first step, as every step set it before.
                 c.servo_joints(arm.body, arm.compliance_indices, *self._compliance_servo)
+                self._compliance_set = True
             for entry in self._valves:
                 spec = entry["spec"]
                 _, w = c.joint_state(entry["paddle"], 0)
                 static = abs(w) < MOVING_SPEED_RAD_S
                 torque = spec.breakout_torque_nm if static else spec.running_torque_nm
-                c.set_joint_friction(entry["paddle"], 0, torque)
+                if torque != entry.get("friction_nm"):  # likewise kept until it changes
+                    c.set_joint_friction(entry["paddle"], 0, torque)
+                    entry["friction_nm"] = torque
             t0 = time.perf_counter()
             c.step()
             self.wall_times.physics_s += time.perf_counter() - t0
