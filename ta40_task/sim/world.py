@@ -468,14 +468,13 @@ class SubseaWorld:
         compliance = spec.compliance if self.arm.compliance_indices else None
         a = cfg.arm
         self._servo_gains = (a.position_gain, a.velocity_gain, self.robot.torque_max_nm)
-        self._compliance_servo = None
-        self._compliance_set = False
         if compliance is not None:
             # Force-limited centring motors: rigid below the breakaway force, yielding above.
+            # Their targets never change and PyBullet keeps a motor's setting: set once.
             n = len(self.arm.compliance_indices)
-            self._compliance_servo = (
-                np.zeros(n), np.zeros(n), self.dt_s / compliance.recentre_time_s, 1.0,
-                [axis[3] for axis in compliance.axes],
+            c.servo_joints(
+                self.arm.body, self.arm.compliance_indices, np.zeros(n), np.zeros(n),
+                self.dt_s / compliance.recentre_time_s, 1.0, [axis[3] for axis in compliance.axes],
             )  # fmt: skip
         self._valves = [e for e in self.interfaces.values() if "paddle" in e]
         self.q_survey = self.survey_configuration()
@@ -537,11 +536,6 @@ class SubseaWorld:
             c.servo_joints(
                 arm.body, arm.joint_indices, self._servo.q_ref, self._servo.qd_ref, *gains
             )
-            if self._compliance_servo is not None and not self._compliance_set:
-                # Constant targets: PyBullet keeps a motor's setting, so it is set once, at the
-                # first step, as every step set it before.
-                c.servo_joints(arm.body, arm.compliance_indices, *self._compliance_servo)
-                self._compliance_set = True
             for entry in self._valves:
                 spec = entry["spec"]
                 _, w = c.joint_state(entry["paddle"], 0)
