@@ -192,8 +192,10 @@ def site_report(
               "best": [v.describe() for v in plan.viewpoints[:5]]}  # fmt: skip
     if not plan.ok:
         warnings.append(plan.why_none())
-    # Calibration views, planned as the session plans them, where the session runs.
-    session = calibration_session_config(cfg)
+    # Calibration views, planned as the session plans them, where the session runs: in this
+    # site's world, which then also gives the survey view, or at the site the rig names.
+    own = cfg.cameras.calibrated_at is None
+    session = cfg if own else calibration_session_config(cfg)
     with SubseaWorld(session, 0, cache_dir=cache) as world:
         try:
             qs = plan_views(session, world.robot, world.read_joints(), 30,
@@ -202,9 +204,12 @@ def site_report(
         except CalibrationSiteError as e:
             calibration = {"views_planned": 0, "asked": 30, "refused": str(e)}
             warnings.append(f"calibration: {e}")
-    calibration["at"] = "this site" if cfg.cameras.calibrated_at is None else session.id
-    with SubseaWorld(cfg, 0, cache_dir=cache) as world:
-        view = world.capture_stereo().left.rgb
+        if own:
+            view = world.capture_stereo().left.rgb
+    calibration["at"] = "this site" if own else session.id
+    if not own:
+        with SubseaWorld(cfg, 0, cache_dir=cache) as world:
+            view = world.capture_stereo().left.rgb
     grey = cv2.cvtColor(view, cv2.COLOR_RGB2GRAY)
     saturated = float(np.mean(grey >= 250))
     if saturated > SATURATED_SHARE:

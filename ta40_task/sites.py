@@ -127,6 +127,7 @@ def generate_site(
         JSON- and YAML-ready, plus ``site_params``: what was drawn, for the trial's records
         (not part of the environment file).
     """
+    base_name = Path(base.source).stem if base.source else "subsea_panel"
     p = base.site.panel.T_world_panel
     xyz = [float(g.uniform(1.75, 2.0)), float(g.uniform(-0.2, 0.2)), float(g.uniform(1.05, 1.35))]
     rpy = [p.rpy_deg[0] + float(g.uniform(-5.0, 5.0)), p.rpy_deg[1],
@@ -149,14 +150,14 @@ def generate_site(
         "size_m": list(size), "texture": texture, "interfaces": interfaces,
         "as_built": {"seed": int(g.integers(0, 2**31 - 1))},
     }  # fmt: skip
-    cameras = {**rig, "calibrated_at": Path(base.source).stem if base.source else "subsea_panel"}
+    cameras = {**rig, "calibrated_at": base_name}
     params = {
         "style": style, "baseline_mm": 1e3 * baseline, "water": water,
         "interfaces": len(interfaces), "fx_px": rig["left"]["fx"], "panel_xyz_m": xyz,
         "panel_yaw_deg": rpy[2] - p.rpy_deg[2],
     }  # fmt: skip
     return {
-        "base": Path(base.source).stem if base.source else "subsea_panel",
+        "base": base_name,
         "id": site_id,
         "description": description,
         "site": {"panel": panel},

@@ -771,14 +771,14 @@ def calibration_session_config(config: EnvConfig) -> EnvConfig:
     Raises:
         EnvConfigError: If the named site does not load.
     """
-    config = config.model_copy(update={"faults": FaultsConfig()})
     name = config.cameras.calibrated_at
     if name is None:
-        return config
+        return config.model_copy(update={"faults": FaultsConfig()})
     site = load_env(related_env_path(name, Path(config.source or ".")))
     cameras = config.cameras.model_copy(update={"calibrated_at": None})
-    update = {"cameras": cameras, "arm": config.arm, "water": config.water}
-    return site.model_copy(update={**update, "faults": FaultsConfig()})
+    return site.model_copy(update={
+        "cameras": cameras, "arm": config.arm, "water": config.water, "faults": FaultsConfig(),
+    })  # fmt: skip
 
 
 def run_calibration(
