@@ -326,7 +326,9 @@ class SubseaPanelEnv(gym.Env):
     def _observation(self) -> dict[str, np.ndarray]:
         T_panel_tool = self.T_panel_base_est @ fk(self._q_enc, self.model) @ self.model.tool
         pose = np.concatenate(
-            [T_panel_tool[:3, 3], Rotation.from_matrix(T_panel_tool[:3, :3]).as_rotvec()]
+            # A product of rigid transforms: SciPy's orthogonality check would find it valid.
+            [T_panel_tool[:3, 3],
+             Rotation.from_matrix(T_panel_tool[:3, :3], assume_valid=True).as_rotvec()]
         )
         obs = {"q": self._q_enc.copy(), "qd": self._qd.copy(), "tool_pose": pose}
         if self.obs_mode is ObsMode.STEREO:
@@ -335,20 +337,22 @@ class SubseaPanelEnv(gym.Env):
 
     def _evaluate(self) -> None:
         """Score the state once a step, from ground truth; reward and info both read it."""
-        outs = self._outcomes()
-        T_panel_tool = self._T_panel_world @ self._world.true_T_world_tool()
+        T_world_tool = self._world.true_T_world_tool()
+        outs = self._outcomes(T_world_tool)
+        T_panel_tool = self._T_panel_world @ T_world_tool
         d_pos, d_rot = pose_error(T_panel_tool, self.T_panel_goal)
         self._goal_err = (float(d_pos), float(d_rot))
         # A multi-step program succeeds when every interface it works on is in its goal state.
         self._success = all(bool(o.success) for o in outs)
         self._damaged = any(bool(o.damaged) for o in outs)
 
-    def _outcomes(self) -> list:
-        """Each interface's outcome, in the order the program first reaches them."""
+    def _outcomes(self, T_world_tool: np.ndarray | None = None) -> list:
+        """Each interface's outcome, in the order the program first reaches them
+        (``T_world_tool``: the true tool pose now if already read)."""
         spans = {}
         for span in self.program.spans:
             spans.setdefault(span.interface, span)
-        return [step_outcome(self._world, self.program, s) for s in spans.values()]
+        return [step_outcome(self._world, self.program, s, T_world_tool) for s in spans.values()]
 
     def _outcome(self):
         return self._outcomes()[-1]
@@ -444,12 +448,13 @@ def register_envs() -> None:
 register_envs()
 
 
-def step_outcome(world, program: TaskProgram, span: StepSpan):
+def step_outcome(world, program: TaskProgram, span: StepSpan, T_world_tool=None):
     """A step's outcome from the world's ground truth (for scoring, never for control): a
     valve judged on the turn of every step at it, a hot stab (only ever the last step) on being
-    seated. ``HotStabOutcome`` or ``ValveOutcome``."""
+    seated. ``HotStabOutcome`` or ``ValveOutcome``. ``T_world_tool``: the true tool pose now,
+    (4, 4), m, if the caller has read it (else the world is asked)."""
     if span.success.kind == "hot_stab":
-        return world.hot_stab_outcome(span.interface)
+        return world.hot_stab_outcome(span.interface, T_world_tool)
     return world.valve_outcome(span.interface, program.turn_rad_at(span.interface))
 
 

@@ -12,7 +12,7 @@ from sim_oracle import T_iface_tool, line, move_to
 from ta40_task.config import load_env
 from ta40_task.kinematics import TA40
 from ta40_task.panel.interfaces import HotStabSpec, ToolKind, ValveClass4Spec
-from ta40_task.sim.drift import transform_to_offset
+from ta40_task.sim.drift import offset_to_transform, transform_to_offset
 from ta40_task.sim.world import ServoMode, SimulationError, SubseaWorld, _Servo
 
 ENV = load_env("subsea_panel")
@@ -132,6 +132,30 @@ def test_servo_step_gives_the_bits_of_its_numpy_form():
             q_want, qd_want = _servo_advance_numpy(s)
             s.advance()
             assert np.array_equal(s.q_ref, q_want) and np.array_equal(s.qd_ref, qd_want)
+
+
+def test_a_steps_worth_of_base_poses_has_the_bits_of_one_pose_at_a_time(world):
+    """The stepping loop's batch of PyBullet base poses equals each pose converted alone, and
+    a body put at one lands with its URDF base frame on the pose asked for."""
+    from ta40_task.sim.bullet import BASE_LINK_INDEX, matrix_to_pose
+
+    c = world.client
+    rng = np.random.default_rng(3)
+    T = world.true_T_world_base() @ np.array(
+        [offset_to_transform(rng.normal(0.0, [0.05] * 3 + [0.1] * 3)) for _ in range(24)]
+    )
+    for body in (world.arm.body, world.rov_body):
+        batch = c.base_poses(body, T)
+        T_link_com = c._base_com_offsets[body]
+        assert batch == [matrix_to_pose(T_k @ T_link_com) for T_k in T]
+        c.reset_base_pose(body, batch[7])
+        np.testing.assert_allclose(c.link_pose(body, BASE_LINK_INDEX), T[7], atol=1e-9)
+    with pytest.raises(ValueError, match=r"\(n, 4, 4\)"):
+        c.base_poses(world.arm.body, T[0])
+    bad = T.copy()
+    bad[3, 0, 3] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        c.base_poses(world.arm.body, bad)
 
 
 def test_encoders_are_noisy_and_quantised(world):

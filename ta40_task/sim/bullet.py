@@ -78,6 +78,9 @@ MAX_COMPOUND = 16
 BASE_LINK_INDEX = -1
 """PyBullet's index of a body's base link."""
 
+BasePose = tuple[list[float], list[float]]
+"""A body's base pose as PyBullet takes it: position (3,), m, and quaternion (x, y, z, w)."""
+
 FRAME_CHECK_TOL = 1e-9
 """Largest allowed difference between URDF link frames and ``fk_frames``, metres / unitless."""
 
@@ -729,18 +732,18 @@ class BulletClient:
         self,
         body: int,
         joint_idx: Sequence[int],
-        q: np.ndarray,
-        qd: np.ndarray,
+        q: Sequence[float],
+        qd: Sequence[float],
         position_gain: float,
         velocity_gain: float,
         max_torque: Sequence[float],
     ) -> None:
-        """PD position servo with torque limits on several joints (PyBullet's motors)."""
+        """PD position servo with torque limits on several joints (PyBullet's motors): target
+        positions ``q`` (rad) and speeds ``qd`` (rad/s), each (n,)."""
         n = len(joint_idx)
         pybullet.setJointMotorControlArray(
             body, list(joint_idx), pybullet.POSITION_CONTROL,
-            targetPositions=np.asarray(q, dtype=float).tolist(),
-            targetVelocities=np.asarray(qd, dtype=float).tolist(),
+            targetPositions=list(q), targetVelocities=list(qd),
             positionGains=[position_gain] * n, velocityGains=[velocity_gain] * n,
             forces=list(max_torque), physicsClientId=self.id,
         )  # fmt: skip
@@ -765,13 +768,34 @@ class BulletClient:
     # --- bodies and rendering -----------------------------------------------------------------
 
     def set_base_pose(self, body: int, T_world_base: np.ndarray) -> None:
-        """Teleport a body so that its URDF base link frame is at a pose (the COM offset of the
-        base link, which PyBullet's base pose refers to, is accounted for).
+        """Teleport a body so that its URDF base link frame is at a pose.
 
         Args:
             body: Body id.
             T_world_base: Pose of the base link frame in the world, shape (4, 4), metres.
         """
+        self.reset_base_pose(body, self.base_poses(body, np.asarray(T_world_base)[None])[0])
+
+    def base_poses(self, body: int, T_world_bases: np.ndarray) -> list[BasePose]:
+        """What ``reset_base_pose`` takes to put a body's URDF base link frame at each of
+        several poses: the COM offset of the base link, which PyBullet's base pose refers to,
+        is accounted for. Computing a physics step's worth at once saves NumPy's per-call cost
+        in the stepping loop; the bits are those of one pose at a time.
+
+        Args:
+            body: Body id.
+            T_world_bases: Poses of the base link frame in the world, shape (n, 4, 4), metres.
+
+        Returns:
+            ``(position (3,), quaternion (4,) in (x, y, z, w))`` of each pose, as lists of
+            floats.
+
+        Raises:
+            ValueError: If the poses are not a finite (n, 4, 4) array.
+        """
+        T = np.asarray(T_world_bases, dtype=float)
+        if T.ndim != 3 or T.shape[1:] != (4, 4) or not math.isfinite(T.sum()):
+            raise ValueError(f"expected finite (n, 4, 4) poses, got shape {T.shape}")
         T_link_com = self._base_com_offsets.get(body)
         if T_link_com is None:  # fixed per body: look it up once
             dyn = pybullet.getDynamicsInfo(body, BASE_LINK_INDEX, physicsClientId=self.id)
@@ -779,8 +803,14 @@ class BulletClient:
                 dyn[_DYNAMICS_LOCAL_INERTIAL_POSITION], dyn[_DYNAMICS_LOCAL_INERTIAL_ORIENTATION]
             )
             self._base_com_offsets[body] = T_link_com
-        pos, orn = matrix_to_pose(np.asarray(T_world_base, dtype=float) @ T_link_com)
-        pybullet.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.id)
+        return [
+            ([rows[0][3], rows[1][3], rows[2][3]], _quat_xyzw_of_rows(rows))
+            for rows in (T @ T_link_com).tolist()
+        ]
+
+    def reset_base_pose(self, body: int, pose: BasePose) -> None:
+        """Teleport a body to one of ``base_poses``."""
+        pybullet.resetBasePositionAndOrientation(body, *pose, physicsClientId=self.id)
 
     def contact_forces(self, body: int) -> dict[int, float]:
         """Sum of the normal contact forces between a body and each body it touches, newtons,

@@ -213,63 +213,103 @@ class ServoMode(enum.Enum):
 
 class _Servo:
     """Hydraulic joint servo: a rate limiter within the robot's speed and acceleration limits
-    feeding PyBullet's PD motors, whose torque limits give the tracking lag."""
+    feeding PyBullet's PD motors, whose torque limits give the tracking lag.
+
+    Its state is kept as Python floats: ``advance`` runs every physics step, where NumPy's
+    per-call cost dominated. The array attributes are views for everyone else.
+    """
 
     def __init__(self, robot: RobotDescription, dt_s: float, q0: np.ndarray) -> None:
-        self.vmax = np.array(robot.qd_max_rad_s)
-        self.amax = np.array(robot.qdd_max_rad_s2)
+        self.vmax = robot.qd_max_rad_s
+        self.amax = robot.qdd_max_rad_s2
         self.q_min, self.q_max = robot.q_min, robot.q_max
         self._q_min, self._q_max = np.asarray(robot.q_min, float).tolist(), np.asarray(
             robot.q_max, float).tolist()  # fmt: skip
         self.dt = dt_s
-        self.q_ref = np.array(q0, dtype=float)
-        self.qd_ref = np.zeros(6)
-        self.q_goal = self.q_ref.copy()
-        self.qd_goal = np.zeros(6)
+        self._q_ref: list[float] = np.asarray(q0, dtype=float).tolist()
+        self._qd_ref = [0.0] * 6
+        self._q_goal = list(self._q_ref)
+        self._qd_goal = [0.0] * 6
         self.mode = ServoMode.POSITION
+
+    vmax = property(lambda self: np.array(self._vmax), doc="Speed limits, (6,), rad/s.")
+    amax = property(lambda self: np.array(self._amax), doc="Accel limits, (6,), rad/s^2.")
+    q_ref = property(lambda self: np.array(self._q_ref), doc="Reference position, (6,), rad.")
+    qd_ref = property(lambda self: np.array(self._qd_ref), doc="Reference speed, (6,), rad/s.")
+    q_goal = property(lambda self: np.array(self._q_goal), doc="Goal position, (6,), rad.")
+    qd_goal = property(lambda self: np.array(self._qd_goal), doc="Goal speed, (6,), rad/s.")
+
+    @vmax.setter
+    def vmax(self, v) -> None:
+        self._vmax = np.asarray(v, dtype=float).tolist()
+
+    @amax.setter
+    def amax(self, a) -> None:
+        self._amax = np.asarray(a, dtype=float).tolist()
+
+    @property
+    def reference(self) -> tuple[list[float], list[float]]:
+        """The PD motors' targets now: position (rad) and speed (rad/s) of each joint."""
+        return self._q_ref, self._qd_ref
 
     def set_goal(self, q: np.ndarray, qd: np.ndarray | None) -> None:
         self.mode = ServoMode.POSITION
-        self.q_goal = np.clip(np.asarray(q, dtype=float), self.q_min, self.q_max)
-        self.qd_goal = np.zeros(6) if qd is None else np.asarray(qd, dtype=float).copy()
+        self._q_goal = np.clip(np.asarray(q, dtype=float), self.q_min, self.q_max).tolist()
+        self._qd_goal = [0.0] * 6 if qd is None else np.asarray(qd, dtype=float).tolist()
 
     def set_velocity(self, qd: np.ndarray) -> None:
         self.mode = ServoMode.VELOCITY
-        self.qd_goal = np.asarray(qd, dtype=float).copy()
+        self._qd_goal = np.asarray(qd, dtype=float).tolist()
 
     def advance(self) -> None:
-        # Python floats: this runs every physics step, where NumPy's per-call cost dominated.
-        # The same operations in the same order as their NumPy forms, so the same bits.
-        vmax, amax = self.vmax.tolist(), self.amax.tolist()
+        # The same operations in the same order as their NumPy forms, so the same bits. A
+        # conditional expression is max's or min's own rule (the first argument unless the
+        # second is larger, or smaller), without the call.
+        vmax, amax = self._vmax, self._amax
         q_min, q_max = self._q_min, self._q_max
-        q_ref, qd_ref, qd_goal = self.q_ref.tolist(), self.qd_ref.tolist(), self.qd_goal.tolist()
+        q_ref, qd_ref, qd_goal = self._q_ref, self._qd_ref, self._qd_goal
         dt = self.dt
+        sqrt = math.sqrt
+        v_des = []
         if self.mode is ServoMode.VELOCITY:
-            v_des = []
             for i in range(6):
-                v = min(max(qd_goal[i], -vmax[i]), vmax[i])
+                hi, a2 = vmax[i], 2 * amax[i]
+                v = qd_goal[i]
+                v = -hi if -hi > v else v
+                v = hi if hi < v else v
                 # Brake so as to stop at a joint limit rather than hit it.
-                room_hi = math.sqrt(2 * amax[i] * max(q_max[i] - q_ref[i], 0.0))
-                room_lo = -math.sqrt(2 * amax[i] * max(q_ref[i] - q_min[i], 0.0))
-                v_des.append(min(max(v, room_lo), room_hi))
+                room = q_max[i] - q_ref[i]
+                room_hi = sqrt(a2 * (0.0 if room < 0.0 else room))
+                room = q_ref[i] - q_min[i]
+                room_lo = -sqrt(a2 * (0.0 if room < 0.0 else room))
+                v = room_lo if room_lo > v else v
+                v_des.append(room_hi if room_hi < v else v)
         else:
-            q_goal = self.q_goal.tolist()
-            v_des = []
+            q_goal = self._q_goal
             for i in range(6):
+                hi = vmax[i]
                 e = q_goal[i] - q_ref[i]
                 # Fastest approach that can still stop at the goal, then the speed and accel
                 # limits.
-                m = min(abs(e) / dt, math.sqrt(2 * amax[i] * abs(e)))
+                m, m2 = abs(e) / dt, sqrt(2 * amax[i] * abs(e))
+                m = m2 if m2 < m else m
                 approach = m if e > 0 else (-m if e < 0 else 0.0 * m)
-                v_des.append(min(max(qd_goal[i] + approach, -vmax[i]), vmax[i]))
+                v = qd_goal[i] + approach
+                v = -hi if -hi > v else v
+                v_des.append(hi if hi < v else v)
         qd_new, q_new = [], []
         for i in range(6):
-            dv = min(max(v_des[i] - qd_ref[i], -amax[i] * dt), amax[i] * dt)
+            lim = amax[i] * dt
+            dv = v_des[i] - qd_ref[i]
+            dv = -lim if -lim > dv else dv
+            dv = lim if lim < dv else dv
             qd = qd_ref[i] + dv
             qd_new.append(qd)
-            q_new.append(min(max(q_ref[i] + qd * dt, q_min[i]), q_max[i]))
-        self.qd_ref = np.array(qd_new)
-        self.q_ref = np.array(q_new)
+            q = q_ref[i] + qd * dt
+            q = q_min[i] if q_min[i] > q else q
+            q_new.append(q_max[i] if q_max[i] < q else q)
+        self._qd_ref = qd_new
+        self._q_ref = q_new
 
 
 @dataclasses.dataclass
@@ -524,18 +564,19 @@ class SubseaWorld:
         forces: dict[int, float] | None = None  # the contacts at the last step
         if self._faults.has_gusts:
             T_world_bases = self._add_gusts(T_world_bases)
-        for T_world_base in T_world_bases:
+        arm_poses = c.base_poses(arm.body, T_world_bases)
+        rov_poses = c.base_poses(self.rov_body, T_world_bases @ self._T_base_body)
+        for T_world_base, arm_pose, rov_pose in zip(T_world_bases, arm_poses, rov_poses,
+                                                    strict=True):  # fmt: skip
             self._time_s += self.dt_s
             self._steps += 1
             if self._time_s >= self._next_servo_change_s:
                 self._update_servo_limits()
-            c.set_base_pose(arm.body, T_world_base)
-            c.set_base_pose(self.rov_body, T_world_base @ self._T_base_body)
+            c.reset_base_pose(arm.body, arm_pose)
+            c.reset_base_pose(self.rov_body, rov_pose)
             self._record_base(T_world_base)
             self._servo.advance()
-            c.servo_joints(
-                arm.body, arm.joint_indices, self._servo.q_ref, self._servo.qd_ref, *gains
-            )
+            c.servo_joints(arm.body, arm.joint_indices, *self._servo.reference, *gains)
             for entry in self._valves:
                 spec = entry["spec"]
                 _, w = c.joint_state(entry["paddle"], 0)
@@ -891,11 +932,21 @@ class SubseaWorld:
         """Largest contact force between the arm (with its tool) and anything, this episode."""
         return max(self._max_force.values())
 
-    def hot_stab_outcome(self, name: str) -> HotStabOutcome:
-        """Score a hot-stab insertion from simulator state."""
+    def hot_stab_outcome(
+        self, name: str, T_world_tool: np.ndarray | None = None
+    ) -> HotStabOutcome:
+        """Score a hot-stab insertion from simulator state.
+
+        Args:
+            name: The receptacle.
+            T_world_tool: ``true_T_world_tool()`` if the caller has just read it, (4, 4), m;
+                None reads it.
+        """
         entry = self.interfaces[self._iface(name)]
         spec: HotStabSpec = entry["spec"]
-        T_iface_tool = entry["T_iface_world"] @ self.true_T_world_tool()
+        if T_world_tool is None:
+            T_world_tool = self.true_T_world_tool()
+        T_iface_tool = entry["T_iface_world"] @ T_world_tool
         depth = float(-T_iface_tool[2, 3])
         lateral = float(math.hypot(T_iface_tool[0, 3], T_iface_tool[1, 3]))
         cos_mis = float(np.clip(-T_iface_tool[2, 2], -1.0, 1.0))
