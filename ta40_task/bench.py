@@ -5,12 +5,16 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ta40_task.errors import TA40Error
 from ta40_task.kinematics import TA40, RobotDescription, fk, ik, ik_all, pose_error
 from ta40_task.versions import package_versions
+
+if TYPE_CHECKING:
+    from ta40_task.fixes import FixKind
 
 SOLVED_POS_M = 1e-4
 """A numerical IK answer counts as solved within 0.1 mm ..."""
@@ -263,25 +267,24 @@ class BenchBaselineError(TA40Error, ValueError):
     outputs; the message names the file and the field."""
 
 
-def episode_budget(records: list[dict], budgets_s: dict[str, float]) -> dict:
+def episode_budget(records: list[dict], budgets_s: dict[FixKind, float]) -> dict:
     """The stage budget of a set of episode records.
 
     Args:
         records: Episode records (``EpisodeRunner.run``).
         budgets_s: The processing time the executor allows each kind of fix (simulated time
-            from its capture to its use), seconds, by ``FixKind`` value: ``survey``,
-            ``stereo``, ``tracked``.
+            from its capture to its use), seconds (``ExecutorConfig.fix_budgets_s``).
 
     Returns:
         ``stages_s``: per stage of ``STAGES``, the median, 95th percentile and maximum over the
         episodes, seconds per episode; ``wall_time_s``, ``sim_time_s`` and
-        ``real_time_factor`` likewise; ``fixes``: per kind the number of fixes, their
+        ``real_time_factor`` likewise; ``fixes``: per kind (its value) the number of fixes, their
         processing time's median, p95, p99 and maximum (ms), the budget (ms), and every fix
         that overran it (``overruns``: seed, time s, ms); ``tracker_refreshes``: the feature
         searches that gave the tracker new points after a tracked fix's estimate (ms; each
         must be done before the next tracked capture, a track period later).
     """
-    from ta40_task.campaign import summary_stats
+    from ta40_task.campaign import fixes_of_kind, summary_stats
 
     out: dict = {"episodes": len(records), "successes": int(sum(r["success"] for r in records))}
     out["stages_s"] = {k: summary_stats([r["wall_breakdown_s"][k] for r in records])
@@ -290,15 +293,11 @@ def episode_budget(records: list[dict], budgets_s: dict[str, float]) -> dict:
         out[key] = summary_stats([r[key] for r in records])
     fixes = {}
     for kind, budget in budgets_s.items():
-        times, overruns = [], []
-        for r in records:
-            for fix, ms in zip(r["fixes"], r["fix_processing_ms"], strict=True):
-                if fix["kind"] != kind:
-                    continue
-                times.append(ms)
-                if ms > 1e3 * budget:
-                    overruns.append({"seed": r["seed"], "t_s": fix["t_s"], "ms": ms})
-        fixes[kind] = {**_ms_spread(times), "budget_ms": 1e3 * budget, "overruns": overruns}
+        found = fixes_of_kind(records, kind)
+        overruns = [{"seed": r["seed"], "t_s": fix["t_s"], "ms": ms}
+                    for r, fix, ms in found if ms > 1e3 * budget]  # fmt: skip
+        fixes[kind.value] = {**_ms_spread([ms for _, _, ms in found]), "budget_ms": 1e3 * budget,
+                             "overruns": overruns}  # fmt: skip
     out["fixes"] = fixes
     out["tracker_refreshes"] = _ms_spread(
         [ms for r in records for ms in r["fix_refresh_ms"] if ms > 0])
@@ -366,12 +365,10 @@ def bench_episode(env: str, task: str, episodes: int, seed: int, mode: str) -> d
         mode: ``closed``, ``open`` or ``oracle``.
     """
     from ta40_task.executor import Mode
-    from ta40_task.fixes import FixKind
     from ta40_task.run import EpisodeRunner
 
     runner = EpisodeRunner(env, task)
     records = [runner.run(s, Mode(mode)) for s in range(seed, seed + episodes)]
-    cfg = runner.executor_config
     return {
         "benchmark": "episode",
         "env": runner.cfg.id,
@@ -379,10 +376,6 @@ def bench_episode(env: str, task: str, episodes: int, seed: int, mode: str) -> d
         "mode": mode,
         "seed": seed,
         "setup_s": runner.setup_s,
-        **episode_budget(records, {
-            FixKind.SURVEY.value: cfg.survey_latency_s,
-            FixKind.STEREO.value: cfg.localisation_latency_s,
-            FixKind.TRACKED.value: cfg.track_latency_s,
-        }),
+        **episode_budget(records, runner.executor_config.fix_budgets_s),
         "versions": package_versions("ta40_task", "numpy", "pybullet", "opencv-python-headless"),
     }

@@ -27,6 +27,7 @@ import numpy as np
 from ta40_task.arm_model import load_arm_model
 from ta40_task.config import EnvConfig, load_env
 from ta40_task.errors import TA40Error
+from ta40_task.execution import ExecutorConfig
 from ta40_task.executor import Mode
 from ta40_task.fileio import dumps_strict, write_atomic
 from ta40_task.fixes import FixKind
@@ -457,8 +458,10 @@ def _block(records: list[dict]) -> dict:
             "final_estimate": summary_stats([r["base_err_mm"] for r in records]),
         },
         "iface_err_mm_all_fixes": summary_stats(iface),
+        # Against the budgets of the executor settings every campaign episode runs with.
         "fix_processing_ms": {
-            kind.value: summary_stats(_fix_ms(records, kind.value)) for kind in FixKind
+            kind.value: _fix_block(records, kind, budget)
+            for kind, budget in ExecutorConfig().fix_budgets_s.items()
         },
     }
 
@@ -477,15 +480,24 @@ def _steps_block(records: list[dict]) -> list[dict]:
     return out
 
 
-def _fix_ms(records: list[dict], kind: str) -> list[float]:
-    """The processing times of the accepted fixes of one kind (``FixKind`` value). Records
-    from before the kinds were told apart count a stereo fix as ``stereo``."""
+def fixes_of_kind(records: list[dict], kind: FixKind) -> list[tuple[dict, dict, float]]:
+    """``(record, fix, processing ms)`` of every accepted fix of one kind in some episode
+    records. Records from before the kinds were told apart count a stereo fix as ``stereo``."""
     return [
-        ms
+        (r, f, ms)
         for r in records
         for f, ms in zip(r.get("fixes", []), r.get("fix_processing_ms", []), strict=False)
-        if f.get("kind", "tracked" if f.get("tracked") else "stereo") == kind
+        if f.get("kind", "tracked" if f.get("tracked") else "stereo") == kind.value
     ]
+
+
+def _fix_block(records: list[dict], kind: FixKind, budget_s: float) -> dict:
+    """A kind of fix's processing times (ms: ``n``, median, p95, p99, max), its budget and
+    how many fixes overran it."""
+    ms = [m for _, _, m in fixes_of_kind(records, kind)]
+    budget_ms = 1e3 * budget_s
+    return {**summary_stats(ms), "p99": float(np.percentile(ms, 99)) if ms else None,
+            "budget_ms": budget_ms, "over_budget": sum(m > budget_ms for m in ms)}  # fmt: skip
 
 
 def summarise(records: list[dict], spec: CampaignSpec, elapsed_s: float, ran: int) -> dict:

@@ -354,6 +354,11 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     fix = summary["base_err_mm"]["survey_fix"]
     if fix["n"]:
         rows.append(("survey fix error", f"median {fix['median']:.2f} mm, p95 {fix['p95']:.2f} mm"))
+    budgets = [f"{kind} p99 {f['p99']:.0f} ms, {f['over_budget']} of {f['n']} over "
+               f"{f['budget_ms']:.0f}" for kind, f in summary["fix_processing_ms"].items()
+               if f["n"]]  # fmt: skip
+    if budgets:
+        rows.append(("fix processing", "; ".join(budgets)))
     if summary["episodes_per_min"] is not None:
         rows.append(("throughput", f"{summary['episodes_per_min']:.1f} episodes/min, real-time "
                                    f"factor {summary['real_time_factor']:.1f}"))  # fmt: skip

@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ta40_task.fixes import FixRecord, FixSource
+from ta40_task.fixes import FixKind, FixRecord, FixSource
 from ta40_task.kinematics import RobotDescription
 from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
 from ta40_task.motion.trajectory import JointTrajectory
@@ -150,6 +150,13 @@ class ExecutorConfig:
     retreat_max_speed_m_s: float = 0.2
     retreat_accel_m_s2: float = 1.0
     retreat_jerk_m_s3: float = 10.0
+
+    @property
+    def fix_budgets_s(self) -> dict[FixKind, float]:
+        """The processing time each kind of fix is allowed (simulated time from its capture
+        to its use), seconds."""
+        return {FixKind.SURVEY: self.survey_latency_s, FixKind.STEREO: self.localisation_latency_s,
+                FixKind.TRACKED: self.track_latency_s}  # fmt: skip
 
     def retreat_speed(self, closing_m_s: float) -> float:
         """The speed of a back-off (m/s) from a float compressed at ``closing_m_s`` (m/s)."""

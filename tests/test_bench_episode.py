@@ -16,6 +16,7 @@ from ta40_task.bench import (
     compare_budget,
     episode_budget,
 )
+from ta40_task.fixes import FixKind
 
 
 def record(seed: int, scale: float, fixes: list[tuple[str, float, float]]) -> dict:
@@ -42,7 +43,7 @@ RECORDS = [
     record(1, 2.0, [("survey", 380.0, 0.0), ("stereo", 320.0, 0.0), ("tracked", 60.0, 70.0)]),
     record(2, 3.0, [("tracked", 90.0, 80.0), ("stereo", 250.0, 0.0)]),
 ]
-BUDGETS = {"survey": 0.4, "stereo": 0.3, "tracked": 0.1}
+BUDGETS = {FixKind.SURVEY: 0.4, FixKind.STEREO: 0.3, FixKind.TRACKED: 0.1}
 
 
 def test_the_budget_has_every_stage_and_the_fixes_that_overran():

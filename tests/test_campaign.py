@@ -74,6 +74,36 @@ def test_the_summary_counts_the_seats_that_doubted_the_camera_mount():
     assert _block([old])["seat_checks"] == 0
 
 
+def test_the_summary_counts_the_fixes_that_overran_their_budget():
+    from ta40_task.campaign import _block
+    from ta40_task.execution import ExecutorConfig
+
+    budgets_ms = {k.value: 1e3 * v for k, v in ExecutorConfig().fix_budgets_s.items()}
+
+    def rec(*fixes):  # (kind, ms); a record from before the kinds has only "tracked"
+        return {"success": True, "reason": "none", "outcome_class": "success", "retries": 0,
+                "retry_time_s": 0.0, "base_err_mm": 0.5,
+                "fixes": [{"kind": k, "base_err_mm": 0.5, "iface_err_mm": 0.3} if k else
+                          {"tracked": False, "base_err_mm": 0.5, "iface_err_mm": 0.3}
+                          for k, _ in fixes],
+                "fix_processing_ms": [ms for _, ms in fixes]}  # fmt: skip
+
+    over = {k: b + 1.0 for k, b in budgets_ms.items()}
+    block = _block([
+        rec(("survey", over["survey"]), ("tracked", 10.0), ("tracked", over["tracked"])),
+        rec(("survey", budgets_ms["survey"]), ("stereo", 100.0)),  # at the budget: on time
+        rec((None, over["stereo"])),  # an old record's untyped stereo fix
+    ])["fix_processing_ms"]
+    assert {k: (b["n"], b["over_budget"]) for k, b in block.items()} == {
+        "survey": (2, 1), "stereo": (2, 1), "tracked": (2, 1)}
+    assert {k: b["budget_ms"] for k, b in block.items()} == budgets_ms
+    assert block["tracked"]["max"] == over["tracked"]
+    assert block["stereo"]["p99"] <= block["stereo"]["max"]
+    assert _block([rec()])["fix_processing_ms"]["survey"] == {
+        "n": 0, "median": None, "p95": None, "max": None, "p99": None,
+        "budget_ms": budgets_ms["survey"], "over_budget": 0}
+
+
 def test_sweep_runs_every_value(tmp_path):
     spec = _spec(tmp_path, episodes=1, sweep=Sweep.parse("drift.sigma_mm=0,20"),
                  env="subsea_panel")  # fmt: skip
