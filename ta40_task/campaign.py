@@ -500,6 +500,18 @@ def _fix_block(records: list[dict], kind: FixKind, budget_s: float) -> dict:
             "budget_ms": budget_ms, "over_budget": sum(m > budget_ms for m in ms)}  # fmt: skip
 
 
+def seed_ranges(seeds: list[int]) -> list[list[int]]:
+    """The distinct seeds as ``[first, last]`` runs of consecutive values, in order: a
+    campaign resumed with another ``--seed`` holds more than one."""
+    runs: list[list[int]] = []
+    for s in sorted(set(seeds)):
+        if runs and s == runs[-1][1] + 1:
+            runs[-1][1] = s
+        else:
+            runs.append([s, s])
+    return runs
+
+
 def summarise(records: list[dict], spec: CampaignSpec, elapsed_s: float, ran: int) -> dict:
     """The campaign summary: success with its Wilson interval, failures by cause, errors,
     throughput. ``episodes_per_min`` and ``real_time_factor`` are over the episodes this run
@@ -514,6 +526,7 @@ def summarise(records: list[dict], spec: CampaignSpec, elapsed_s: float, ran: in
         "task": spec.task,
         "mode": spec.mode.value,
         "seed": spec.seed,
+        "seed_ranges": seed_ranges([int(r["seed"]) for r in records]),
         "backend": spec.backend.value,
         "workers": spec.workers,
         **_block(records),

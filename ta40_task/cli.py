@@ -336,7 +336,9 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     lo, hi = summary["wilson95"]
     rows = [
         ("task / env", f"{summary['task']} on {summary['env']} ({summary['mode']})"),
-        ("episodes", f"{summary['episodes']} (seeds {spec.seed}..)"),
+        ("episodes", f"{summary['episodes']} (seeds "
+                     + ", ".join(f"{a}..{b}" if b > a else f"{a}" for a, b in
+                                 summary["seed_ranges"]) + ")"),
         ("success", f"{summary['successes']}/{summary['episodes']} = "
                     f"{100 * summary['success_rate']:.1f} %  (Wilson 95 % {100 * lo:.1f}.."
                     f"{100 * hi:.1f} %)"),

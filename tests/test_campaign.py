@@ -104,6 +104,14 @@ def test_the_summary_counts_the_fixes_that_overran_their_budget():
         "budget_ms": budgets_ms["survey"], "over_budget": 0}
 
 
+def test_the_summary_names_the_seeds_it_holds():
+    from ta40_task.campaign import seed_ranges
+
+    # A campaign resumed with another --seed, one seed recorded under two sweep values.
+    assert seed_ranges([100, 101, 0, 1, 2, 5, 102, 1]) == [[0, 2], [5, 5], [100, 102]]
+    assert seed_ranges([]) == []
+
+
 def test_sweep_runs_every_value(tmp_path):
     spec = _spec(tmp_path, episodes=1, sweep=Sweep.parse("drift.sigma_mm=0,20"),
                  env="subsea_panel")  # fmt: skip
