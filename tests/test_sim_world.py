@@ -158,6 +158,36 @@ def test_a_steps_worth_of_base_poses_has_the_bits_of_one_pose_at_a_time(world):
         c.base_poses(world.arm.body, bad)
 
 
+def test_the_adapter_records_what_it_draws_with_the_colours_pybullet_draws(world):
+    """Every body the world built through the adapter has its drawn geometry recorded, in the
+    colour PyBullet has for that link; the rest draw nothing but a hidden speck (the floor,
+    composited, and the solids a receptacle's mesh is drawn for)."""
+    import pybullet
+
+    from ta40_task.sim.bullet import BASE_LINK_INDEX
+
+    c = world.client
+    parts = c.drawn_parts()
+    bodies = {p.body for p in parts}
+    for body in {*world.site_bodies, world.rov_body, world.floor_body} - bodies:
+        for v in pybullet.getVisualShapeData(body, physicsClientId=c.id):
+            assert v[2] == pybullet.GEOM_BOX and max(v[3]) <= 2e-4, (body, v)
+    assert world.rov_body in bodies and world.panel_body in bodies
+    assert world.floor_body not in bodies and world.arm.body not in bodies
+    for p in parts:
+        assert bool(p.solids) != (p.mesh is not None)
+        colours = {tuple(v[7]) for v in pybullet.getVisualShapeData(p.body, physicsClientId=c.id)
+                   if v[1] == p.link}  # fmt: skip
+        assert len(colours) == 1
+        np.testing.assert_allclose(colours.pop(), p.rgba, atol=1e-6)
+    receptacles = [p for p in parts if p.mesh is not None]
+    assert len(receptacles) == len(world.interfaces)  # one drawn mesh each, its solids collide
+    (rov,) = [p for p in parts if p.body == world.rov_body]
+    assert rov.link == BASE_LINK_INDEX and len(rov.solids) == 1
+    paddles = [p for p in parts if p.body == world.interfaces.get("V-101", {}).get("paddle")]
+    assert [p.link for p in paddles] == [0]
+
+
 def test_encoders_are_noisy_and_quantised(world):
     res = ENV.arm.encoder_resolution_rad
     readings = np.array([world.read_joints() for _ in range(400)])

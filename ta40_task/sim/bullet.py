@@ -8,6 +8,7 @@ are looked up by their URDF names, never by hard-coded index.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
@@ -222,6 +223,28 @@ def _inverse_pose(T: np.ndarray) -> np.ndarray:
     return inv
 
 
+@dataclasses.dataclass(frozen=True)
+class DrawnPart:
+    """What PyBullet draws of one link of a body this adapter created (``load_urdf`` bodies
+    aside: PyBullet's ``getVisualShapeData`` describes theirs). It is the scene a renderer
+    other than PyBullet's needs.
+
+    Attributes:
+        body: Body id.
+        link: Link index; ``BASE_LINK_INDEX`` (-1) for the base.
+        solids: Boxes and cylinders, in the link's frame (empty when ``mesh`` is drawn).
+        mesh: A mesh, in the link's frame, drawn instead; None for solids. A textured face is
+            recorded as its bare quad.
+        rgba: The colour it is drawn in.
+    """
+
+    body: int
+    link: int
+    solids: tuple[Solid, ...]
+    mesh: Mesh | None
+    rgba: tuple[float, float, float, float]
+
+
 class BulletClient:
     """One PyBullet physics server, owned by this object.
 
@@ -238,6 +261,7 @@ class BulletClient:
 
     def __init__(self, gui: bool = False) -> None:
         self._base_com_offsets: dict[int, np.ndarray] = {}
+        self._drawn: list[DrawnPart] = []
         self._id: int | None = None
         if gui:
             require_display()
@@ -547,6 +571,7 @@ class BulletClient:
         mesh_rgba = None if mesh is None else tuple(mesh.rgba)
         mesh_drawn = False
         for rgba, group in chunks:
+            part: DrawnPart | None = None
             if not drawn or (rgba == mesh_rgba and mesh_drawn):
                 # Without a visual PyBullet draws the collision shapes: give it a speck hidden
                 # inside a solid instead.
@@ -557,8 +582,10 @@ class BulletClient:
                 )  # fmt: skip
             elif rgba == mesh_rgba:
                 visual, mesh_drawn = self._visual_mesh(mesh), True
+                part = DrawnPart(-1, BASE_LINK_INDEX, (), mesh, rgba)
             else:
                 visual = self._visual_array(group)
+                part = DrawnPart(-1, BASE_LINK_INDEX, tuple(group), None, rgba)
             body = pybullet.createMultiBody(
                 baseMass=0.0,
                 baseCollisionShapeIndex=self._collision_array(group),
@@ -570,6 +597,8 @@ class BulletClient:
             pybullet.changeVisualShape(
                 body, BASE_LINK_INDEX, rgbaColor=list(rgba), physicsClientId=self.id
             )
+            if part is not None:
+                self._drawn.append(dataclasses.replace(part, body=body))
             bodies.append(body)
         if drawn and mesh is not None and not mesh_drawn:
             raise BulletError(f"no solid has the mesh's colour {mesh_rgba}")
@@ -662,7 +691,11 @@ class BulletClient:
             linkJointAxis=[[0, 0, 1]], physicsClientId=self.id,
         )  # fmt: skip
         pybullet.changeVisualShape(body, 0, rgbaColor=list(rgba_edges), physicsClientId=self.id)
+        self._drawn.append(DrawnPart(body, 0, tuple(edges), None, tuple(rgba_edges)))
         if texture_png is not None:
+            quad = Mesh(np.array(verts), np.array([[0.0, 0.0, 1.0]] * 4),
+                        np.array([[0, 1, 2], [0, 2, 3]]), (1.0, 1.0, 1.0, 1.0))  # fmt: skip
+            self._drawn.append(DrawnPart(body, BASE_LINK_INDEX, (), quad, quad.rgba))
             tex = pybullet.loadTexture(str(texture_png), physicsClientId=self.id)
             if tex < 0:
                 raise BulletError(f"PyBullet could not load the texture {texture_png}")
@@ -698,6 +731,7 @@ class BulletClient:
             linkJointAxis=[[0, 0, 1]], physicsClientId=self.id,
         )  # fmt: skip
         pybullet.changeVisualShape(body, 0, rgbaColor=list(solids[0].rgba), physicsClientId=self.id)
+        self._drawn.append(DrawnPart(body, 0, tuple(solids), None, tuple(solids[0].rgba)))
         return body
 
     def joint_state(self, body: int, joint: int) -> tuple[float, float]:
@@ -756,8 +790,14 @@ class BulletClient:
         return max((-p[8] for p in pts), default=0.0)
 
     def remove_body(self, body: int) -> None:
-        """Remove a body from the world."""
+        """Remove a body from the world (PyBullet may give its id to a later body)."""
         pybullet.removeBody(body, physicsClientId=self.id)
+        self._base_com_offsets.pop(body, None)
+        self._drawn = [d for d in self._drawn if d.body != body]
+
+    def drawn_parts(self) -> tuple[DrawnPart, ...]:
+        """Everything drawn of the bodies this adapter created, in the order created."""
+        return tuple(self._drawn)
 
     def disable_collision(self, body_a: int, link_a: int, body_b: int, link_b: int) -> None:
         """Never collide these two links."""
