@@ -283,3 +283,26 @@ def test_tool_cylinders_collide_at_their_radius(angle):
             c.remove_body(probe)
     assert depths[0] == pytest.approx(0.0005, abs=5e-5)
     assert depths[1] == 0.0
+
+
+def test_a_removed_bodys_id_given_again_carries_nothing_of_it():
+    """PyBullet gives a removed body's id to the next body: the adapter's record of what it
+    draws, and its cached base COM offset, must then be the new body's."""
+    from ta40_task.panel.interfaces import Box, Cyl
+
+    red, blue = (1.0, 0.0, 0.0, 1.0), (0.0, 0.0, 1.0, 1.0)
+    with BulletClient() as c:
+        arm = TA40Arm(c, TA40)  # its base link's COM is off the link frame
+        c.base_poses(arm.body, np.eye(4)[None])  # caches that offset
+        (box,) = c.create_static_body([Box(np.eye(4), (0.1, 0.1, 0.1), red)], np.eye(4))
+        c.remove_body(box)
+        c.remove_body(arm.body)
+        T_joint = np.eye(4)
+        T_joint[:3, 3] = (1.0, 2.0, 3.0)
+        (new,) = c.create_static_body([Cyl(np.eye(4), 0.05, 0.2, blue)], T_joint)
+        assert new == arm.body  # the id comes back
+        assert [(p.body, p.link, p.rgba) for p in c.drawn_parts()] == [(new, -1, blue)]
+        T_to = np.eye(4)
+        T_to[:3, 3] = (0.5, 0.0, 0.0)
+        c.reset_base_pose(new, c.base_poses(new, T_to[None])[0])
+        np.testing.assert_allclose(c.link_pose(new, -1), T_to, atol=1e-12)
