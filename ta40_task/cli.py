@@ -357,7 +357,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     if fix["n"]:
         rows.append(("survey fix error", f"median {fix['median']:.2f} mm, p95 {fix['p95']:.2f} mm"))
     budgets = [f"{kind} p99 {f['p99']:.0f} ms, {f['over_budget']} of {f['n']} over "
-               f"{f['budget_ms']:.0f}" for kind, f in summary["fix_processing_ms"].items()
+               f"{f['budget_ms']:.0f} ms" for kind, f in summary["fix_processing_ms"].items()
                if f["n"]]  # fmt: skip
     if budgets:
         rows.append(("fix processing", "; ".join(budgets)))
