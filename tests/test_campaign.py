@@ -144,6 +144,21 @@ def test_campaign_bad_arguments_are_one_line(tmp_path, args, message):
     assert not (tmp_path / "c" / EPISODES_FILE).exists()
 
 
+def test_the_table_of_a_campaign_resumed_with_another_seed_names_both(tmp_path):
+    def table(seed: int) -> list[str]:
+        proc = subprocess.run(
+            [sys.executable, "-m", "ta40_task.cli", "campaign", "--env", "subsea_panel_docked",
+             "--task", "hot_stab", "--mode", "open", "--episodes", "1", "--seed", str(seed),
+             "--workers", "1", "--out", str(tmp_path / "c"), "--resume"],
+            capture_output=True, text=True,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        return [ln.split(None, 1) for ln in proc.stdout.splitlines() if ln.startswith("episodes")]
+
+    assert table(0) == [["episodes", "1 (seeds 0)"]]
+    assert table(3) == [["episodes", "2 (seeds 0, 3)"]]
+
+
 def test_progress_bar_shows_count_and_eta():
     import io
 
