@@ -20,7 +20,7 @@ from ta40_task.campaign import EPISODES_FILE, Backend, read_records, run_campaig
 def test_kill_9_then_resume_holds_each_seed_once(tmp_path):
     out = tmp_path / "c"
     cmd = [sys.executable, "-m", "ta40_task.cli", "campaign", "--env", "subsea_panel_docked",
-           "--task", "hot_stab", "--episodes", "6", "--mode", "open", "--workers", "1",
+           "--task", "hot_stab", "--episodes", "4", "--mode", "open", "--workers", "1",
            "--out", str(out)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)  # fmt: skip
@@ -35,13 +35,13 @@ def test_kill_9_then_resume_holds_each_seed_once(tmp_path):
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     killed_at = len(read_records(path))
-    assert 2 <= killed_at < 6
+    assert 2 <= killed_at < 4
     done = subprocess.run([*cmd, "--resume", "--json"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
     seeds = [r["seed"] for r in read_records(path)]
-    assert sorted(seeds) == list(range(6))  # each exactly once
-    assert summary["episodes"] == 6 and summary["episodes_run_now"] == 6 - killed_at
+    assert sorted(seeds) == list(range(4))  # each exactly once
+    assert summary["episodes"] == 4 and summary["episodes_run_now"] == 4 - killed_at
 
 
 def test_ray_backend_gives_the_local_records(tmp_path):

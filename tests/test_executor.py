@@ -143,8 +143,8 @@ def test_video_films_the_episode_without_changing_it(tmp_path):
     import cv2
 
     runner = EpisodeRunner("subsea_panel_docked", "hot_stab")
-    plain = runner.run(seed=2, mode=Mode.OPEN)
-    filmed = runner.run(seed=2, mode=Mode.OPEN, video=tmp_path / "ep.mp4")
+    plain = runner.run(seed=0, mode=Mode.OPEN)  # contact, a back-off and retries in 20 s
+    filmed = runner.run(seed=0, mode=Mode.OPEN, video=tmp_path / "ep.mp4")
     for key in ("success", "reason", "base_err_mm", "final_err_mm", "sim_time_s", "outcome"):
         assert filmed[key] == plain[key], key
     cap = cv2.VideoCapture(str(tmp_path / "ep.mp4"))
