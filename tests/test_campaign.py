@@ -113,11 +113,12 @@ def test_the_summary_names_the_seeds_it_holds():
 
 
 def test_sweep_runs_every_value(tmp_path):
-    spec = _spec(tmp_path, episodes=1, sweep=Sweep.parse("drift.sigma_mm=0,20"),
+    # 10 mm is the site's own sigma: its calibration is the other tests' (one session fewer).
+    spec = _spec(tmp_path, episodes=1, sweep=Sweep.parse("drift.sigma_mm=10,20"),
                  env="subsea_panel")  # fmt: skip
     summary = run_campaign(spec, progress=False)
     values = [v["value"] for v in summary["sweep"]["by_value"]]
-    assert values == [0.0, 20.0] and summary["episodes"] == 2
+    assert values == [10.0, 20.0] and summary["episodes"] == 2
     assert (spec.out / "success_vs_sweep.png").is_file()
     hashes = {r["config_hash"] for r in read_records(spec.out / EPISODES_FILE)}
     assert len(hashes) == 2
