@@ -306,10 +306,9 @@ def episode_budget(records: list[dict], budgets_s: dict[FixKind, float]) -> dict
 
 def _ms_spread(times: list[float]) -> dict:
     """``n`` and the median, p95, p99 and maximum of some times, ms (None without any)."""
-    from ta40_task.campaign import summary_stats
+    from ta40_task.campaign import tail_stats
 
-    spread = summary_stats(times)
-    spread["p99"] = float(np.percentile(times, 99)) if times else None
+    spread = tail_stats(times)
     return {"n": spread.pop("n"), **{f"{k}_ms": v for k, v in spread.items()}}
 
 

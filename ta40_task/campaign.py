@@ -425,6 +425,13 @@ def summary_stats(values: list[float]) -> dict:
             "max": float(a.max())}  # fmt: skip
 
 
+def tail_stats(values: list[float]) -> dict:
+    """``summary_stats`` and the 99th percentile (``p99``) of the same finite values: the
+    tail a latency budget is set against."""
+    a = [v for v in values if v is not None and math.isfinite(v)]
+    return {**summary_stats(a), "p99": float(np.percentile(a, 99)) if a else None}
+
+
 def _block(records: list[dict]) -> dict:
     n = len(records)
     wins = sum(bool(r["success"]) for r in records)
@@ -496,8 +503,8 @@ def _fix_block(records: list[dict], kind: FixKind, budget_s: float) -> dict:
     how many fixes overran it."""
     ms = [m for _, _, m in fixes_of_kind(records, kind)]
     budget_ms = 1e3 * budget_s
-    return {**summary_stats(ms), "p99": float(np.percentile(ms, 99)) if ms else None,
-            "budget_ms": budget_ms, "over_budget": sum(m > budget_ms for m in ms)}  # fmt: skip
+    return {**tail_stats(ms), "budget_ms": budget_ms,
+            "over_budget": sum(m > budget_ms for m in ms)}  # fmt: skip
 
 
 def seed_ranges(seeds: list[int]) -> list[list[int]]:
