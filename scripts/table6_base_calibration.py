@@ -35,7 +35,7 @@ from ta40_task.config import load_env
 from ta40_task.kinematics import fk
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import translate
-from ta40_task.survey import build_localiser
+from ta40_task.control.localiser import build_localiser
 from ta40_task.vision.features import stereo_match
 from ta40_task.vision.pose import rigid_ransac
 from ta40_task.vision.rig import StereoCalibration
@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     cad = PanelCAD.from_config(cfg)
     rows = []
     with SubseaWorld(cfg, args.seed, q0=np.radians(TABLE6_Q_DEG[0])) as world:
-        loc = build_localiser(cfg, calib, world.robot, default_cache_dir())
+        loc = build_localiser(cad, calib, world.robot, default_cache_dir())
         texture = cad.texture()
         plate = None
         for q_deg, diss in zip(TABLE6_Q_DEG, TABLE6_ERR_MM, strict=True):

@@ -403,11 +403,11 @@ class SubseaPanelEnv(gym.Env):
 
     def _ensure_localiser(self):
         if self._localiser is None:
+            from ta40_task.control.localiser import build_localiser
             from ta40_task.sim.calibration_site import calibration_for_env
-            from ta40_task.survey import build_localiser
 
             self._calib = calibration_for_env(self.cfg, seed=0)
-            self._localiser = build_localiser(self.cfg, self._calib, self.model, self.cache_dir)
+            self._localiser = build_localiser(self.cad, self._calib, self.model, self.cache_dir)
         return self._localiser
 
     def _close_world(self) -> None:

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from ta40_task.campaign import Backend, CampaignSpec
-from ta40_task.executor import Mode
+from ta40_task.apps.campaign import Backend, CampaignSpec
+from ta40_task.control.executor import Mode
 
 TIMINGS = {"wall_time_s", "real_time_factor", "setup_s", "fix_processing_ms", "fix_refresh_ms",
            "wall_breakdown_s"}

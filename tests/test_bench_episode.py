@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from ta40_task.bench import (
+from ta40_task.apps.bench import (
     REGRESSION_FLOOR_S,
     STAGES,
     BenchBaselineError,
@@ -16,7 +16,7 @@ from ta40_task.bench import (
     compare_budget,
     episode_budget,
 )
-from ta40_task.fixes import FixKind
+from ta40_task.control.fixes import FixKind
 
 
 def record(seed: int, scale: float, fixes: list[tuple[str, float, float]]) -> dict:
@@ -93,7 +93,7 @@ def test_a_baseline_without_a_stage_is_refused_by_name():
 
 
 def _bench(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "ta40_task.cli", "bench", "episode", *args],
+    return subprocess.run([sys.executable, "-m", "ta40_task.apps.cli", "bench", "episode", *args],
                           capture_output=True, text=True)  # fmt: skip
 
 

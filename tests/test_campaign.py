@@ -12,7 +12,7 @@ import pytest
 from campaign_helpers import spec as _spec
 from campaign_helpers import without_timings as _without_timings
 
-from ta40_task.campaign import (
+from ta40_task.apps.campaign import (
     EPISODES_FILE,
     CampaignError,
     Sweep,
@@ -22,7 +22,7 @@ from ta40_task.campaign import (
     run_job,
     wilson95,
 )
-from ta40_task.executor import Mode
+from ta40_task.control.executor import Mode
 
 
 def test_wilson_interval():
@@ -60,7 +60,7 @@ def test_summary_plots_and_refusal_to_overwrite(tmp_path):
 
 
 def test_the_summary_counts_the_seats_that_doubted_the_camera_mount():
-    from ta40_task.campaign import _block
+    from ta40_task.apps.campaign import _block
 
     def rec(*fits):
         return {"success": True, "reason": "none", "outcome_class": "success", "retries": 0,
@@ -75,10 +75,10 @@ def test_the_summary_counts_the_seats_that_doubted_the_camera_mount():
 
 
 def test_the_summary_counts_the_fixes_that_overran_their_budget():
-    from ta40_task.campaign import _block
-    from ta40_task.execution import ExecutorConfig
+    from ta40_task.apps.campaign import _block
+    from ta40_task.control.execution import ExecutorConfig
 
-    budgets_ms = {k.value: 1e3 * v for k, v in ExecutorConfig().fix_budgets_s.items()}
+    budgets_ms = {k.value: 1e3 * v for k, v in ExecutorConfig().fixes.budgets_s.items()}
 
     def rec(*fixes):  # (kind, ms); a record from before the kinds has only "tracked"
         return {"success": True, "reason": "none", "outcome_class": "success", "retries": 0,
@@ -105,7 +105,7 @@ def test_the_summary_counts_the_fixes_that_overran_their_budget():
 
 
 def test_the_summary_names_the_seeds_it_holds():
-    from ta40_task.campaign import seed_ranges
+    from ta40_task.apps.campaign import seed_ranges
 
     # A campaign resumed with another --seed, one seed recorded under two sweep values.
     assert seed_ranges([100, 101, 0, 1, 2, 5, 102, 1]) == [[0, 2], [5, 5], [100, 102]]
@@ -135,7 +135,7 @@ def test_sweep_runs_every_value(tmp_path):
 )  # fmt: skip
 def test_campaign_bad_arguments_are_one_line(tmp_path, args, message):
     proc = subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", "campaign", "--env", "subsea_panel_docked",
+        [sys.executable, "-m", "ta40_task.apps.cli", "campaign", "--env", "subsea_panel_docked",
          "--task", "hot_stab", "--out", str(tmp_path / "c"), *args],
         capture_output=True, text=True,
     )  # fmt: skip
@@ -148,7 +148,7 @@ def test_campaign_bad_arguments_are_one_line(tmp_path, args, message):
 def test_the_table_of_a_campaign_resumed_with_another_seed_names_both(tmp_path):
     def table(seed: int) -> list[str]:
         proc = subprocess.run(
-            [sys.executable, "-m", "ta40_task.cli", "campaign", "--env", "subsea_panel_docked",
+            [sys.executable, "-m", "ta40_task.apps.cli", "campaign", "--env", "subsea_panel_docked",
              "--task", "hot_stab", "--mode", "open", "--episodes", "1", "--seed", str(seed),
              "--workers", "1", "--out", str(tmp_path / "c"), "--resume"],
             capture_output=True, text=True,
@@ -163,7 +163,7 @@ def test_the_table_of_a_campaign_resumed_with_another_seed_names_both(tmp_path):
 def test_progress_bar_shows_count_and_eta():
     import io
 
-    from ta40_task.campaign import _progress
+    from ta40_task.apps.campaign import _progress
 
     buf = io.StringIO()
     t0 = time.perf_counter() - 10.0  # 10 s for the first 2 of 6

@@ -14,12 +14,12 @@ import pytest
 from campaign_helpers import spec as _spec
 from campaign_helpers import without_timings as _without_timings
 
-from ta40_task.campaign import EPISODES_FILE, Backend, read_records, run_campaign
+from ta40_task.apps.campaign import EPISODES_FILE, Backend, read_records, run_campaign
 
 
 def test_kill_9_then_resume_holds_each_seed_once(tmp_path):
     out = tmp_path / "c"
-    cmd = [sys.executable, "-m", "ta40_task.cli", "campaign", "--env", "subsea_panel_docked",
+    cmd = [sys.executable, "-m", "ta40_task.apps.cli", "campaign", "--env", "subsea_panel_docked",
            "--task", "hot_stab", "--episodes", "4", "--mode", "open", "--workers", "1",
            "--out", str(out)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

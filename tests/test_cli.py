@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from ta40_task.cli import main
+from ta40_task.apps.cli import main
 
 IK_KEYS = {
     "analytic_per_s",
@@ -24,7 +24,7 @@ IK_KEYS = {
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", *args], capture_output=True, text=True
+        [sys.executable, "-m", "ta40_task.apps.cli", *args], capture_output=True, text=True
     )
 
 

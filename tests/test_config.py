@@ -94,7 +94,7 @@ def test_overrides_are_validated():
 def test_cli_reports_a_bad_site_file_in_one_line(tmp_path):
     path = _write(tmp_path, lambda r: r["site"].update(colour="red"))
     proc = subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", "render", "--env", str(path), "--out",
+        [sys.executable, "-m", "ta40_task.apps.cli", "render", "--env", str(path), "--out",
          str(tmp_path / "out")],
         capture_output=True, text=True,
     )  # fmt: skip

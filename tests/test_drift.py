@@ -10,20 +10,19 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from ta40_task.errors import TA40Error
+from ta40_task.errors import KinematicsInputError, TA40Error
+from ta40_task.kinematics.se3 import offset_to_transform, transform_to_offset
 from ta40_task.sim.drift import (
     BLOCK_STEPS,
     BaseMotion,
     BaseTrajectoryRecorder,
-    DockingEnvelope,
     DriftConfigError,
     DriftParams,
     DriftProcess,
     DriftProfile,
-    offset_to_transform,
     simulate_base_trajectory,
-    transform_to_offset,
 )
+from ta40_task.tasks.docking import DockingEnvelope, DockingEnvelopeError
 
 P = DriftProfile
 DT_S = 0.1
@@ -420,7 +419,7 @@ def test_bad_dt_raises(dt_s):
     ],
 )
 def test_bad_envelope_raises_naming_the_field(kwargs, field):
-    with pytest.raises(DriftConfigError, match=field):
+    with pytest.raises(DockingEnvelopeError, match=field):
         DockingEnvelope(**kwargs)
 
 
@@ -430,10 +429,12 @@ def test_bad_arguments_raise_naming_them():
         DriftProcess(params, DT_S, 42)  # type: ignore[arg-type]
     with pytest.raises(DriftConfigError, match="n_steps"):
         DriftProcess(params, DT_S, np.random.default_rng(0)).sample(-1)
-    with pytest.raises(DriftConfigError, match="offset"):
+    with pytest.raises(KinematicsInputError, match="offset"):
         offset_to_transform(np.zeros(5))
-    with pytest.raises(DriftConfigError, match="T"):
+    with pytest.raises(KinematicsInputError, match="T"):
         transform_to_offset(np.eye(3))
+    with pytest.raises(DockingEnvelopeError, match="rng"):
+        DockingEnvelope().sample(42)  # type: ignore[arg-type]
     with pytest.raises(DriftConfigError, match="T_world_dock_nominal"):
         BaseMotion(
             np.diag([2.0, 1, 1, 1]), DockingEnvelope(), params, DT_S, np.random.default_rng()

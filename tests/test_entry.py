@@ -1,4 +1,4 @@
-"""The hold before an entry (``ta40_task.entry``), driven without the simulator: a fake arm that
+"""The hold before an entry (``ta40_task.control.entry``), driven without the simulator: a fake arm that
 follows every command, a fake fix source, the real supervisor and monitor."""
 
 from __future__ import annotations
@@ -8,15 +8,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ta40_task.entry import HOLD_FOLLOW_M, hold_for_entry
-from ta40_task.execution import Attempt, ExecutorConfig
-from ta40_task.executor import Executor
-from ta40_task.fixes import FixKind, FixRecord
+from ta40_task.control.entry import HOLD_FOLLOW_M, hold_for_entry
+from ta40_task.control.execution import Attempt, ExecutorConfig
+from ta40_task.control.executor import Executor
+from ta40_task.control.fixes import FixKind, FixRecord
+from ta40_task.control.supervisor import Decision, EngagementMonitor, Phase, Supervisor
 from ta40_task.kinematics import fk
 from ta40_task.kinematics.robot import TA40
 from ta40_task.motion.compliance import FloatFollower
 from ta40_task.robot_interface import ToolReading
-from ta40_task.supervisor import Decision, EngagementMonitor, Phase, Supervisor
 from ta40_task.tasks.survey_plan import Q_REF
 
 
@@ -53,7 +53,7 @@ class _Fixes:
         self.last_sigma_m: float | None = None
         self.view_occluded = False
 
-    def drift_at(self, p_work):
+    def drift_at(self, p_work, window_s, min_fixes):
         return np.zeros(3) if len(self.log) >= 2 else None
 
     def on_the_fly(self, T_pb, p_work):

@@ -8,10 +8,11 @@ import sys
 import numpy as np
 import pytest
 
-from ta40_task.executor import Mode
+from ta40_task.apps.run import EpisodeRunner, run_episode
+from ta40_task.control.executor import Mode
+from ta40_task.control.fixes import FixConfig
 from ta40_task.motion.trajectory import JointTrajectory, check_limits
 from ta40_task.robot_interface import CommandRecorder
-from ta40_task.run import EpisodeRunner, run_episode
 
 
 @pytest.mark.parametrize(
@@ -113,7 +114,7 @@ def _task_file(tmp_path, mutate):
 def test_ta40_run_rejects_a_bad_task_file_in_one_line(tmp_path, mutate, field):
     path = _task_file(tmp_path, mutate)
     proc = subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", "run", "--env", "subsea_panel_docked",
+        [sys.executable, "-m", "ta40_task.apps.cli", "run", "--env", "subsea_panel_docked",
          "--task", str(path), "--json"],
         capture_output=True, text=True,
     )  # fmt: skip
@@ -157,7 +158,7 @@ def test_video_films_the_episode_without_changing_it(tmp_path):
 
 def test_ta40_run_rejects_a_video_name_that_is_not_mp4(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", "run", "--env", "subsea_panel_docked",
+        [sys.executable, "-m", "ta40_task.apps.cli", "run", "--env", "subsea_panel_docked",
          "--task", "hot_stab", "--video", str(tmp_path / "ep.avi")],
         capture_output=True, text=True,
     )  # fmt: skip
@@ -170,8 +171,7 @@ def test_fixes_are_extrapolated_along_the_drift():
     base will be ``drift_lead_s`` after now; a fast pair is capped, an old pair is not used."""
     import types
 
-    from ta40_task.executor import ExecutorConfig
-    from ta40_task.fixes import FixSource
+    from ta40_task.control.fixes import FixSource
 
     def T_at(t, v):  # the panel seen from a base that moves at v (panel frame), m/s
         T = np.eye(4)
@@ -181,7 +181,7 @@ def test_fixes_are_extrapolated_along_the_drift():
     p_work = np.array([0.1, -0.2, 0.05])
     v = np.array([0.01, -0.004, 0.002])
     robot = types.SimpleNamespace(time_s=2.9)
-    fs = FixSource(robot, None, ExecutorConfig(), None, on_image_fault=lambda why: None)
+    fs = FixSource(robot, None, FixConfig(), None, on_image_fault=lambda why: None)
     assert fs.last_update is None
     assert np.array_equal(fs.extrapolated(T_at(2.0, v), 2.0, p_work), T_at(2.0, v))
     got = fs.extrapolated(T_at(2.6, v), 2.6, p_work)
@@ -202,13 +202,12 @@ def test_an_engaged_extrapolation_never_carries_the_work_inwards():
     points in, kept when it points out, and the move across is kept either way."""
     import types
 
-    from ta40_task.executor import ExecutorConfig
-    from ta40_task.fixes import FixSource
+    from ta40_task.control.fixes import FixSource
 
     rng = np.random.default_rng(15)
     p_work = np.array([0.1, -0.2, 0.05])
     robot = types.SimpleNamespace(time_s=3.0)
-    fs = FixSource(robot, None, ExecutorConfig(), None, on_image_fault=lambda why: None)
+    fs = FixSource(robot, None, FixConfig(), None, on_image_fault=lambda why: None)
     for _ in range(50):
         z = rng.normal(size=3)
         z /= np.linalg.norm(z)
@@ -269,8 +268,7 @@ def _fix_source_with(tracker, stereo_result):
     counts the stereo localisations asked for in ``stereo_calls``."""
     import types
 
-    from ta40_task.executor import ExecutorConfig
-    from ta40_task.fixes import FixSource
+    from ta40_task.control.fixes import FixSource
 
     frame = types.SimpleNamespace(image=None, left=None, right=None)
     robot = types.SimpleNamespace(
@@ -283,7 +281,7 @@ def _fix_source_with(tracker, stereo_result):
         return stereo_result
 
     localiser = types.SimpleNamespace(localise=localise, left_matches=lambda *a: ())
-    fs = FixSource(robot, localiser, ExecutorConfig(), tracker, on_image_fault=lambda why: None)
+    fs = FixSource(robot, localiser, FixConfig(), tracker, on_image_fault=lambda why: None)
     fs.stereo_calls = 0
     fs.last_fix_s = 4.8
     return fs
@@ -293,7 +291,7 @@ def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
     """A good track is used (low latency, no stereo pair); a failed track is followed by a
     stereo localisation; a good track turned away by the gate is not (the stereo fix would be
     turned away too) and the tracker keeps its points."""
-    from ta40_task.fixes import FixKind
+    from ta40_task.control.fixes import FixKind
 
     current = np.eye(4)
     p_work = np.zeros(3)
@@ -332,7 +330,7 @@ def test_on_the_fly_fixes_are_tracked_first_and_fall_back_to_stereo():
                          [(-5.0, 0.0, True), (5.0, 0.0, False), (20.0, 30.0, True),
                           (40.0, 30.0, False)])  # fmt: skip
 def test_a_tool_may_be_in_its_interface_as_far_as_the_estimate_is_in_doubt(z_mm, doubt_mm, inside):
-    from ta40_task.segment import _in_interface
+    from ta40_task.control.segment import _in_interface
 
     T_panel_iface = np.eye(4)
     T_panel_iface[:3, 3] = (0.3, 0.2, 0.12)
@@ -347,7 +345,7 @@ def test_the_inward_axis_points_from_the_mouth_into_the_interface():
     """A point moved along it, seen from the base, goes deeper behind the mouth."""
     from scipy.spatial.transform import Rotation
 
-    from ta40_task.segment import _in_interface, _inward_axis
+    from ta40_task.control.segment import _in_interface, _inward_axis
 
     rng = np.random.default_rng(16)
     for _ in range(20):
@@ -371,8 +369,8 @@ def test_a_bad_camera_frame_is_logged_by_the_supervisor_of_the_run():
     of the run under way (``run`` replaces it), as the cameras' HOLD."""
     import types
 
-    from ta40_task.executor import Executor
-    from ta40_task.supervisor import Decision, Phase, Supervisor
+    from ta40_task.control.executor import Executor
+    from ta40_task.control.supervisor import Decision, Phase, Supervisor
 
     robot = types.SimpleNamespace(time_s=7.0)
     ex = Executor(robot, None, None, None, None, np.eye(4), 0.5)
@@ -387,7 +385,7 @@ def test_a_bad_camera_frame_is_logged_by_the_supervisor_of_the_run():
 def test_a_blend_at_the_end_of_a_path_is_checked_for_as_long_as_it_runs(k_from_end):
     # At the path's end the loop holds its last sample while a blend runs on. A correction that
     # arrives while the arm still moves there would stop it dead; the check must see that.
-    from ta40_task.executor import ExecutorConfig
+    from ta40_task.control.executor import ExecutorConfig
     from ta40_task.kinematics.robot import TA40
     from ta40_task.motion.blend import blend_weights
 
@@ -414,7 +412,7 @@ def test_a_blend_at_the_end_of_a_path_is_checked_for_as_long_as_it_runs(k_from_e
 def test_a_back_off_outruns_what_closes_in_on_the_tool(closing_mm_s, expected_mm_s):
     """A float being compressed faster than the usual retreat is left faster than it closes,
     within the arm's reach of speed."""
-    from ta40_task.executor import ExecutorConfig
+    from ta40_task.control.executor import ExecutorConfig
 
     cfg = ExecutorConfig()
     speed = cfg.retreat_speed(1e-3 * closing_mm_s)
@@ -451,8 +449,8 @@ def test_a_watched_move_in_free_water_is_left_the_moment_the_tool_touches():
     """Moving at the hold, a tool thrown onto the interface stops the move at once: the
     move ends where it was commanded then, still moving (the retreat brakes it), and the
     compression's rate is known for the retreat to outrun it."""
-    from ta40_task.executor import Executor
-    from ta40_task.supervisor import Decision, EngagementMonitor, Supervisor
+    from ta40_task.control.executor import Executor
+    from ta40_task.control.supervisor import Decision, EngagementMonitor, Supervisor
 
     robot = _ArmThrownOnThePanel(touch_step=10)
     ex = Executor(robot, None, None, None, None, np.eye(4), 0.5)

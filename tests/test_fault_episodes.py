@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import pytest
 
-import ta40_task.run as run_mod
+import ta40_task.apps.run as run_mod
+from ta40_task.apps.run import EpisodeRunner
 from ta40_task.config import load_env
-from ta40_task.executor import Mode
-from ta40_task.run import EpisodeRunner
+from ta40_task.control.executor import Mode
 
 ENV = load_env("subsea_panel")
 NOTICE_S = 1.0  # a fault is noticed at the first capture or control step after it starts

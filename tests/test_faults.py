@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from ta40_task.campaign import Sweep
+from ta40_task.apps.campaign import Sweep
 from ta40_task.config import EnvConfigError, load_env
 from ta40_task.faults import FaultKind, FaultsConfig
 from ta40_task.sim.faults import FaultSchedule

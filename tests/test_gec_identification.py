@@ -217,7 +217,7 @@ def test_ta40_calibrate_tracker_restores_sub_0_15_mm_accuracy(tmp_path):
 
     out = tmp_path / "arm.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", "calibrate", "--env", "subsea_panel",
+        [sys.executable, "-m", "ta40_task.apps.cli", "calibrate", "--env", "subsea_panel",
          "--poses", "40", "--noise-mm", "0.1", "--method", "tracker", "--seed", "3",
          "--out", str(out), "--json"],
         capture_output=True, text=True,
@@ -230,7 +230,7 @@ def test_ta40_calibrate_tracker_restores_sub_0_15_mm_accuracy(tmp_path):
     saved = json.loads(out.read_text())
     assert np.array(saved["eps"]).shape == (7, 6) and len(saved["errors"]) == 25
     few = subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", "calibrate", "--env", "subsea_panel",
+        [sys.executable, "-m", "ta40_task.apps.cli", "calibrate", "--env", "subsea_panel",
          "--poses", "8", "--out", str(tmp_path / "few.json")],
         capture_output=True, text=True,
     )  # fmt: skip
@@ -279,7 +279,7 @@ def test_ta40_calibrate_pose_measurement_identifies_the_orientation(tmp_path):
 
     out = tmp_path / "arm.json"
     base = [
-        sys.executable, "-m", "ta40_task.cli", "calibrate", "--env", "subsea_panel_arm_errors",
+        sys.executable, "-m", "ta40_task.apps.cli", "calibrate", "--env", "subsea_panel_arm_errors",
         "--poses", "40", "--noise-mm", "0.1", "--seed", "1",
     ]  # fmt: skip
     proc = subprocess.run(

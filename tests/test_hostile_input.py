@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 import yaml
 
+from ta40_task.apps.cli import main
 from ta40_task.arm_model import MODEL_FORMAT
 from ta40_task.assets import envs_dir
-from ta40_task.cli import main
 from ta40_task.tasks.schema import PROGRAMS_DIR
 from ta40_task.vision.camera import PinholeCamera
 from ta40_task.vision.rig import StereoCalibration

@@ -144,7 +144,7 @@ def tasks_modules() -> list[str]:
     )
 
 
-@pytest.mark.parametrize("root", ["ta40_task.executor", *tasks_modules()])
+@pytest.mark.parametrize("root", ["ta40_task.control.executor", *tasks_modules()])
 def test_controller_side_never_loads_the_simulator(root):
     # Transitively: a helper that the executor or a task module imports must not bring in
     # simulator state either (supervisor.py, once the executor imports it, is covered too).

@@ -27,7 +27,7 @@ def calibration_file(tmp_path_factory):
 
 def run(*args):
     return subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", *args], capture_output=True, text=True
+        [sys.executable, "-m", "ta40_task.apps.cli", *args], capture_output=True, text=True
     )
 
 

@@ -10,16 +10,16 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ta40_task.apps.run import run_episode
 from ta40_task.config import load_env
-from ta40_task.executor import Mode
+from ta40_task.control.executor import Mode
+from ta40_task.control.supervisor import Decision, Supervisor, SupervisorConfig
 from ta40_task.kinematics import fk
 from ta40_task.motion.cartesian import plan_path
 from ta40_task.motion.trajectory import MotionStatus, check_limits
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
-from ta40_task.run import run_episode
 from ta40_task.sim.urdf import robot_with_tool
-from ta40_task.supervisor import Decision, Supervisor, SupervisorConfig
 from ta40_task.tasks.plan import check_frames, path_in_panel, plan_program
 from ta40_task.tasks.schema import PROGRAMS_DIR, TaskFileError, load_task, read_path_csv
 from ta40_task.tasks.survey_plan import Q_REF
@@ -239,7 +239,7 @@ def test_a_path_is_refused_when_its_times_do_not_increase():
 
 
 def test_a_path_program_validates_and_runs_closed_loop():
-    from ta40_task.validate import validate_program
+    from ta40_task.apps.validate import validate_program
 
     report = validate_program("valve_curved_guide", "subsea_panel", samples=0, seed=0)
     assert report["feasible"], report["failures"][:1]
@@ -255,7 +255,7 @@ def test_a_path_through_the_panel_is_refused_before_the_arm_moves_along_it(tmp_p
     # Half-way, 40 mm behind the face beside V-101 (whose mouth stands 120 mm proud of it).
     rows = [HEADER, "0,0,0.2,180,0,0", "-0.15,0,-0.16,180,0,0", "0,0,0.04,180,0,0"]
     path = _path_task(tmp_path, rows)
-    from ta40_task.validate import validate_program
+    from ta40_task.apps.validate import validate_program
 
     report = validate_program(str(path), "subsea_panel", samples=0, seed=0)
     assert not report["feasible"]

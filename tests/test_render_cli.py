@@ -14,7 +14,7 @@ from ta40_task.vision.camera import APPENDIX_B_LEFT, APPENDIX_B_RIGHT
 
 def run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", *args], capture_output=True, text=True
+        [sys.executable, "-m", "ta40_task.apps.cli", *args], capture_output=True, text=True
     )
 
 

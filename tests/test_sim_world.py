@@ -11,8 +11,8 @@ from sim_oracle import T_iface_tool, line, move_to
 
 from ta40_task.config import load_env
 from ta40_task.kinematics import TA40
+from ta40_task.kinematics.se3 import offset_to_transform, transform_to_offset
 from ta40_task.panel.interfaces import HotStabSpec, ToolKind, ValveClass4Spec
-from ta40_task.sim.drift import offset_to_transform, transform_to_offset
 from ta40_task.sim.world import ServoMode, SimulationError, SubseaWorld, _Servo
 
 ENV = load_env("subsea_panel")

@@ -6,8 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ta40_task.config import TaskName, load_env
-from ta40_task.sites import (
+from ta40_task.apps.sites import (
     EDGE_M,
     INTERFACE_SPACING_M,
     SiteTrial,
@@ -16,6 +15,7 @@ from ta40_task.sites import (
     summarise,
     write_site,
 )
+from ta40_task.config import TaskName, load_env
 
 BASE = load_env("subsea_panel")
 
@@ -84,7 +84,7 @@ def test_bad_trials_name_the_argument(field, value):
 def test_the_site_report_warns_of_what_is_out_of_reach_and_draws_it(tmp_path):
     import json
 
-    from ta40_task.site_report import site_report
+    from ta40_task.apps.site_report import site_report
 
     site = generate_site(np.random.default_rng([2026, 20]), TaskName.HOT_STAB, 20, BASE)
     report = site_report(str(write_site(site, tmp_path / "sites")), tmp_path / "report")
@@ -107,8 +107,8 @@ def test_the_site_report_warns_of_what_is_out_of_reach_and_draws_it(tmp_path):
 
 
 def test_the_site_report_gives_the_reach_of_the_users_own_programs(tmp_path):
+    from ta40_task.apps.site_report import site_report
     from ta40_task.errors import TA40Error
-    from ta40_task.site_report import site_report
 
     report = site_report("subsea_panel_manifold", tmp_path / "r", tasks=("valves_v12_v13",))
     per = report["programs"]["valves_v12_v13"]
@@ -123,8 +123,8 @@ def test_the_site_report_gives_the_reach_of_the_users_own_programs(tmp_path):
 
 
 def test_sites_sharing_a_rig_and_a_water_share_one_calibration(tmp_path):
+    from ta40_task.apps.sites import draw_rig
     from ta40_task.sim.calibration_site import calibration_cache_key, calibration_session_config
-    from ta40_task.sites import draw_rig
 
     fleet = [draw_rig(np.random.default_rng([5, 1, r]), BASE) for r in range(2)]
     keys: dict[tuple, set] = {}

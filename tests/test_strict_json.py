@@ -10,8 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from ta40_task.campaign import _Appender, read_records
-from ta40_task.cli import _print_json
+from ta40_task.apps.campaign import _Appender, read_records
+from ta40_task.apps.cli import _print_json
 from ta40_task.fileio import dumps_strict
 
 
@@ -63,7 +63,7 @@ def test_stdout_holds_only_the_json_while_c_code_prints(tmp_path):
     # PyBullet's GUI prints on file descriptor 1 from C, buffered when stdout is a pipe.
     code = (
         "import ctypes, os\n"
-        "from ta40_task import cli\n"
+        "from ta40_task.apps import cli\n"
         "with cli._stdout_for_json_only():\n"
         "    os.write(1, b'raw noise\\n')\n"
         "    ctypes.CDLL(None).printf(b'buffered C noise\\n')\n"
@@ -82,7 +82,7 @@ def test_stdout_holds_only_the_json_while_c_code_prints(tmp_path):
 def test_run_json_is_strict():
     # One real valve episode (about 20 s with warm caches): its final_err_mm does not apply.
     proc = subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", "run", "--env", "subsea_panel", "--task",
+        [sys.executable, "-m", "ta40_task.apps.cli", "run", "--env", "subsea_panel", "--task",
          "valve_turn", "--seed", "0", "--json"],
         capture_output=True, text=True,
     )  # fmt: skip

@@ -7,9 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
-from ta40_task.robot_interface import ToolReading
-from ta40_task.supervisor import (
+from ta40_task.control.supervisor import (
     Decision,
     EngagementMonitor,
     Phase,
@@ -17,6 +15,8 @@ from ta40_task.supervisor import (
     SupervisorConfig,
     drift_velocity,
 )
+from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
+from ta40_task.robot_interface import ToolReading
 
 CFG = SupervisorConfig()
 

@@ -97,7 +97,7 @@ def test_pose_in_an_unknown_frame_is_refused(tmp_path):
 
 def run(*args):
     return subprocess.run(
-        [sys.executable, "-m", "ta40_task.cli", *args], capture_output=True, text=True
+        [sys.executable, "-m", "ta40_task.apps.cli", *args], capture_output=True, text=True
     )
 
 
@@ -178,8 +178,8 @@ def test_validate_bad_task_is_one_line(tmp_path):
 
 def check_replay_file(out, tmp_path):
     """``validate --trajectory``'s CSV: the nominal dock's plan, as the planner gives it."""
+    from ta40_task.apps.validate import write_trajectory
     from ta40_task.tasks.survey_plan import Q_REF
-    from ta40_task.validate import write_trajectory
 
     program = load_task("hot_stab")
     robot = robot_with_tool(ToolKind.HOT_STAB)

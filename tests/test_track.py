@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ta40_task.executor import ExecutorConfig
+from ta40_task.control.executor import ExecutorConfig
 from ta40_task.vision.localise import TrackPoints
 from ta40_task.vision.track import PanelTracker, TrackerConfig, TrackerConfigError, _spread
 
@@ -71,7 +71,7 @@ def test_a_track_follows_the_panel_through_a_wrist_roll(rolled):
     assert res.ok, res.reason
     assert np.linalg.norm(res.T_panel_base[:3, 3] - T_true[:3, 3]) < 0.003
     # Enough points follow on that the executor needs no refresh from a feature search.
-    assert len(res.track) >= ExecutorConfig().track_min_points
+    assert len(res.track) >= ExecutorConfig().fixes.track_min_points
 
 
 def test_a_track_from_a_bad_prediction_is_never_silently_wrong(moved):

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import itertools
 import math
 from numbers import Integral, Real
 
@@ -35,16 +34,17 @@ import numpy as np
 from scipy.signal import lfilter
 
 from ta40_task.errors import TA40Error
-
-OFFSET_DIM = 6
-"""Length of a pose offset ``(x, y, z, roll, pitch, yaw)``."""
+from ta40_task.kinematics.se3 import (
+    OFFSET_DIM,
+    as_finite,
+    offset_to_transform,
+    transform_to_offset,
+)
+from ta40_task.tasks.docking import DockingEnvelope, check_generator, check_real, check_reals
 
 BLOCK_STEPS = 4096
 """Steps of random numbers ``DriftProcess`` generates at a time. ``step()`` and ``sample()`` read
 the same blocks, which is what makes them agree bitwise; changing it changes what a seed gives."""
-
-_GIMBAL_COS_TOL = 1e-12
-"""Below this |cos(pitch)|, roll and yaw are not separable; ``transform_to_offset`` sets roll 0."""
 
 _RIGID_TOL = 1e-9
 
@@ -57,59 +57,20 @@ class DriftConfigError(TA40Error, ValueError):
 
 
 def _scalar(name: str, value: object, *, positive: bool = False) -> float:
-    """A finite real number, non-negative (or positive), as float."""
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise DriftConfigError(f"{name}: expected a real number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise DriftConfigError(f"{name}: expected a finite number, got {v}")
-    if positive and v <= 0.0:
-        raise DriftConfigError(f"{name}: expected a value > 0, got {v}")
-    if v < 0.0:
-        raise DriftConfigError(f"{name}: expected a value >= 0, got {v}")
-    return v
+    return check_real(name, value, positive=positive, error=DriftConfigError)
 
 
 def _axes(name: str, value: object, n: int, *, positive: bool = False) -> tuple[float, ...]:
-    """A scalar (repeated n times) or a length-n sequence of numbers, as an n-tuple of floats."""
-    if isinstance(value, Real) and not isinstance(value, bool):
-        return (_scalar(name, value, positive=positive),) * n
-    try:
-        items = tuple(value)  # type: ignore[arg-type]
-    except TypeError as exc:
-        raise DriftConfigError(
-            f"{name}: expected a number or a sequence of {n} numbers, got {value!r}"
-        ) from exc
-    if len(items) != n:
-        raise DriftConfigError(
-            f"{name}: expected a number or a sequence of {n} numbers, got {len(items)} values"
-        )
-    return tuple(_scalar(f"{name}[{i}]", v, positive=positive) for i, v in enumerate(items))
+    return check_reals(name, value, n, positive=positive, error=DriftConfigError)
 
 
 def _check_rng(rng: object) -> np.random.Generator:
-    if not isinstance(rng, np.random.Generator):
-        raise DriftConfigError(f"rng: expected a numpy.random.Generator, got {type(rng).__name__}")
-    return rng
-
-
-def _finite_array(name: str, value: object, tail: tuple[int, ...]) -> np.ndarray:
-    """A float array whose trailing shape is ``tail`` and whose entries are finite."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise DriftConfigError(f"{name}: expected a float array, got {value!r}") from exc
-    if arr.ndim < len(tail) or arr.shape[arr.ndim - len(tail) :] != tail:
-        want = ", ".join(str(d) for d in tail)
-        raise DriftConfigError(f"{name}: expected shape (..., {want}), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise DriftConfigError(f"{name}: expected finite values")
-    return arr
+    return check_generator(rng, DriftConfigError)
 
 
 def _rigid(name: str, value: object) -> np.ndarray:
     """A (4, 4) rigid transform (orthonormal right-handed R, last row 0 0 0 1), as a copy."""
-    T = _finite_array(name, value, (4, 4))
+    T = as_finite(name, value, (4, 4), DriftConfigError)
     if T.shape != (4, 4):
         raise DriftConfigError(f"{name}: expected shape (4, 4), got {T.shape}")
     R = T[:3, :3]
@@ -126,148 +87,6 @@ def _n_steps(value: object) -> int:
     if isinstance(value, bool) or not isinstance(value, Integral) or value < 0:
         raise DriftConfigError(f"n_steps: expected an integer >= 0, got {value!r}")
     return int(value)
-
-
-# --- pose offsets ----------------------------------------------------------------------------
-
-
-def offset_to_transform(offset: np.ndarray) -> np.ndarray:
-    """Homogeneous transform of pose offsets.
-
-    The rotation is ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)`` (intrinsic z-y'-x'', i.e. yaw first
-    about the parent z axis, then pitch about the new y, then roll about the newest x); the
-    translation is ``(x, y, z)`` in the parent frame. A zero offset gives exactly the identity.
-
-    Args:
-        offset: Pose offsets ``(x, y, z, roll, pitch, yaw)`` of a child frame in its parent frame,
-            shape (..., 6), metres and radians.
-
-    Returns:
-        ``T_parent_child``, shape (..., 4, 4), metres.
-
-    Raises:
-        DriftConfigError: If ``offset`` is mis-shaped or not finite.
-    """
-    o = _finite_array("offset", offset, (OFFSET_DIM,))
-    cr, sr = np.cos(o[..., 3]), np.sin(o[..., 3])
-    cp, sp = np.cos(o[..., 4]), np.sin(o[..., 4])
-    cy, sy = np.cos(o[..., 5]), np.sin(o[..., 5])
-    T = np.zeros((*o.shape[:-1], 4, 4))
-    T[..., 0, 0] = cy * cp
-    T[..., 0, 1] = cy * sp * sr - sy * cr
-    T[..., 0, 2] = cy * sp * cr + sy * sr
-    T[..., 1, 0] = sy * cp
-    T[..., 1, 1] = sy * sp * sr + cy * cr
-    T[..., 1, 2] = sy * sp * cr - cy * sr
-    T[..., 2, 0] = -sp
-    T[..., 2, 1] = cp * sr
-    T[..., 2, 2] = cp * cr
-    T[..., :3, 3] = o[..., :3]
-    T[..., 3, 3] = 1.0
-    return T
-
-
-def transform_to_offset(T: np.ndarray) -> np.ndarray:
-    """Pose offsets of homogeneous transforms; the inverse of ``offset_to_transform``.
-
-    Angles come back with roll and yaw in [-pi, pi] and pitch in [-pi/2, pi/2]. At pitch = +-pi/2
-    (gimbal lock) roll is set to 0 and the whole rotation about z is put in yaw. Only the rotation
-    and translation parts of ``T`` are read; ``R`` is assumed orthonormal.
-
-    Args:
-        T: ``T_parent_child``, shape (..., 4, 4), metres.
-
-    Returns:
-        Offsets ``(x, y, z, roll, pitch, yaw)``, shape (..., 6), metres and radians.
-
-    Raises:
-        DriftConfigError: If ``T`` is mis-shaped or not finite.
-    """
-    T = _finite_array("T", T, (4, 4))
-    R = T[..., :3, :3]
-    cos_pitch = np.hypot(R[..., 0, 0], R[..., 1, 0])
-    locked = cos_pitch < _GIMBAL_COS_TOL
-    out = np.empty((*T.shape[:-2], OFFSET_DIM))
-    out[..., :3] = T[..., :3, 3]
-    out[..., 3] = np.where(locked, 0.0, np.arctan2(R[..., 2, 1], R[..., 2, 2]))
-    # atan2 against the column norm stays accurate near +-pi/2, where arcsin does not.
-    out[..., 4] = np.arctan2(-R[..., 2, 0], cos_pitch)
-    out[..., 5] = np.where(
-        locked, np.arctan2(-R[..., 0, 1], R[..., 1, 1]), np.arctan2(R[..., 1, 0], R[..., 0, 0])
-    )
-    return out
-
-
-# --- docking envelope ------------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class DockingEnvelope:
-    """Box of docking offsets: how far from nominal the vehicle may settle when it docks.
-
-    Each field is a half-width; an offset is inside when ``|offset_i| <= half_width_i`` on every
-    axis. A scalar ``pos_mm`` is repeated on x, y and z; it is stored as a 3-tuple.
-
-    Attributes:
-        pos_mm: Half-widths of x, y, z in the nominal docked base frame, millimetres, >= 0.
-        roll_deg: Half-width of roll, degrees, in [0, 180].
-        pitch_deg: Half-width of pitch, degrees, in [0, 90).
-        yaw_deg: Half-width of yaw, degrees, in [0, 180].
-    """
-
-    pos_mm: tuple[float, ...] | float = (150.0, 150.0, 150.0)
-    roll_deg: float = 2.0
-    pitch_deg: float = 2.0
-    yaw_deg: float = 5.0
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "pos_mm", _axes("pos_mm", self.pos_mm, 3))
-        for field, upper, closed in (
-            ("roll_deg", 180.0, True),
-            ("pitch_deg", 90.0, False),  # pitch beyond 90 deg would not round-trip as an offset
-            ("yaw_deg", 180.0, True),
-        ):
-            v = _scalar(field, getattr(self, field))
-            if v > upper or (not closed and v == upper):
-                bound = f"<= {upper}" if closed else f"< {upper}"
-                raise DriftConfigError(f"{field}: expected a value {bound}, got {v}")
-            object.__setattr__(self, field, v)
-
-    @classmethod
-    def from_config(cls, envelope) -> DockingEnvelope:
-        """From an environment file's ``drift.envelope`` section."""
-        return cls(pos_mm=envelope.pos_mm, roll_deg=envelope.roll_deg,
-                   pitch_deg=envelope.pitch_deg, yaw_deg=envelope.yaw_deg)  # fmt: skip
-
-    @property
-    def half_widths(self) -> np.ndarray:
-        """Half-widths of ``(x, y, z, roll, pitch, yaw)``, shape (6,), metres and radians."""
-        pos = np.asarray(self.pos_mm) * 1e-3
-        rot = np.radians([self.roll_deg, self.pitch_deg, self.yaw_deg])
-        return np.concatenate([pos, rot])
-
-    def sample(self, rng: np.random.Generator) -> np.ndarray:
-        """A docking offset drawn uniformly from the box (independently on each axis).
-
-        Args:
-            rng: Source of randomness; six uniforms are drawn from it.
-
-        Returns:
-            Offset of ``dock`` in ``dock_nominal``, shape (6,), metres and radians.
-        """
-        h = self.half_widths
-        return _check_rng(rng).uniform(-h, h)
-
-    def corners(self) -> np.ndarray:
-        """Every corner of the box, for validation sweeps.
-
-        Returns:
-            Offsets, shape (64, 6), metres and radians: all ``2**6`` sign combinations of the
-            half-widths, in ``itertools.product((-1, 1), repeat=6)`` order. Rows are distinct when
-            every half-width is non-zero.
-        """
-        signs = np.array(list(itertools.product((-1.0, 1.0), repeat=OFFSET_DIM)))
-        return signs * self.half_widths
 
 
 # --- drift -----------------------------------------------------------------------------------
@@ -742,7 +561,7 @@ class BaseTrajectoryRecorder:
         if isinstance(t_s, bool) or not isinstance(t_s, Real) or not math.isfinite(t_s):
             raise DriftConfigError(f"t_s: expected a finite real number, got {t_s!r}")
         t = float(t_s)
-        T = _finite_array("T_world_base", T_world_base, (4, 4))
+        T = as_finite("T_world_base", T_world_base, (4, 4), DriftConfigError)
         if T.shape != (4, 4):
             raise DriftConfigError(f"T_world_base: expected shape (4, 4), got {T.shape}")
         if self._n and t <= self._t[self._n - 1]:

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from ta40_task.config import EnvConfig
+from ta40_task.control.plan_check import Collision
 from ta40_task.panel.interfaces import ToolKind
-from ta40_task.plan_check import Collision
 
 COLLISION_EVERY_S = 0.2
 """Checked samples are this far apart along a motion sampled at ``CONTROL_DT_S``."""
@@ -55,7 +55,7 @@ class CadPlanChecker:
     def first_collision(
         self, q: np.ndarray, T_panel_base: np.ndarray, *, in_interface: bool = False
     ) -> Collision | None:
-        """See ``ta40_task.plan_check.PlanChecker``."""
+        """See ``ta40_task.control.plan_check.PlanChecker``."""
         w = self._world
         c = w.client
         q = np.asarray(q, dtype=float).reshape(-1, 6)

@@ -35,6 +35,7 @@ from ta40_task.config import EnvConfig, TaskName
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
 from ta40_task.kinematics import TA40, RobotDescription
+from ta40_task.kinematics.se3 import offset_to_transform
 from ta40_task.panel.as_built import AsBuiltSpec, ensure_as_built_png
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import (
@@ -64,6 +65,7 @@ from ta40_task.sim.cameras import (
 )
 from ta40_task.sim.faults import FaultSchedule
 from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool, tool_spec
+from ta40_task.tasks.docking import DockingEnvelope
 from ta40_task.tasks.survey_plan import Q_REF, SurveyPlanError, SurveyRig, survey_start
 from ta40_task.vision.camera import PinholeCamera
 from ta40_task.vision.underwater import WaterModel, WaterType, degrade
@@ -402,7 +404,7 @@ class SubseaWorld:
         """Wall time spent so far on physics, rendering and the water model."""
 
         d = cfg.drift
-        self.envelope = drift_mod.DockingEnvelope.from_config(d.envelope)
+        self.envelope = DockingEnvelope.from_config(d.envelope)
         profile = drift_mod.DriftProfile(d.profile.value)
         self.drift_params = drift_mod.DriftParams(
             profile=profile,
@@ -633,7 +635,7 @@ class SubseaWorld:
             return T_world_bases
         T_world_dock = self._motion.T_world_dock
         T_dock_world = np.linalg.inv(T_world_dock)
-        return T_world_dock @ drift_mod.offset_to_transform(offsets) @ T_dock_world @ T_world_bases
+        return T_world_dock @ offset_to_transform(offsets) @ T_dock_world @ T_world_bases
 
     def _update_servo_limits(self) -> None:
         """Apply the servo-degradation fault's limits from now on (at a window's start or end)."""

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from ta40_task.config import EnvConfig, TaskName, load_env
-from ta40_task.executor import ExecutorConfig
-from ta40_task.kinematics import RobotDescription
+from ta40_task.control.executor import ExecutorConfig
+from ta40_task.control.localiser import build_localiser
 from ta40_task.motion.joint import plan_joint_move
 from ta40_task.motion.trajectory import JointTrajectory
 from ta40_task.panel.cad import PanelCAD
@@ -27,8 +27,6 @@ from ta40_task.tasks.survey_plan import (
     survey_planner,
 )
 from ta40_task.versions import package_versions
-from ta40_task.vision.localise import Localiser, LocaliserConfig
-from ta40_task.vision.panel_map import PanelMapSpec, load_or_build_panel_map
 from ta40_task.vision.rig import StereoCalibration
 
 SILENT_WRONG_M = 0.020
@@ -36,37 +34,6 @@ SILENT_WRONG_M = 0.020
 SETTLE_S = 0.5
 """Time the arm holds the survey pose before the capture."""
 
-
-
-def build_localiser(
-    cfg: EnvConfig,
-    calib: StereoCalibration,
-    robot: RobotDescription,
-    cache_dir: Path,
-    config: LocaliserConfig | None = None,
-) -> Localiser:
-    """A localiser for an environment's panel, from its CAD (map cached on disk).
-
-    Args:
-        cfg: The environment (for its panel CAD only).
-        calib: The calibrated rig.
-        robot: The kinematic model the controller knows.
-        cache_dir: Where panel maps are cached.
-        config: Localiser settings.
-    """
-    cad = PanelCAD.from_config(cfg)
-    spec = PanelMapSpec(size_m=cad.size_m, exclusions=cad.map_exclusions())
-    texture = cad.texture(Path(cache_dir) / "textures")
-    panel_map = load_or_build_panel_map(texture, spec, Path(cache_dir) / "panel_maps")
-    return Localiser(calib, panel_map, robot, config)
-
-
-def design_calibration(cfg: EnvConfig) -> StereoCalibration:
-    """The rig as designed (no calibration session): the file's intrinsics, no distortion, the
-    right camera ``baseline_m`` along the left one's x, the design mount."""
-    rig = SurveyRig.design(cfg.cameras)
-    return StereoCalibration(rig.left, rig.right, np.zeros(5), np.zeros(5), rig.T_left_right,
-                             rig.T_flange_left, source="design values")  # fmt: skip
 
 
 def _rot_deg(A: np.ndarray, B: np.ndarray) -> float:
@@ -124,8 +91,8 @@ def run_localise(
         calibration_source = calibration_source or calibration.source
     tool = ToolKind.HOT_STAB if cfg.task is TaskName.HOT_STAB else ToolKind.TORQUE_TOOL
     robot = robot_with_tool(tool)
-    loc = build_localiser(cfg, calibration, robot, cache)
     cad = PanelCAD.from_config(cfg)
+    loc = build_localiser(cad, calibration, robot, cache)
     pos, rot, lat, inliers = [], [], [], []
     split: dict[str, list[float]] = {"features": [], "matching": [], "estimation": []}
     iface_pos: dict[str, list[float]] = {n: [] for n in cad.interfaces}

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ta40_task.execution import Failure, LoopContext, hold
+from ta40_task.control.execution import Failure, LoopContext, hold
+from ta40_task.control.supervisor import Decision, Phase, Verdict
 from ta40_task.motion.joint import plan_joint_move
-from ta40_task.supervisor import Decision, Phase, Verdict
 from ta40_task.tasks.survey_plan import SurveyOrder
 
 
@@ -46,7 +46,7 @@ def survey(
         hold(robot, q, cfg.settle_s)
         fs.last_pair = None
         fix = fs.localise()
-        hold(robot, q, cfg.survey_latency_s)  # processing the pair
+        hold(robot, q, cfg.fixes.survey_latency_s)  # processing the pair
         nearer = order.localised(view, fix is not None)
         if fix is not None:
             return fix.T_panel_base, q
@@ -57,7 +57,7 @@ def survey(
         sup.note(robot.time_s, Phase.SURVEY, Verdict(Decision.HOLD, why))
         if len(weak) >= 2:
             fused = fs.localise_views(weak)
-            hold(robot, q, cfg.survey_latency_s * len(weak))  # processing them all
+            hold(robot, q, cfg.fixes.survey_latency_s * len(weak))  # processing them all
             if fused is not None:
                 why = f"{len(weak)} weak survey views fused: the base from the last"
                 sup.note(robot.time_s, Phase.SURVEY, Verdict(Decision.GO, why))

@@ -14,7 +14,7 @@ from ta40_task.kinematics import TA40, RobotDescription, fk, ik, ik_all, pose_er
 from ta40_task.versions import package_versions
 
 if TYPE_CHECKING:
-    from ta40_task.fixes import FixKind
+    from ta40_task.control.fixes import FixKind
 
 SOLVED_POS_M = 1e-4
 """A numerical IK answer counts as solved within 0.1 mm ..."""
@@ -273,7 +273,7 @@ def episode_budget(records: list[dict], budgets_s: dict[FixKind, float]) -> dict
     Args:
         records: Episode records (``EpisodeRunner.run``).
         budgets_s: The processing time the executor allows each kind of fix (simulated time
-            from its capture to its use), seconds (``ExecutorConfig.fix_budgets_s``).
+            from its capture to its use), seconds (``FixConfig.budgets_s``).
 
     Returns:
         ``stages_s``: per stage of ``STAGES``, the median, 95th percentile and maximum over the
@@ -284,7 +284,7 @@ def episode_budget(records: list[dict], budgets_s: dict[FixKind, float]) -> dict
         searches that gave the tracker new points after a tracked fix's estimate (ms; each
         must be done before the next tracked capture, a track period later).
     """
-    from ta40_task.campaign import fixes_of_kind, summary_stats
+    from ta40_task.apps.campaign import fixes_of_kind, summary_stats
 
     out: dict = {"episodes": len(records), "successes": int(sum(r["success"] for r in records))}
     out["stages_s"] = {k: summary_stats([r["wall_breakdown_s"][k] for r in records])
@@ -306,7 +306,7 @@ def episode_budget(records: list[dict], budgets_s: dict[FixKind, float]) -> dict
 
 def _ms_spread(times: list[float]) -> dict:
     """``n`` and the median, p95, p99 and maximum of some times, ms (None without any)."""
-    from ta40_task.campaign import tail_stats
+    from ta40_task.apps.campaign import tail_stats
 
     spread = tail_stats(times)
     return {"n": spread.pop("n"), **{f"{k}_ms": v for k, v in spread.items()}}
@@ -363,8 +363,8 @@ def bench_episode(env: str, task: str, episodes: int, seed: int, mode: str) -> d
         seed: Seed of the first.
         mode: ``closed``, ``open`` or ``oracle``.
     """
-    from ta40_task.executor import Mode
-    from ta40_task.run import EpisodeRunner
+    from ta40_task.apps.run import EpisodeRunner
+    from ta40_task.control.executor import Mode
 
     runner = EpisodeRunner(env, task)
     records = [runner.run(s, Mode(mode)) for s in range(seed, seed + episodes)]
@@ -375,6 +375,6 @@ def bench_episode(env: str, task: str, episodes: int, seed: int, mode: str) -> d
         "mode": mode,
         "seed": seed,
         "setup_s": runner.setup_s,
-        **episode_budget(records, runner.executor_config.fix_budgets_s),
+        **episode_budget(records, runner.executor_config.fixes.budgets_s),
         "versions": package_versions("ta40_task", "numpy", "pybullet", "opencv-python-headless"),
     }

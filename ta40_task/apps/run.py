@@ -12,7 +12,8 @@ import numpy as np
 
 from ta40_task.arm_model import load_arm_model
 from ta40_task.config import EnvConfig, load_env
-from ta40_task.executor import Executor, ExecutorConfig, Mode
+from ta40_task.control.executor import Executor, ExecutorConfig, Mode
+from ta40_task.control.localiser import build_localiser
 from ta40_task.fileio import write_atomic
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
@@ -23,7 +24,6 @@ from ta40_task.robot_interface import (
     StereoPair,
     ToolReading,
 )
-from ta40_task.survey import build_localiser
 from ta40_task.tasks.schema import StepSpan, load_task
 from ta40_task.vision.track import PanelTracker, TrackerConfig
 
@@ -73,8 +73,8 @@ class EpisodeRunner:
         # The hand-eye is solved with the forward kinematics the controller uses: a hand-eye
         # found with the nominal model has soaked up part of the arm's errors.
         self.calib = calibration_for_env(self.cfg, seed=0, frame_errors=frame_errors)
-        self.localiser = build_localiser(self.cfg, self.calib, self.model, self.cache_dir)
         self.cad = PanelCAD.from_config(self.cfg)
+        self.localiser = build_localiser(self.cad, self.calib, self.model, self.cache_dir)
         self.executor_config = executor_config or ExecutorConfig()
         self.tracker_config = tracker_config or TrackerConfig()
         self.T_world_panel = self.cfg.site.panel.T_world_panel.T

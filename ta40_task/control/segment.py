@@ -16,7 +16,7 @@ step at a time:
 - every step, a joint that does not follow its command ends it (a back-off near or in an
   interface; a stop in free water).
 
-``ta40_task.executor`` runs the program and decides what follows a back-off.
+``ta40_task.control.executor`` runs the program and decides what follows a back-off.
 """
 
 from __future__ import annotations
@@ -27,14 +27,14 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ta40_task.execution import BackOff, Cause, Failure, LoopContext, Mode
+from ta40_task.control.execution import BackOff, Cause, Failure, LoopContext, Mode
+from ta40_task.control.supervisor import Decision, Phase, Verdict
 from ta40_task.kinematics import fk, ik
 from ta40_task.motion.blend import BLEND_HORIZON_STEPS, blend_weights, held
 from ta40_task.motion.cartesian import ik_path, plan_line
 from ta40_task.motion.trajectory import MotionStatus
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.robot_interface import ToolReading
-from ta40_task.supervisor import Decision, Phase, Verdict
 from ta40_task.tasks.plan import path_in_panel, plan_tool_path, pose_in_panel, tool_in_interface
 from ta40_task.tasks.schema import Line, TaskProgram, ToolPath, Turn
 from ta40_task.vision.localise import Localisation

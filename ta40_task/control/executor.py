@@ -15,15 +15,15 @@ blend, so that it never jumps. The tool's compliance takes up what drift remains
 What is here is the program loop: its steps, engagements, back-offs, retries and checkpoints.
 The parts it delegates to, each over a ``LoopContext``:
 
-- ``ta40_task.survey_views``: the base found from the planned survey views;
-- ``ta40_task.entry``: the hold before an entry, until the supervisor lets the tool in;
-- ``ta40_task.segment``: a line, turn or tool path, corrected on the fly and watched;
-- ``ta40_task.fixes.FixSource``: the base estimate's front end (stereo and tracked fixes, the
+- ``ta40_task.control.survey``: the base found from the planned survey views;
+- ``ta40_task.control.entry``: the hold before an entry, until the supervisor lets the tool in;
+- ``ta40_task.control.segment``: a line, turn or tool path, corrected on the fly and watched;
+- ``ta40_task.control.fixes.FixSource``: the base estimate's front end (stereo and tracked fixes, the
   image checks, the innovation gate, the fix log and the drift extrapolation);
-- ``ta40_task.supervisor``: the rules (go, hold, back off, retry, abort).
+- ``ta40_task.control.supervisor``: the rules (go, hold, back off, retry, abort).
 
 Its vocabulary (``Mode``, ``Cause``, ``ExecutorConfig``, ``ExecutionResult``) is
-``ta40_task.execution``, re-exported here.
+``ta40_task.control.execution``, re-exported here.
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ta40_task.entry import hold_for_entry
-from ta40_task.execution import (
+from ta40_task.control.entry import hold_for_entry
+from ta40_task.control.execution import (
     Attempt,
     BackOff,
     Cause,
@@ -46,16 +46,10 @@ from ta40_task.execution import (
     Streamed,
     hold,
 )
-from ta40_task.fixes import FixSource
-from ta40_task.kinematics import RobotDescription, fk, ik
-from ta40_task.motion.compliance import FloatFollower
-from ta40_task.motion.joint import plan_joint_move, plan_stop
-from ta40_task.motion.trajectory import JointTrajectory, MotionStatus
-from ta40_task.panel.cad import PanelCAD
-from ta40_task.plan_check import Collision, PlanChecker
-from ta40_task.robot_interface import RobotInterface
-from ta40_task.segment import engages, run_fine_segment
-from ta40_task.supervisor import (
+from ta40_task.control.fixes import FixSource
+from ta40_task.control.plan_check import Collision, PlanChecker
+from ta40_task.control.segment import engages, run_fine_segment
+from ta40_task.control.supervisor import (
     Decision,
     EngagementMonitor,
     LoggedDecision,
@@ -63,7 +57,13 @@ from ta40_task.supervisor import (
     Supervisor,
     Verdict,
 )
-from ta40_task.survey_views import survey
+from ta40_task.control.survey import survey
+from ta40_task.kinematics import RobotDescription, fk, ik
+from ta40_task.motion.compliance import FloatFollower
+from ta40_task.motion.joint import plan_joint_move, plan_stop
+from ta40_task.motion.trajectory import JointTrajectory, MotionStatus
+from ta40_task.panel.cad import PanelCAD
+from ta40_task.robot_interface import RobotInterface
 from ta40_task.tasks.plan import path_in_panel, pose_in_panel
 from ta40_task.tasks.schema import JointMove, Line, TaskProgram, ToolPath, Turn
 from ta40_task.tasks.survey_plan import (
@@ -133,7 +133,7 @@ class Executor:
         self._sup = Supervisor(self.config.supervisor, 0)
         views = {} if cad is None else {
             n: (i.T_panel_iface, i.spec.outer_radius_m) for n, i in cad.interfaces.items()}
-        self.fix_source = FixSource(robot, localiser, self.config, tracker, self._camera_fault,
+        self.fix_source = FixSource(robot, localiser, self.config.fixes, tracker, self._camera_fault,
                                     interfaces=views)  # fmt: skip
 
     @property
@@ -466,7 +466,7 @@ class Executor:
         hold(self.robot, q, cfg.settle_s)
         new = self._measure(mode, T_pb)
         if mode is Mode.CLOSED:
-            hold(self.robot, q, cfg.localisation_latency_s)  # processing the pair
+            hold(self.robot, q, cfg.fixes.localisation_latency_s)  # processing the pair
         if new is None:
             return q, T_pb
         T_goal = np.linalg.inv(new) @ T_panel_tool

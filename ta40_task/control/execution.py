@@ -2,8 +2,8 @@
 (``Cause``), its settings (``ExecutorConfig``), what it did (``ExecutionResult``), and what the
 parts of the loop share (``LoopContext``, ``Attempt``, ``BackOff``, ``Streamed``).
 
-Kept apart from ``ta40_task.executor`` so that the parts it delegates to (``ta40_task.entry``,
-``ta40_task.segment``) share them without importing it; the executor re-exports the first four.
+Kept apart from ``ta40_task.control.executor`` so that the parts it delegates to (``ta40_task.control.entry``,
+``ta40_task.control.segment``) share them without importing it; the executor re-exports the first four.
 """
 
 from __future__ import annotations
@@ -14,20 +14,20 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ta40_task.fixes import FixKind, FixRecord, FixSource
-from ta40_task.kinematics import RobotDescription
-from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
-from ta40_task.motion.trajectory import JointTrajectory
-from ta40_task.panel.cad import PanelCAD
-from ta40_task.plan_check import Collision
-from ta40_task.robot_interface import RobotInterface
-from ta40_task.supervisor import (
+from ta40_task.control.fixes import FixConfig, FixRecord, FixSource
+from ta40_task.control.plan_check import Collision
+from ta40_task.control.supervisor import (
     EngagementMonitor,
     SeatCheck,
     Supervisor,
     SupervisorConfig,
     Verdict,
 )
+from ta40_task.kinematics import RobotDescription
+from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
+from ta40_task.motion.trajectory import JointTrajectory
+from ta40_task.panel.cad import PanelCAD
+from ta40_task.robot_interface import RobotInterface
 from ta40_task.tasks.survey_plan import SurveySearch
 
 
@@ -74,42 +74,13 @@ class ExecutorConfig:
         settle_s: Hold before a capture, so that the arm is still.
         correction_time_s: Shortest blend onto a path corrected by an on-the-fly
             re-localisation (the joint limits may need a longer one).
-        full_update_max_deg: An on-the-fly fix whose base rotation is known to this (1 sigma)
-            replaces the estimate; a less certain one only moves the working point.
-        localisation_latency_s: Time from a capture to its estimate (the processing; the
-            simulation does not run while the executor computes, so this is where the time
-            goes). At rest the arm waits; on the fly it goes on along the old path meanwhile,
-            and the estimate, of the base at the capture, arrives late. The three latencies
-            cover every fix of 50 episodes run one at a time on the reference machine (2
-            cores; ``ta40 bench episode``): stereo p99 381 to 405 ms, at most 439.
-        survey_latency_s: The same for a survey fix, made with no estimate to start from
-            (the whole map searched; the arm waits at rest): p99 341 to 378 ms, at most 388.
         survey_search: The survey views searched when the site's square-on view is not
             feasible or gives no estimate (``tasks.survey_plan``).
         survey_attempts: Most survey views localised from before the run aborts. A plain face
             in turbid water may need six (two of three such generated sites that gave up
             after four views localised by their sixth); each costs a few seconds in free water.
-        gate_m: A re-localisation further than this from the current estimate is rejected (the
-            base cannot have moved that far; close to the panel, few features can give a
-            confident but wrong pose).
-        gate_deg: Likewise for rotation.
-        gate_growth_m_s: The gate widens by this for every second since the last accepted
-            estimate (the base keeps drifting meanwhile; at 10 mm/s a good track 34 mm from
-            an estimate 2 s old was turned away).
-        drift_lead_s: On-the-fly fixes are extrapolated along the base's drift (its velocity
-            from the last two fixes at the working point) to this long after they take effect:
-            about a blend plus half a fix period, the middle of the time the estimate is used.
-            0 turns the extrapolation off.
-        drift_window_s: Two fixes further apart than this give no drift velocity.
-        drift_max_m_s: Drift velocities above this are taken as this (a bad pair of fixes must
-            not throw the arm).
-        track_latency_s: Time from a capture to the estimate for an on-the-fly fix made by
-            the tracker (one image, no feature search): p99 36 to 52 ms, at most 72. A refresh
-            of the tracker's points (``track_min_points``) runs after the estimate, p99 91 to
-            111 ms, well within the track period before the next capture.
-        track_min_points: A track that leaves the tracker fewer points than this is followed by
-            a feature search of the same image around the tracked pose, which gives it new ones
-            (the view closes in as the tool nears the interface, and points leave it).
+        fixes: The base estimate's front end: its gate, latency budgets, tracking and drift
+            extrapolation (``FixConfig``).
         supervisor: The supervisor's rules (go, hold, back off, retry, abort).
         follow: How the arm follows the tool's float while engaged.
         hold_period_s: While holding before an entry, the wait between fixes (besides their
@@ -129,19 +100,9 @@ class ExecutorConfig:
     control_dt_s: float = 1.0 / 60.0
     settle_s: float = 0.5
     correction_time_s: float = 0.3
-    full_update_max_deg: float = 0.1
-    localisation_latency_s: float = 0.45
-    survey_latency_s: float = 0.4
     survey_search: SurveySearch = dataclasses.field(default_factory=SurveySearch)
     survey_attempts: int = 8
-    gate_m: float = 0.010
-    gate_deg: float = 0.5
-    gate_growth_m_s: float = 0.020
-    drift_lead_s: float = 0.5
-    drift_window_s: float = 1.5
-    drift_max_m_s: float = 0.05
-    track_latency_s: float = 0.08
-    track_min_points: int = 100
+    fixes: FixConfig = dataclasses.field(default_factory=FixConfig)
     supervisor: SupervisorConfig = dataclasses.field(default_factory=SupervisorConfig)
     follow: FloatFollowConfig = dataclasses.field(default_factory=FloatFollowConfig)
     hold_period_s: float = 0.3
@@ -150,13 +111,6 @@ class ExecutorConfig:
     retreat_max_speed_m_s: float = 0.2
     retreat_accel_m_s2: float = 1.0
     retreat_jerk_m_s3: float = 10.0
-
-    @property
-    def fix_budgets_s(self) -> dict[FixKind, float]:
-        """The processing time each kind of fix is allowed (simulated time from its capture
-        to its use), seconds."""
-        return {FixKind.SURVEY: self.survey_latency_s, FixKind.STEREO: self.localisation_latency_s,
-                FixKind.TRACKED: self.track_latency_s}  # fmt: skip
 
     def retreat_speed(self, closing_m_s: float) -> float:
         """The speed of a back-off (m/s) from a float compressed at ``closing_m_s`` (m/s)."""

@@ -247,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_site(args: argparse.Namespace) -> int:
-    from ta40_task.site_report import site_report
+    from ta40_task.apps.site_report import site_report
 
     report = site_report(args.env, args.out, tasks=tuple(args.task))
     if args.json:
@@ -270,8 +270,8 @@ def _cmd_site(args: argparse.Namespace) -> int:
 
 
 def _cmd_sites(args: argparse.Namespace) -> int:
+    from ta40_task.apps.sites import SiteTrial, run_trial
     from ta40_task.config import TaskName
-    from ta40_task.sites import SiteTrial, run_trial
 
     trial = SiteTrial(count=args.count, seed=args.seed, task=TaskName(args.task),
                       closed=args.closed, open=args.open, workers=args.workers,
@@ -319,8 +319,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
-    from ta40_task.campaign import Backend, CampaignSpec, Sweep, run_campaign
-    from ta40_task.executor import Mode
+    from ta40_task.apps.campaign import Backend, CampaignSpec, Sweep, run_campaign
+    from ta40_task.control.executor import Mode
 
     spec = CampaignSpec(
         env=args.env, task=args.task, episodes=args.episodes, seed=args.seed,
@@ -435,8 +435,8 @@ def _check_run_inputs(args: argparse.Namespace) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from ta40_task.executor import Mode
-    from ta40_task.run import run_episode
+    from ta40_task.apps.run import run_episode
+    from ta40_task.control.executor import Mode
 
     _check_run_inputs(args)
     result = run_episode(args.env, args.task, args.seed, Mode(args.mode), gui=args.gui,
@@ -456,7 +456,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from ta40_task.validate import validate_program
+    from ta40_task.apps.validate import validate_program
 
     report = validate_program(args.task, args.env, args.samples, args.seed,
                               trajectory_out=args.trajectory,
@@ -499,7 +499,7 @@ def _cmd_calibrate_cameras(args: argparse.Namespace) -> int:
 
 
 def _cmd_localise(args: argparse.Namespace) -> int:
-    from ta40_task.survey import run_localise
+    from ta40_task.apps.localise import run_localise
     from ta40_task.vision.rig import StereoCalibration
 
     calib = StereoCalibration.load(args.calibration) if args.calibration else None
@@ -534,7 +534,7 @@ def _joints(text: str):
 
 
 def _cmd_bench_sim(args: argparse.Namespace) -> int:
-    from ta40_task.bench import bench_sim
+    from ta40_task.apps.bench import bench_sim
 
     result = bench_sim(args.env, args.seed, args.steps, args.pairs)
     if args.json:
@@ -547,7 +547,7 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench_env(args: argparse.Namespace) -> int:
-    from ta40_task.bench import bench_env
+    from ta40_task.apps.bench import bench_env
 
     result = bench_env(args.env, args.seed, args.steps, args.rounds)
     if args.json:
@@ -563,7 +563,7 @@ def _cmd_bench_env(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench_episode(args: argparse.Namespace) -> int:
-    from ta40_task.bench import (
+    from ta40_task.apps.bench import (
         BenchBaselineError,
         baseline_figures,
         bench_episode,
@@ -611,7 +611,7 @@ def _cmd_bench_episode(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from ta40_task.render import render_to_dir
+    from ta40_task.apps.render import render_to_dir
 
     meta = render_to_dir(args.env, args.seed, args.out, args.joints, water=not args.no_water)
     if args.json:
@@ -624,7 +624,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench_ik(args: argparse.Namespace) -> int:
-    from ta40_task.bench import bench_ik
+    from ta40_task.apps.bench import bench_ik
 
     if args.pybullet_n > args.n or args.pybullet_tuned_n > args.n:
         raise UsageError("ta40 bench ik: --pybullet-n and --pybullet-tuned-n must not exceed --n")

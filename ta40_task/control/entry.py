@@ -21,10 +21,10 @@ import dataclasses
 
 import numpy as np
 
-from ta40_task.execution import BackOff, LoopContext
+from ta40_task.control.execution import BackOff, LoopContext
+from ta40_task.control.supervisor import Decision, Phase, Verdict
 from ta40_task.kinematics import fk, ik
 from ta40_task.motion.joint import plan_joint_move
-from ta40_task.supervisor import Decision, Phase, Verdict
 
 HOLD_FOLLOW_M = 0.005
 """While holding before an entry, the arm is moved back onto its pose once the estimate puts
@@ -53,12 +53,14 @@ def hold_for_entry(
     joints ``q`` (6,) rad and the estimate ``T_pb`` (``T_panel_base``, (4, 4)), until the
     supervisor lets the tool in towards the working point ``p_panel_work`` (3,) m."""
     cfg, sup, fs, robot = ctx.config, ctx.supervisor, ctx.fix_source, ctx.robot
+    sc = cfg.supervisor
     t0 = robot.time_s
     last_reason = None
     while True:
         now = robot.time_s
         last = fs.log[-1].time_s if fs.log else None
-        verdict = sup.entry(now, last, fs.last_sigma_m, fs.drift_at(p_panel_work), now - t0,
+        drift = fs.drift_at(p_panel_work, sc.drift_window_s, sc.drift_min_fixes)
+        verdict = sup.entry(now, last, fs.last_sigma_m, drift, now - t0,
                             view_occluded=bool(fs.view_occluded))  # fmt: skip
         if verdict.decision is Decision.GO:
             if now > t0:

@@ -26,9 +26,11 @@ import numpy as np
 
 from ta40_task.config import load_env
 from ta40_task.fileio import write_atomic
+from ta40_task.kinematics.se3 import offset_to_transform
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import InterfaceKind, ToolKind
 from ta40_task.panel.texture import panel_xy_to_px
+from ta40_task.tasks.docking import DockingEnvelope
 from ta40_task.tasks.plan import check_frames, check_waypoints
 from ta40_task.tasks.schema import TaskProgram, load_task
 from ta40_task.tasks.survey_plan import Q_REF, SurveyRig, SurveySearch, plan_survey
@@ -65,7 +67,6 @@ def _reach_program(cad: PanelCAD, T_panel_dock: np.ndarray, program: TaskProgram
                    offsets: np.ndarray) -> dict[str, dict]:  # fmt: skip
     """Per interface a program's poses are given in: from how much of the envelope the arm
     reaches all of them, and the least joint-limit or singularity margin where it does."""
-    from ta40_task.sim.drift import offset_to_transform
     from ta40_task.sim.urdf import robot_with_tool
 
     robot = robot_with_tool(ToolKind(program.tool.value))
@@ -165,7 +166,6 @@ def site_report(
         calibration_session_config,
         plan_views,
     )
-    from ta40_task.sim.drift import DockingEnvelope
     from ta40_task.sim.urdf import robot_with_tool
     from ta40_task.sim.world import SubseaWorld, default_cache_dir
 

@@ -26,11 +26,11 @@ import numpy as np
 
 from ta40_task.arm_model import load_arm_model
 from ta40_task.config import EnvConfig, load_env
+from ta40_task.control.execution import ExecutorConfig
+from ta40_task.control.executor import Mode
+from ta40_task.control.fixes import FixKind
 from ta40_task.errors import TA40Error
-from ta40_task.execution import ExecutorConfig
-from ta40_task.executor import Mode
 from ta40_task.fileio import dumps_strict, write_atomic
-from ta40_task.fixes import FixKind
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.tasks.plan import check_frames
 from ta40_task.tasks.schema import load_task
@@ -193,7 +193,7 @@ _RUNNERS: dict = {}
 
 def run_job(job: Job) -> dict:
     """Run one episode (in whichever process this is) and return its record."""
-    from ta40_task.run import EpisodeRunner
+    from ta40_task.apps.run import EpisodeRunner
 
     key = (job.env, job.task, job.overrides, job.robot_model)
     if key not in _RUNNERS:
@@ -468,7 +468,7 @@ def _block(records: list[dict]) -> dict:
         # Against the budgets of the executor settings every campaign episode runs with.
         "fix_processing_ms": {
             kind.value: _fix_block(records, kind, budget)
-            for kind, budget in ExecutorConfig().fix_budgets_s.items()
+            for kind, budget in ExecutorConfig().fixes.budgets_s.items()
         },
     }
 

@@ -26,8 +26,10 @@ from ta40_task.config import load_env
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
 from ta40_task.kinematics import fk
+from ta40_task.kinematics.se3 import offset_to_transform
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
+from ta40_task.tasks.docking import DockingEnvelope
 from ta40_task.tasks.plan import check_frames, check_waypoints, plan_program, tool_in_interface
 from ta40_task.tasks.schema import load_task
 from ta40_task.tasks.survey_plan import Q_REF, SurveyRig, survey_start
@@ -145,14 +147,16 @@ def survey_preview(cfg, seed: int, cache_dir: Path | None = None) -> dict:
         ``{"surveys", "localised", "water", "ok", "why"}``: ``ok`` if every survey localised;
         ``why`` says what failed ("" if none did).
     """
+    from ta40_task.apps.localise import run_localise
+    from ta40_task.control.localiser import design_calibration
     from ta40_task.faults import FaultsConfig
-    from ta40_task.survey import design_calibration, run_localise
 
     flat = cfg.with_overrides({"site": {"panel": {"as_built": {"level": 0.0}}},
                                "drift": {"profile": "docked"}})  # fmt: skip
     flat = flat.model_copy(update={"faults": FaultsConfig()})
-    got = run_localise(flat, PREVIEW_SURVEYS, 10_000 + seed, design_calibration(cfg),
-                       "the rig's design values", cache_dir=cache_dir)  # fmt: skip
+    design = design_calibration(SurveyRig.design(cfg.cameras))
+    got = run_localise(flat, PREVIEW_SURVEYS, 10_000 + seed, design, "the rig's design values",
+                       cache_dir=cache_dir)  # fmt: skip
     n, k = PREVIEW_SURVEYS, int(got["localised"])
     why = "" if k == n else (
         f"survey: the cameras localised the panel in only {k} of {n} simulated surveys of "
@@ -181,7 +185,6 @@ def validate_program(
         simulated survey localised (``survey_preview``, None when a docking failed and the
         surveys were not simulated; a failed preview's reason is in ``refusals``).
     """
-    from ta40_task.sim.drift import DockingEnvelope, offset_to_transform
     from ta40_task.sim.plan_check import CadPlanChecker
     from ta40_task.sim.urdf import robot_with_tool, tool_spec
 

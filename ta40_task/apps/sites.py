@@ -192,9 +192,9 @@ def trial_site(path: Path, params: dict, task: str, seed: int, closed: int, open
     calls feasible, and whether it refused the others with a reason before the arm moved.
     A site whose setup refuses (the survey or the calibration) is recorded with the reason.
     """
-    from ta40_task.executor import Mode
-    from ta40_task.run import EpisodeRunner
-    from ta40_task.validate import validate_program
+    from ta40_task.apps.run import EpisodeRunner
+    from ta40_task.apps.validate import validate_program
+    from ta40_task.control.executor import Mode
 
     t0 = time.perf_counter()
     rec: dict = {"site": str(path.name), **params, "task": task}

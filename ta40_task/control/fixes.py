@@ -15,21 +15,16 @@ import enum
 import math
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ta40_task.control.supervisor import drift_velocity
 from ta40_task.robot_interface import RobotInterface
-from ta40_task.supervisor import drift_velocity
 from ta40_task.vision.image_health import image_health
 from ta40_task.vision.localise import Localisation, Localiser
 from ta40_task.vision.occlusion import ViewChangeConfig, interface_change
 from ta40_task.vision.track import PanelTracker
-
-if TYPE_CHECKING:  # the executor owns a FixSource: its config is only a type here
-    from ta40_task.execution import ExecutorConfig
-
 
 DIM_RATIO = 0.7
 """A camera's frame darker than this share of its last one is reported: half the lamps failing
@@ -49,6 +44,65 @@ class FixKind(enum.Enum):
     """A stereo pair localised around the current estimate (at rest or on the fly)."""
     TRACKED = "tracked"
     """The left image alone, its points followed from the last fix."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FixConfig:
+    """Settings of the base estimate's front end (``FixSource``).
+
+    The latencies are the processing budgets of the three kinds of fix (``budgets_s``): the
+    simulated time from a capture to its estimate. The simulation does not run while the
+    controller computes, so this is where that time goes: at rest the arm waits; on the fly it
+    goes on along the old path meanwhile, and the estimate, of the base at the capture, arrives
+    late. Each budget is set above the p99 of its kind on one idle process of the reference
+    machine (``ta40 bench episode``); a fix that overran its budget is flagged in campaigns.
+
+    Attributes:
+        localisation_latency_s: A stereo fix around the current estimate (at rest or on the
+            fly).
+        survey_latency_s: A survey fix, made with no estimate to start from (the whole map
+            searched; the arm waits at rest).
+        track_latency_s: An on-the-fly fix made by the tracker (one image, no feature search).
+            A refresh of the tracker's points (``track_min_points``) runs after the estimate,
+            within the track period before the next capture.
+        track_min_points: A track that leaves the tracker fewer points than this is followed by
+            a feature search of the same image around the tracked pose, which gives it new ones
+            (the view closes in as the tool nears the interface, and points leave it).
+        full_update_max_deg: An on-the-fly fix whose base rotation is known to this (1 sigma)
+            replaces the estimate; a less certain one only moves the working point.
+        gate_m: A re-localisation further than this from the current estimate is rejected (the
+            base cannot have moved that far; close to the panel, few features can give a
+            confident but wrong pose).
+        gate_deg: Likewise for rotation.
+        gate_growth_m_s: The gate widens by this for every second since the last accepted
+            estimate (the base keeps drifting meanwhile).
+        drift_lead_s: On-the-fly fixes are extrapolated along the base's drift (its velocity
+            from the last two fixes at the working point) to this long after they take effect:
+            about a blend plus half a fix period, the middle of the time the estimate is used.
+            0 turns the extrapolation off.
+        drift_window_s: Two fixes further apart than this give no drift velocity.
+        drift_max_m_s: Drift velocities above this are taken as this (a bad pair of fixes must
+            not throw the arm).
+    """
+
+    localisation_latency_s: float = 0.45
+    survey_latency_s: float = 0.4
+    track_latency_s: float = 0.08
+    track_min_points: int = 100
+    full_update_max_deg: float = 0.1
+    gate_m: float = 0.010
+    gate_deg: float = 0.5
+    gate_growth_m_s: float = 0.020
+    drift_lead_s: float = 0.5
+    drift_window_s: float = 1.5
+    drift_max_m_s: float = 0.05
+
+    @property
+    def budgets_s(self) -> dict[FixKind, float]:
+        """The processing time each kind of fix is allowed (simulated time from its capture
+        to its use), seconds."""
+        return {FixKind.SURVEY: self.survey_latency_s, FixKind.STEREO: self.localisation_latency_s,
+                FixKind.TRACKED: self.track_latency_s}  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,7 +142,7 @@ class FixSource:
     Args:
         robot: The arm (encoders, images, time).
         localiser: The base localiser (calibrated rig, panel map).
-        config: The executor's settings (gate, latencies, tracking, drift).
+        config: Its settings (gate, latencies, tracking, drift).
         tracker: Follows the panel between full localisations on the fly (left camera only);
             None makes every fix a full localisation.
         on_image_fault: Called with what is wrong (e.g. ``"left camera black"``) when the
@@ -127,7 +181,7 @@ class FixSource:
         self,
         robot: RobotInterface,
         localiser: Localiser,
-        config: ExecutorConfig,
+        config: FixConfig,
         tracker: PanelTracker | None,
         on_image_fault: Callable[[str], None],
         interfaces: dict[str, tuple[np.ndarray, float]] | None = None,
@@ -432,16 +486,18 @@ class FixSource:
         shift[:3, 3] = -move_base
         return T_new @ shift
 
-    def drift_at(self, p_work: np.ndarray) -> np.ndarray | None:
+    def drift_at(
+        self, p_work: np.ndarray, window_s: float, min_fixes: int
+    ) -> np.ndarray | None:
         """The working point's drift velocity (3,), m/s, base frame, from this run's fixes
-        (``drift_velocity`` over the supervisor's window); None without a fix."""
-        c = self.config.supervisor
+        (``drift_velocity`` over the last ``window_s`` seconds, from at least ``min_fixes``
+        fixes); None without a fix."""
         if not self.log:
             return None
         t = np.array([f.time_s for f in self.log])
         T_base_panel = np.linalg.inv(np.stack([f.T_panel_base for f in self.log]))
         p = T_base_panel[:, :3, :3] @ p_work + T_base_panel[:, :3, 3]
-        return drift_velocity(t, p, self.robot.time_s, c.drift_window_s, c.drift_min_fixes)
+        return drift_velocity(t, p, self.robot.time_s, window_s, min_fixes)
 
 
 def at_working_point(T_prior: np.ndarray, T_fix: np.ndarray, p_panel: np.ndarray) -> np.ndarray:

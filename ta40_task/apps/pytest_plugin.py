@@ -50,15 +50,15 @@ class Ta40:
 
     def validate(self, task: str | Path, env: str | Path, samples: int = 0) -> dict:
         """``ta40 validate``'s report for ``task`` on ``env`` (a file or a shipped name)."""
-        from ta40_task.validate import validate_program
+        from ta40_task.apps.validate import validate_program
 
         return validate_program(self._path(task), self._path(env), samples, self.seed)
 
     def episodes(self, env: str | Path, task: str | Path, n: int = 3,
                  mode: str = "closed") -> list[dict]:  # fmt: skip
         """``n`` seeded episodes' records (``ta40 run --json``), seeds from ``--ta40-seed``."""
-        from ta40_task.executor import Mode
-        from ta40_task.run import EpisodeRunner
+        from ta40_task.apps.run import EpisodeRunner
+        from ta40_task.control.executor import Mode
 
         key = (self._path(env), self._path(task))
         if key not in self._runners:

@@ -1,0 +1,1 @@
+"""The ``ta40`` commands and the pytest plugin: the top layer, which nothing else imports."""
