@@ -63,8 +63,9 @@ from ta40_task.kinematics.se3 import pose_error
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
 from ta40_task.robot_interface import LeftImage, StereoPair, ToolReading
+from ta40_task.sim.scoring import step_outcome
 from ta40_task.tasks.plan import check_frames, pose_in_panel
-from ta40_task.tasks.schema import Line, StepSpan, TaskProgram, load_task
+from ta40_task.tasks.schema import Line, load_task
 
 TOOL_SPEED_M_S = 0.1
 """Tool speed of a full ``tool_delta`` action."""
@@ -446,16 +447,6 @@ def register_envs() -> None:
 
 
 register_envs()
-
-
-def step_outcome(world, program: TaskProgram, span: StepSpan, T_world_tool=None):
-    """A step's outcome from the world's ground truth (for scoring, never for control): a
-    valve judged on the turn of every step at it, a hot stab (only ever the last step) on being
-    seated. ``HotStabOutcome`` or ``ValveOutcome``. ``T_world_tool``: the true tool pose now,
-    (4, 4), m, if the caller has read it (else the world is asked)."""
-    if span.success.kind == "hot_stab":
-        return world.hot_stab_outcome(span.interface, T_world_tool)
-    return world.valve_outcome(span.interface, program.turn_rad_at(span.interface))
 
 
 class EnvRobot:

@@ -13,7 +13,8 @@ from ta40_task.config import load_env
 from ta40_task.kinematics import TA40
 from ta40_task.kinematics.se3 import offset_to_transform, transform_to_offset
 from ta40_task.panel.interfaces import HotStabSpec, ToolKind, ValveClass4Spec
-from ta40_task.sim.world import ServoMode, SimulationError, SubseaWorld, _Servo
+from ta40_task.sim.servo import IdealServo, ServoMode
+from ta40_task.sim.world import SimulationError, SubseaWorld
 
 ENV = load_env("subsea_panel")
 DOCKED = load_env("subsea_panel_docked")
@@ -97,7 +98,7 @@ def test_servo_respects_speed_and_acceleration_limits_and_lags(world):
     assert np.abs(world.true_q() - goal).max() < math.radians(0.1)
 
 
-def _servo_advance_numpy(s: _Servo) -> tuple[np.ndarray, np.ndarray]:
+def _servo_advance_numpy(s: IdealServo) -> tuple[np.ndarray, np.ndarray]:
     """The servo's step as it was written in NumPy: the reference for its float form."""
     if s.mode is ServoMode.VELOCITY:
         v_des = np.clip(s.qd_goal, -s.vmax, s.vmax)
@@ -119,7 +120,7 @@ def test_servo_step_gives_the_bits_of_its_numpy_form():
     rng = np.random.default_rng(7)
     lo, hi = np.asarray(TA40.q_min), np.asarray(TA40.q_max)
     for trial in range(60):
-        s = _Servo(TA40, 1 / 240, rng.uniform(lo, hi))
+        s = IdealServo(TA40, 1 / 240, rng.uniform(lo, hi))
         if trial % 3 == 0:
             s.vmax, s.amax = s.vmax * 0.3, s.amax * 0.3
         if trial % 2:

@@ -15,11 +15,11 @@ from ta40_task.assets import envs_dir, urdf_path
 from ta40_task.kinematics.fk import fk, fk_frames
 from ta40_task.kinematics.robot import TA40
 from ta40_task.panel.interfaces import ToolKind
+from ta40_task.sim.arm import TA40Arm
 from ta40_task.sim.bullet import (
     BASE_LINK_INDEX,
     BulletClient,
     BulletClientClosedError,
-    TA40Arm,
     matrix_to_quat_xyzw,
     quat_xyzw_to_matrix,
 )

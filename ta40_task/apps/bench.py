@@ -47,7 +47,8 @@ PYBULLET_TUNED = PyBulletIKSetting("tuned", max_iterations=1000, residual_thresh
 def _bench_pybullet(
     T: np.ndarray, q_seed: np.ndarray, setting: PyBulletIKSetting, robot: RobotDescription
 ) -> dict[str, float]:
-    from ta40_task.sim.bullet import BulletClient, TA40Arm
+    from ta40_task.sim.arm import TA40Arm
+    from ta40_task.sim.bullet import BulletClient
 
     solved = 0
     elapsed = 0.0

@@ -191,9 +191,9 @@ class EpisodeRunner:
         return not w.touching_site()
 
     def _steps(self, w, result) -> list[tuple[StepSpan, object, bool]]:
-        """Each step, its outcome from ground truth at the end (``env.step_outcome``), and
+        """Each step, its outcome from ground truth at the end (``sim.scoring.step_outcome``), and
         whether it was carried out."""
-        from ta40_task.env import step_outcome
+        from ta40_task.sim.scoring import step_outcome
 
         return [(span, step_outcome(w, self.program, span), result.segments_done >= span.stop)
                 for span in self.program.spans]  # fmt: skip

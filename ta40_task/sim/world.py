@@ -21,7 +21,6 @@ model and the arm's base is moved with it at every physics step.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import hashlib
 import math
 import os
@@ -34,13 +33,12 @@ from ta40_task.assets import urdf_path
 from ta40_task.config import EnvConfig, TaskName
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
-from ta40_task.kinematics import TA40, RobotDescription
+from ta40_task.kinematics import TA40
 from ta40_task.kinematics.se3 import offset_to_transform
 from ta40_task.panel.as_built import AsBuiltSpec, ensure_as_built_png
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import (
     Box,
-    HotStabSpec,
     InterfaceKind,
     ToolKind,
     translate,
@@ -48,14 +46,9 @@ from ta40_task.panel.interfaces import (
 from ta40_task.panel.texture import ensure_texture_png
 from ta40_task.robot_interface import ToolReading
 from ta40_task.sim import drift as drift_mod
+from ta40_task.sim.arm import TA40Arm
 from ta40_task.sim.arm_errors import true_error_set
-from ta40_task.sim.bullet import (
-    AMBIENT_LIGHT,
-    BASE_LINK_INDEX,
-    DIFFUSE_LIGHT,
-    BulletClient,
-    TA40Arm,
-)
+from ta40_task.sim.bullet import AMBIENT_LIGHT, BASE_LINK_INDEX, DIFFUSE_LIGHT, BulletClient
 from ta40_task.sim.cameras import (
     CameraImage,
     TexturedPlane,
@@ -64,6 +57,8 @@ from ta40_task.sim.cameras import (
     linearise_depth,
 )
 from ta40_task.sim.faults import FaultSchedule
+from ta40_task.sim.scoring import HotStabOutcome, ValveOutcome, score_hot_stab, score_valve
+from ta40_task.sim.servo import IdealServo
 from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool, tool_spec
 from ta40_task.tasks.docking import DockingEnvelope
 from ta40_task.tasks.survey_plan import Q_REF, SurveyPlanError, SurveyRig, survey_start
@@ -145,173 +140,6 @@ class StereoFrame:
     left: CameraImage
     right: CameraImage
     time_s: float
-
-
-@dataclasses.dataclass(frozen=True)
-class HotStabOutcome:
-    """Ground-truth state of a hot-stab insertion.
-
-    Attributes:
-        interface: Receptacle name.
-        depth_m: Insertion depth of the stab nose past the receptacle mouth.
-        depth_fraction: ``depth_m`` over the full insertion depth.
-        lateral_error_m: Distance of the nose from the bore axis.
-        misalignment_rad: Angle between the stab axis and the bore axis.
-        max_force_n: Largest tool-to-site contact force seen in the episode.
-        seated: In the bore (the nose no further off its axis than the bore leaves room for),
-            at least 95 % of the full depth, and no damage.
-        damaged: A contact force exceeded the damage threshold.
-    """
-
-    interface: str
-    depth_m: float
-    depth_fraction: float
-    lateral_error_m: float
-    misalignment_rad: float
-    max_force_n: float
-    seated: bool
-    damaged: bool
-
-    @property
-    def success(self) -> bool:
-        """The stab is seated without damage."""
-        return self.seated
-
-
-@dataclasses.dataclass(frozen=True)
-class ValveOutcome:
-    """Ground-truth state of a valve turn.
-
-    Attributes:
-        interface: Bucket name.
-        angle_rad: Paddle angle reached (positive counter-clockwise seen from the ROV).
-        commanded_rad: Commanded turn.
-        max_force_n: Largest tool-to-site contact force seen in the episode.
-        damaged: A contact force exceeded the damage threshold.
-    """
-
-    interface: str
-    angle_rad: float
-    commanded_rad: float
-    max_force_n: float
-    damaged: bool
-
-    @property
-    def success(self) -> bool:
-        """At least 85 % of the commanded turn was reached, in its direction, without damage."""
-        if self.commanded_rad == 0.0:
-            return False
-        return (self.angle_rad / self.commanded_rad) >= 0.85 and not self.damaged
-
-
-class ServoMode(enum.Enum):
-    """How the joint servo goal is given."""
-
-    POSITION = "position"
-    """Move to a goal position (with an optional velocity at the goal)."""
-    VELOCITY = "velocity"
-    """Track a joint velocity."""
-
-
-class _Servo:
-    """Hydraulic joint servo: a rate limiter within the robot's speed and acceleration limits
-    feeding PyBullet's PD motors, whose torque limits give the tracking lag.
-
-    Its state is kept as Python floats: ``advance`` runs every physics step, where NumPy's
-    per-call cost dominated. The array attributes are views for everyone else.
-    """
-
-    def __init__(self, robot: RobotDescription, dt_s: float, q0: np.ndarray) -> None:
-        self.vmax = robot.qd_max_rad_s
-        self.amax = robot.qdd_max_rad_s2
-        self.q_min, self.q_max = robot.q_min, robot.q_max
-        self._q_min, self._q_max = np.asarray(robot.q_min, float).tolist(), np.asarray(
-            robot.q_max, float).tolist()  # fmt: skip
-        self.dt = dt_s
-        self._q_ref: list[float] = np.asarray(q0, dtype=float).tolist()
-        self._qd_ref = [0.0] * 6
-        self._q_goal = list(self._q_ref)
-        self._qd_goal = [0.0] * 6
-        self.mode = ServoMode.POSITION
-
-    vmax = property(lambda self: np.array(self._vmax), doc="Speed limits, (6,), rad/s.")
-    amax = property(lambda self: np.array(self._amax), doc="Accel limits, (6,), rad/s^2.")
-    q_ref = property(lambda self: np.array(self._q_ref), doc="Reference position, (6,), rad.")
-    qd_ref = property(lambda self: np.array(self._qd_ref), doc="Reference speed, (6,), rad/s.")
-    q_goal = property(lambda self: np.array(self._q_goal), doc="Goal position, (6,), rad.")
-    qd_goal = property(lambda self: np.array(self._qd_goal), doc="Goal speed, (6,), rad/s.")
-
-    @vmax.setter
-    def vmax(self, v) -> None:
-        self._vmax = np.asarray(v, dtype=float).tolist()
-
-    @amax.setter
-    def amax(self, a) -> None:
-        self._amax = np.asarray(a, dtype=float).tolist()
-
-    @property
-    def reference(self) -> tuple[list[float], list[float]]:
-        """The PD motors' targets now: position (rad) and speed (rad/s) of each joint."""
-        return self._q_ref, self._qd_ref
-
-    def set_goal(self, q: np.ndarray, qd: np.ndarray | None) -> None:
-        self.mode = ServoMode.POSITION
-        self._q_goal = np.clip(np.asarray(q, dtype=float), self.q_min, self.q_max).tolist()
-        self._qd_goal = [0.0] * 6 if qd is None else np.asarray(qd, dtype=float).tolist()
-
-    def set_velocity(self, qd: np.ndarray) -> None:
-        self.mode = ServoMode.VELOCITY
-        self._qd_goal = np.asarray(qd, dtype=float).tolist()
-
-    def advance(self) -> None:
-        # The same operations in the same order as their NumPy forms, so the same bits. A
-        # conditional expression is max's or min's own rule (the first argument unless the
-        # second is larger, or smaller), without the call.
-        vmax, amax = self._vmax, self._amax
-        q_min, q_max = self._q_min, self._q_max
-        q_ref, qd_ref, qd_goal = self._q_ref, self._qd_ref, self._qd_goal
-        dt = self.dt
-        sqrt = math.sqrt
-        v_des = []
-        if self.mode is ServoMode.VELOCITY:
-            for i in range(6):
-                hi, a2 = vmax[i], 2 * amax[i]
-                v = qd_goal[i]
-                v = -hi if -hi > v else v
-                v = hi if hi < v else v
-                # Brake so as to stop at a joint limit rather than hit it.
-                room = q_max[i] - q_ref[i]
-                room_hi = sqrt(a2 * (0.0 if room < 0.0 else room))
-                room = q_ref[i] - q_min[i]
-                room_lo = -sqrt(a2 * (0.0 if room < 0.0 else room))
-                v = room_lo if room_lo > v else v
-                v_des.append(room_hi if room_hi < v else v)
-        else:
-            q_goal = self._q_goal
-            for i in range(6):
-                hi = vmax[i]
-                e = q_goal[i] - q_ref[i]
-                # Fastest approach that can still stop at the goal, then the speed and accel
-                # limits.
-                m, m2 = abs(e) / dt, sqrt(2 * amax[i] * abs(e))
-                m = m2 if m2 < m else m
-                approach = m if e > 0 else (-m if e < 0 else 0.0 * m)
-                v = qd_goal[i] + approach
-                v = -hi if -hi > v else v
-                v_des.append(hi if hi < v else v)
-        qd_new, q_new = [], []
-        for i in range(6):
-            lim = amax[i] * dt
-            dv = v_des[i] - qd_ref[i]
-            dv = -lim if -lim > dv else dv
-            dv = lim if lim < dv else dv
-            qd = qd_ref[i] + dv
-            qd_new.append(qd)
-            q = q_ref[i] + qd * dt
-            q = q_min[i] if q_min[i] > q else q
-            q_new.append(q_max[i] if q_max[i] < q else q)
-        self._qd_ref = qd_new
-        self._q_ref = q_new
 
 
 @dataclasses.dataclass
@@ -522,7 +350,7 @@ class SubseaWorld:
         self.q_survey = self.survey_configuration()
         start = self.q_survey if q0 is None else np.asarray(q0, dtype=float)
         self.arm.set_q(start)
-        self._servo = _Servo(self.robot, self.dt_s, start)
+        self._servo = IdealServo(self.robot, self.dt_s, start)
         self._servo_vmax, self._servo_amax = self._servo.vmax.copy(), self._servo.amax.copy()
         self._servo_changes = list(self._faults.servo_change_times_s())
         self._next_servo_change_s = self._servo_changes.pop(0) if self._servo_changes else math.inf
@@ -945,24 +773,11 @@ class SubseaWorld:
                 None reads it.
         """
         entry = self.interfaces[self._iface(name)]
-        spec: HotStabSpec = entry["spec"]
         if T_world_tool is None:
             T_world_tool = self.true_T_world_tool()
         T_iface_tool = entry["T_iface_world"] @ T_world_tool
-        depth = float(-T_iface_tool[2, 3])
-        lateral = float(math.hypot(T_iface_tool[0, 3], T_iface_tool[1, 3]))
-        cos_mis = float(np.clip(-T_iface_tool[2, 2], -1.0, 1.0))
-        damage = self.config.site.damage_force_n
-        max_force = self.max_contact_force_n
-        damaged = max_force > damage
-        frac = depth / spec.insertion_depth_m
-        # Past the mouth plane but beside the receptacle is not in it.
-        in_bore = lateral <= spec.bore_radius_m - spec.nose_radius_m
-        return HotStabOutcome(
-            interface=name, depth_m=depth, depth_fraction=frac, lateral_error_m=lateral,
-            misalignment_rad=math.acos(cos_mis), max_force_n=max_force,
-            seated=frac >= 0.95 and in_bore and not damaged, damaged=damaged,
-        )  # fmt: skip
+        return score_hot_stab(name, entry["spec"], T_iface_tool, self.max_contact_force_n,
+                              self.config.site.damage_force_n)  # fmt: skip
 
     def valve_outcome(self, name: str, commanded_rad: float) -> ValveOutcome:
         """Score a valve turn from simulator state."""
@@ -970,11 +785,8 @@ class SubseaWorld:
         if "paddle" not in entry:
             raise SimulationError(f"interface {name!r} is not a valve")
         angle, _ = self._check_open().joint_state(entry["paddle"], 0)
-        max_force = self.max_contact_force_n
-        return ValveOutcome(
-            interface=name, angle_rad=angle, commanded_rad=float(commanded_rad),
-            max_force_n=max_force, damaged=max_force > self.config.site.damage_force_n,
-        )  # fmt: skip
+        return score_valve(name, angle, commanded_rad, self.max_contact_force_n,
+                           self.config.site.damage_force_n)  # fmt: skip
 
     # --- lifetime -----------------------------------------------------------------------------
 
