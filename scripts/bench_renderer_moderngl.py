@@ -211,8 +211,8 @@ def main() -> None:
         available=True, images=len(agree), triangles=scene[0].triangles,
         depth_agreement={"median": float(np.median(agree)), "min": float(np.min(agree))},
         covered_median=float(np.median(covered)),
-        episode_unchanged=record["final_err_mm"] == plain["final_err_mm"]
-        and record["fixes"] == plain["fixes"],
+        episode_unchanged=record.final_err_mm == plain.final_err_mm
+        and record.fixes == plain.fixes,
         versions={**package_versions("ta40_task", "pybullet", "moderngl"),
                   "renderer": scene[0].ctx.info["GL_RENDERER"]},
     )  # fmt: skip

@@ -16,70 +16,21 @@ import hashlib
 import json
 import math
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
-import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from ta40_task.assets import envs_dir
 from ta40_task.errors import TA40Error
 from ta40_task.faults import FaultsConfig
 from ta40_task.fileio import read_yaml_mapping
-
-Vec2 = Annotated[tuple[float, float], Field()]
-Vec3 = Annotated[tuple[float, float, float], Field()]
+from ta40_task.schema_base import Pose, StrictModel, Vec2, Vec3, deep_merge
 
 
 class EnvConfigError(TA40Error, ValueError):
     """An environment file is missing, unreadable or invalid. The message names the file and the
     field."""
-
-
-class _Model(BaseModel):
-    # NaN and infinity pass every bound pydantic checks (or fail it with a confusing message).
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-MAX_POSITION_M = 1000.0
-"""Largest coordinate of a pose, metres: the site is a few metres across, so anything larger is a
-typo or a unit mistake (and would break the physics)."""
-
-
-class Pose(_Model):
-    """A rigid pose: translation in metres and roll-pitch-yaw in degrees."""
-
-    xyz_m: Vec3 = (0.0, 0.0, 0.0)
-    rpy_deg: Vec3 = (0.0, 0.0, 0.0)
-
-    @field_validator("xyz_m")
-    @classmethod
-    def _position(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        if not all(math.isfinite(x) and abs(x) <= MAX_POSITION_M for x in v):
-            raise ValueError(f"expected finite metres within +-{MAX_POSITION_M:g}, got {list(v)}")
-        return v
-
-    @field_validator("rpy_deg")
-    @classmethod
-    def _angles(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        if not all(math.isfinite(x) and abs(x) <= 360.0 for x in v):
-            raise ValueError(f"expected finite degrees within +-360, got {list(v)}")
-        return v
-
-    @property
-    def T(self) -> np.ndarray:
-        """The pose as a homogeneous transform, shape (4, 4), metres."""
-        r, p, y = (math.radians(a) for a in self.rpy_deg)
-        cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
-                                  math.cos(y), math.sin(y))  # fmt: skip
-        T = np.eye(4)
-        T[:3, :3] = [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-        T[:3, 3] = self.xyz_m
-        return T
 
 
 class InterfaceKindName(str, enum.Enum):
@@ -89,7 +40,7 @@ class InterfaceKindName(str, enum.Enum):
     VALVE_CLASS4 = "valve_class4"
 
 
-class InterfaceConfig(_Model):
+class InterfaceConfig(StrictModel):
     """One receptacle on the panel face."""
 
     name: str = Field(min_length=1, max_length=16)
@@ -114,7 +65,7 @@ class TextureStyleName(str, enum.Enum):
     FOULED = "fouled"
 
 
-class TextureConfig(_Model):
+class TextureConfig(StrictModel):
     """The panel face texture: generated from a seed, or an image file."""
 
     seed: int = Field(default=0, ge=0)
@@ -124,7 +75,7 @@ class TextureConfig(_Model):
     file: str | None = None
 
 
-class AsBuiltConfig(_Model):
+class AsBuiltConfig(StrictModel):
     """How the panel as built departs from its CAD (``ta40_task.panel.as_built``).
 
     The simulator renders the wear; the localiser's map is built from the CAD alone.
@@ -134,7 +85,7 @@ class AsBuiltConfig(_Model):
     seed: int = Field(default=0, ge=0)
 
 
-class PanelConfig(_Model):
+class PanelConfig(StrictModel):
     """The control panel: a vertical plate with interfaces on its face."""
 
     T_world_panel: Pose
@@ -163,7 +114,7 @@ class PanelConfig(_Model):
         return self
 
 
-class SiteConfig(_Model):
+class SiteConfig(StrictModel):
     """The work site."""
 
     seafloor_z_m: float = 0.0
@@ -171,7 +122,7 @@ class SiteConfig(_Model):
     damage_force_n: float = Field(default=1500.0, gt=0.0)
 
 
-class RovConfig(_Model):
+class RovConfig(StrictModel):
     """The vehicle and the arm's mounting on it."""
 
     T_world_dock: Pose
@@ -179,7 +130,7 @@ class RovConfig(_Model):
     T_base_body: Pose = Pose(xyz_m=(-1.25, 0.0, -0.55))
 
 
-class ToolSensorsConfig(_Model):
+class ToolSensorsConfig(StrictModel):
     """The tool's sensors as a controller reads them: the float's displacement transducers and
     a six-axis force/torque sensor between the flange and the float.
 
@@ -195,7 +146,7 @@ class ToolSensorsConfig(_Model):
     filter_time_s: float = Field(default=0.02, ge=0.0, le=1.0)
 
 
-class ArmConfig(_Model):
+class ArmConfig(StrictModel):
     """Joint servo and encoder behaviour of the simulated hydraulic arm."""
 
     encoder_noise_rad: float = Field(default=1e-4, ge=0.0, le=0.01)
@@ -209,7 +160,7 @@ class ArmConfig(_Model):
     a calibrated one."""
 
 
-class CameraIntrinsics(_Model):
+class CameraIntrinsics(StrictModel):
     """Pinhole intrinsics of one camera, pixels."""
 
     fx: float = Field(gt=0)
@@ -220,7 +171,7 @@ class CameraIntrinsics(_Model):
     height_px: int = Field(default=480, gt=0, le=4096)
 
 
-class CamerasConfig(_Model):
+class CamerasConfig(StrictModel):
     """The wrist stereo rig: left camera on the flange, right camera ``baseline_m`` along its x."""
 
     baseline_m: float = Field(default=0.05, gt=0.0, le=0.5)
@@ -252,7 +203,7 @@ class DriftProfileName(str, enum.Enum):
     SURGE = "surge"
 
 
-class EnvelopeConfig(_Model):
+class EnvelopeConfig(StrictModel):
     """Half-widths of the docking envelope around the nominal dock."""
 
     pos_mm: Vec3 = (150.0, 150.0, 150.0)
@@ -261,7 +212,7 @@ class EnvelopeConfig(_Model):
     yaw_deg: float = Field(default=5.0, ge=0.0, le=45.0)
 
 
-class DriftConfig(_Model):
+class DriftConfig(StrictModel):
     """Docking envelope and drift profile."""
 
     profile: DriftProfileName = DriftProfileName.STATION_KEEPING
@@ -283,7 +234,7 @@ class WaterTypeName(str, enum.Enum):
     TURBID_5C = "turbid_5c"
 
 
-class WaterConfig(_Model):
+class WaterConfig(StrictModel):
     """Water optics for the image model."""
 
     type: WaterTypeName = WaterTypeName.CLEAR_OCEANIC
@@ -297,7 +248,7 @@ class TaskName(str, enum.Enum):
     VALVE_TURN = "valve_turn"
 
 
-class PhysicsConfig(_Model):
+class PhysicsConfig(StrictModel):
     """Simulation settings."""
 
     time_step_s: float = Field(default=1.0 / 240.0, gt=0.0, le=0.02)
@@ -305,7 +256,7 @@ class PhysicsConfig(_Model):
     gravity_m_s2: float = Field(default=9.81 * (1.0 - 1025.0 / 1500.0), ge=0.0, le=20.0)
 
 
-class EnvConfig(_Model):
+class EnvConfig(StrictModel):
     """One environment file."""
 
     id: str = Field(pattern=r"^[A-Za-z][A-Za-z0-9]*-v[0-9]+$")
@@ -347,18 +298,6 @@ class EnvConfig(_Model):
             del texture["style"]
         text = json.dumps(content, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def deep_merge(base: dict, override: dict) -> dict:
-    """``base`` with ``override`` merged in: mappings merged key by key, anything else replaced
-    (neither argument is changed)."""
-    out = dict(base)
-    for key, value in override.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = deep_merge(out[key], value)
-        else:
-            out[key] = value
-    return out
 
 
 def available_envs() -> list[str]:

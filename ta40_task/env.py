@@ -46,8 +46,10 @@ Both lose 1 on damage. ``terminated`` on success or damage; ``truncated`` comes 
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -64,6 +66,7 @@ from ta40_task.panel.cad import PanelCAD
 from ta40_task.panel.interfaces import ToolKind
 from ta40_task.robot_interface import LeftImage, StereoPair, ToolReading
 from ta40_task.sim.scoring import step_outcome
+from ta40_task.sim.truth import TruthKey
 from ta40_task.tasks.plan import check_frames, pose_in_panel
 from ta40_task.tasks.schema import Line, load_task
 
@@ -198,6 +201,7 @@ class SubseaPanelEnv(gym.Env):
         self.observation_space = spaces.Dict(obs)
         self.action_space = spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
         self._world = None
+        self._truth_key: TruthKey | None = None
         self._localiser = None
         self._calib = None
 
@@ -263,9 +267,33 @@ class SubseaPanelEnv(gym.Env):
         q = self._world.read_joints()
         self._qd = (q - self._q_enc) / self.control_period_s
         self._q_enc = q
-        self._evaluate()
-        reward, terminated = self._score()
-        return self._observation(), reward, terminated, False, self._info()
+        with self._scoring():
+            self._evaluate()
+            reward, terminated = self._score()
+            info = self._info()
+        return self._observation(), reward, terminated, False, info
+
+    @contextlib.contextmanager
+    def sealed(self) -> Iterator[TruthKey]:
+        """Seal this episode's ground truth while a controller runs (``SubseaWorld.sealed``):
+        the world's truth accessors raise meanwhile, except for the holder of the key this
+        yields. ``step`` still scores every step (reward and ``info``), as the simulator.
+
+        Raises:
+            gymnasium.error.ResetNeeded: Before ``reset``.
+        """
+        with self.world.sealed() as key:
+            self._truth_key = key
+            try:
+                yield key
+            finally:
+                self._truth_key = None
+
+    def _scoring(self) -> contextlib.AbstractContextManager[None]:
+        """The simulator's own reads of the truth, to score a step: open under a seal."""
+        if self._truth_key is None:
+            return contextlib.nullcontext()
+        return self._truth_key.open("env.step")
 
     def _command(self, q_goal: np.ndarray) -> None:
         q_goal = np.clip(q_goal, self.model.q_min, self.model.q_max)
@@ -378,7 +406,7 @@ class SubseaPanelEnv(gym.Env):
             "localised": self._localised,
             "sim_time_s": w.time_s,
             "seed": self.world_seed,
-            "true_docking_offset": w.docking_offset.copy(),
+            "true_docking_offset": w.true_docking_offset,
             "true_T_panel_base": T_true,
             "true_base_err_m": float(np.linalg.norm(T_true[:3, 3] - self.T_panel_base_est[:3, 3])),
             "true_goal_pos_err_m": d_pos,
@@ -467,8 +495,6 @@ class EnvRobot:
         self._sent = np.array(observation["q"], dtype=float)
         self._target = self._sent.copy()
         self._scale = np.asarray(self._u.model.qd_max_rad_s) / self._u.control_hz
-        self.last_info: dict[str, Any] = {}
-        """The info of the last step."""
 
     @property
     def time_s(self) -> float:
@@ -499,4 +525,4 @@ class EnvRobot:
         for _ in range(max(1, round(dt_s / self._u.control_period_s))):
             a = np.clip((self._target - self._sent) / self._scale, -1.0, 1.0)
             self._sent = np.clip(self._sent + a * self._scale, m.q_min, m.q_max)
-            self._obs, _, _, _, self.last_info = self._env.step(a)
+            self._obs, _, _, _, _ = self._env.step(a)

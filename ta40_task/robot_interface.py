@@ -102,6 +102,55 @@ class RobotInterface(Protocol):
         ...
 
 
+def confined(robot: RobotInterface) -> RobotInterface:
+    """``robot`` behind a proxy that offers ``RobotInterface``'s methods and nothing else.
+
+    No attribute of the proxy leads to the object behind it (a simulator's environment, its
+    world): it has no instance attributes, and its class holds only the interface's methods. The
+    executor confines every robot it is given, so that what it can reach at run time is what the
+    import rules allow it: encoders, servo goals, images, the tool's sensors and time.
+
+    Args:
+        robot: The interface to drive.
+
+    Returns:
+        The proxy.
+    """
+
+    class ConfinedRobot:
+        """A ``RobotInterface`` and nothing more."""
+
+        __slots__ = ()
+
+        @property
+        def time_s(self) -> float:
+            return robot.time_s
+
+        @property
+        def control_period_s(self) -> float:
+            return robot.control_period_s
+
+        def read_joints(self) -> np.ndarray:
+            return robot.read_joints()
+
+        def command_joints(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+            robot.command_joints(q, qd)
+
+        def read_tool(self) -> ToolReading:
+            return robot.read_tool()
+
+        def capture_stereo(self) -> StereoPair:
+            return robot.capture_stereo()
+
+        def capture_left(self) -> LeftImage:
+            return robot.capture_left()
+
+        def advance(self, dt_s: float) -> None:
+            robot.advance(dt_s)
+
+    return ConfinedRobot()
+
+
 class RobotPassThrough:
     """A ``RobotInterface`` that passes everything to another: subclass it to watch or record
     what a controller does without changing it.

@@ -469,6 +469,7 @@ def test_a_watched_move_in_free_water_is_left_the_moment_the_tool_touches():
     assert monitor.closing_m_s == pytest.approx(0.002 / dt, rel=1e-6)
     # Unwatched, the same move runs to its end.
     robot = _ArmThrownOnThePanel(touch_step=10)
-    ex.robot = robot
+    ex = Executor(robot, None, None, None, None, np.eye(4), 0.5)
+    ex._sup = Supervisor(ex.config.supervisor, 0)
     got = ex._stream(traj)
     assert got.verdict.decision is Decision.GO and np.array_equal(got.q, q[-1]) and got.qd is None

@@ -51,7 +51,7 @@ def _episode_digest(seed: int) -> tuple:
         w.command_joints(w.q_survey + np.radians([5, -5, 5, 10, -10, 20]))
         w.step(240)
         frame = w.capture_stereo()
-        return (w.docking_offset.tolist(), w.true_T_world_base().tolist(),
+        return (w.true_docking_offset.tolist(), w.true_T_world_base().tolist(),
                 w.read_joints().tolist(), int(frame.left.rgb.astype(np.int64).sum()))  # fmt: skip
 
 
@@ -71,7 +71,7 @@ def test_docking_offset_stays_in_the_envelope():
     half = np.array([0.15, 0.15, 0.15, math.radians(2), math.radians(2), math.radians(5)])
     for seed in range(20):
         with SubseaWorld(DOCKED, seed=seed) as w:
-            assert np.all(np.abs(w.docking_offset) <= half + 1e-12)
+            assert np.all(np.abs(w.true_docking_offset) <= half + 1e-12)
 
 
 def test_servo_respects_speed_and_acceleration_limits_and_lags(world):

@@ -14,6 +14,7 @@ from ta40_task.kinematics import TA40, RobotDescription, fk, ik, ik_all, pose_er
 from ta40_task.versions import package_versions
 
 if TYPE_CHECKING:
+    from ta40_task.apps.records import EpisodeRecord
     from ta40_task.control.fixes import FixKind
 
 SOLVED_POS_M = 1e-4
@@ -268,7 +269,7 @@ class BenchBaselineError(TA40Error, ValueError):
     outputs; the message names the file and the field."""
 
 
-def episode_budget(records: list[dict], budgets_s: dict[FixKind, float]) -> dict:
+def episode_budget(records: list[EpisodeRecord], budgets_s: dict[FixKind, float]) -> dict:
     """The stage budget of a set of episode records.
 
     Args:
@@ -287,21 +288,21 @@ def episode_budget(records: list[dict], budgets_s: dict[FixKind, float]) -> dict
     """
     from ta40_task.apps.campaign import fixes_of_kind, summary_stats
 
-    out: dict = {"episodes": len(records), "successes": int(sum(r["success"] for r in records))}
-    out["stages_s"] = {k: summary_stats([r["wall_breakdown_s"][k] for r in records])
+    out: dict = {"episodes": len(records), "successes": int(sum(r.success for r in records))}
+    out["stages_s"] = {k: summary_stats([r.wall_breakdown_s[k] for r in records])
                        for k in STAGES}  # fmt: skip
     for key in ("wall_time_s", "sim_time_s", "real_time_factor"):
-        out[key] = summary_stats([r[key] for r in records])
+        out[key] = summary_stats([getattr(r, key) for r in records])
     fixes = {}
     for kind, budget in budgets_s.items():
         found = fixes_of_kind(records, kind)
-        overruns = [{"seed": r["seed"], "t_s": fix["t_s"], "ms": ms}
+        overruns = [{"seed": r.seed, "t_s": fix.t_s, "ms": ms}
                     for r, fix, ms in found if ms > 1e3 * budget]  # fmt: skip
         fixes[kind.value] = {**_ms_spread([ms for _, _, ms in found]), "budget_ms": 1e3 * budget,
                              "overruns": overruns}  # fmt: skip
     out["fixes"] = fixes
     out["tracker_refreshes"] = _ms_spread(
-        [ms for r in records for ms in r["fix_refresh_ms"] if ms > 0])
+        [ms for r in records for ms in r.fix_refresh_ms if ms > 0])
     return out
 
 

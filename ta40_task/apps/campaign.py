@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ta40_task.apps.records import EpisodeRecord, FixScore, OutcomeClass, RecordError
 from ta40_task.arm_model import load_arm_model
 from ta40_task.config import EnvConfig, load_env
 from ta40_task.control.execution import ExecutorConfig
@@ -37,9 +38,6 @@ from ta40_task.tasks.schema import load_task
 
 EPISODES_FILE = "episodes.jsonl"
 SUMMARY_FILE = "summary.json"
-RECORD_FIELDS = frozenset({"seed", "mode", "config_hash", "success", "reason", "base_err_mm",
-                           "sim_time_s", "real_time_factor", "drift_rms_mm"})  # fmt: skip
-"""Fields of an episode record that the summary and the plots read."""
 
 
 class CampaignError(TA40Error, ValueError):
@@ -191,7 +189,7 @@ def plan_jobs(spec: CampaignSpec) -> list[Job]:
 _RUNNERS: dict = {}
 
 
-def run_job(job: Job) -> dict:
+def run_job(job: Job) -> EpisodeRecord:
     """Run one episode (in whichever process this is) and return its record."""
     from ta40_task.apps.run import EpisodeRunner
 
@@ -203,12 +201,10 @@ def run_job(job: Job) -> dict:
         _RUNNERS[key] = EpisodeRunner(cfg.with_overrides(overrides) if overrides else cfg,
                                       job.task, robot_model=model)  # fmt: skip
     record = _RUNNERS[key].run(job.seed, Mode(job.mode))
-    record["config_hash"] = job.config_hash
-    record["sweep_value"] = job.sweep_value
-    return record
+    return dataclasses.replace(record, config_hash=job.config_hash, sweep_value=job.sweep_value)
 
 
-def run_job_on_one_core(job: Job) -> dict:
+def run_job_on_one_core(job: Job) -> EpisodeRecord:
     """``run_job`` in a worker that has one core to itself: OpenCV's thread pool (and the
     stereo feature detection's second thread) would only contend with the other workers."""
     import cv2
@@ -221,13 +217,13 @@ def _key(seed: int, sweep_value: float | None) -> tuple[int, float | None]:
     return (int(seed), None if sweep_value is None else float(sweep_value))
 
 
-def read_records(path: Path) -> list[dict]:
+def read_records(path: Path) -> list[EpisodeRecord]:
     """The episode records of a JSONL file; a torn last line (from a killed run) is dropped.
 
     Raises:
         CampaignError: If the file cannot be read, or a line other than a torn last one is not
-            a record (a JSON object with an integer ``seed`` and a string ``mode``), naming the
-            file and the line: a campaign is never resumed from records it cannot trust.
+            a record of this version (``EpisodeRecord.from_json``), naming the file, the line and
+            the field: a campaign is never resumed from records it cannot trust.
     """
     if not path.exists():
         return []
@@ -241,22 +237,15 @@ def read_records(path: Path) -> list[dict]:
     records = []
     for i, line in enumerate(lines, start=1):
         try:
-            record = json.loads(line)
+            obj = json.loads(line)
         except json.JSONDecodeError:
             if i == len(lines) and not text.endswith("\n"):
                 break  # torn by a kill while it was written: that episode runs again
             raise CampaignError(f"{path}: line {i}: not a JSON record") from None
-        if not isinstance(record, dict):
-            raise CampaignError(f"{path}: line {i}: expected a JSON object")
-        seed = record.get("seed")
-        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-            raise CampaignError(f"{path}: line {i}: seed: expected a non-negative integer")
-        if not isinstance(record.get("mode"), str):
-            raise CampaignError(f"{path}: line {i}: mode: expected a string")
-        missing = sorted(RECORD_FIELDS - set(record))
-        if missing:
-            raise CampaignError(f"{path}: line {i}: {missing[0]}: missing field")
-        records.append(record)
+        try:
+            records.append(EpisodeRecord.from_json(obj))
+        except RecordError as exc:
+            raise CampaignError(f"{path}: line {i}: {exc}") from None
     return records
 
 
@@ -285,8 +274,8 @@ class _Appender:
                 write_atomic(path, lambda p: p.write_text(text[: text.rfind("\n") + 1]))
         self._f = path.open("a")
 
-    def add(self, record: dict) -> None:
-        self._f.write(dumps_strict(record) + "\n")
+    def add(self, record: EpisodeRecord) -> None:
+        self._f.write(dumps_strict(record.to_json()) + "\n")
         self._f.flush()
         os.fsync(self._f.fileno())
 
@@ -294,7 +283,7 @@ class _Appender:
         self._f.close()
 
 
-def _run_local(jobs: list[Job], workers: int) -> Iterator[dict]:
+def _run_local(jobs: list[Job], workers: int) -> Iterator[EpisodeRecord]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -309,7 +298,7 @@ def _run_local(jobs: list[Job], workers: int) -> Iterator[dict]:
             yield fut.result()
 
 
-def _run_ray(jobs: list[Job], workers: int, address: str | None) -> Iterator[dict]:
+def _run_ray(jobs: list[Job], workers: int, address: str | None) -> Iterator[EpisodeRecord]:
     try:
         import ray
     except ImportError:
@@ -349,7 +338,7 @@ def run_campaign(
     spec: CampaignSpec,
     *,
     progress: bool | None = None,
-    on_record: Callable[[dict], None] | None = None,
+    on_record: Callable[[EpisodeRecord], None] | None = None,
 ) -> dict:
     """Run (or resume) a campaign and write its records, summary and plots into ``spec.out``.
 
@@ -374,14 +363,13 @@ def run_campaign(
         raise CampaignError(f"--out {out}: already holds {len(existing)} episodes; pass "
                             "--resume to continue them, or choose another directory")  # fmt: skip
     hashes = {j.config_hash for j in jobs}
-    stale = [r for r in existing
-             if r.get("config_hash") not in hashes or r.get("mode") != spec.mode.value]  # fmt: skip
+    stale = [r for r in existing if r.config_hash not in hashes or r.mode is not spec.mode]
     if stale:
         raise CampaignError(
             f"--out {out}: holds episodes of another configuration or mode (config_hash "
-            f"{stale[0].get('config_hash')}, mode {stale[0].get('mode')}); not resuming"
+            f"{stale[0].config_hash}, mode {stale[0].mode.value}); not resuming"
         )
-    done = {_key(r["seed"], r.get("sweep_value")) for r in existing}
+    done = {_key(r.seed, r.sweep_value) for r in existing}
     todo = [j for j in jobs if _key(j.seed, j.sweep_value) not in done]
     show = sys.stderr.isatty() if progress is None else progress
     t0 = time.perf_counter()
@@ -398,7 +386,7 @@ def run_campaign(
     finally:
         appender.close()
     elapsed = time.perf_counter() - t0
-    records = [r for r in read_records(path) if r["mode"] == spec.mode.value]
+    records = [r for r in read_records(path) if r.mode is spec.mode]
     summary = summarise(records, spec, elapsed, len(todo))
     write_atomic(out / SUMMARY_FILE, lambda p: p.write_text(dumps_strict(summary, indent=2)))
     write_plots(records, out, spec.sweep)
@@ -432,37 +420,32 @@ def tail_stats(values: list[float]) -> dict:
     return {**summary_stats(a), "p99": float(np.percentile(a, 99)) if a else None}
 
 
-def _block(records: list[dict]) -> dict:
+def _block(records: list[EpisodeRecord]) -> dict:
     n = len(records)
-    wins = sum(bool(r["success"]) for r in records)
+    wins = sum(r.success for r in records)
     lo, hi = wilson95(wins, n)
-    first_fix = [r["fixes"][0]["base_err_mm"] for r in records if r.get("fixes")]
-    iface = [f["iface_err_mm"] for r in records for f in r.get("fixes", [])]
+    first_fix = [r.fixes[0].base_err_mm for r in records if r.fixes]
+    iface = [f.iface_err_mm for r in records for f in r.fixes]
     return {
         "episodes": n,
         "successes": wins,
         "success_rate": wins / n if n else None,
         "wilson95": [lo, hi],
-        "failures_by_cause": dict(Counter(r["reason"] for r in records if not r["success"])),
-        # Records from before the supervisor carry no class: a failure there is "failed".
-        "outcome_classes": dict(
-            Counter(
-                r.get("outcome_class", "success" if r["success"] else "failed") for r in records
-            )
-        ),
+        "failures_by_cause": dict(Counter(r.reason for r in records if not r.success)),
+        "outcome_classes": dict(Counter(r.outcome_class.value for r in records)),
         "aborted_by_cause": dict(
-            Counter(r["reason"] for r in records if r.get("outcome_class") == "aborted")
+            Counter(r.reason for r in records if r.outcome_class is OutcomeClass.ABORTED)
         ),
         "steps": _steps_block(records),
-        "retries": sum(int(r.get("retries", 0)) for r in records),
-        "retry_time_s": summary_stats([r["retry_time_s"] for r in records if r.get("retries")]),
+        "retries": sum(r.retries for r in records),
+        "retry_time_s": summary_stats([r.retry_time_s for r in records if r.retries]),
         # Seats the cameras were checked on, and those that put the tool off its stop (the
-        # camera mount no longer fitting its calibration; none in records from before).
-        "seat_checks": sum(len(r.get("seat_checks", [])) for r in records),
-        "seats_doubted": sum(not c["fits"] for r in records for c in r.get("seat_checks", [])),
+        # camera mount no longer fitting its calibration).
+        "seat_checks": sum(len(r.seat_checks) for r in records),
+        "seats_doubted": sum(not c["fits"] for r in records for c in r.seat_checks),
         "base_err_mm": {
             "survey_fix": summary_stats(first_fix),
-            "final_estimate": summary_stats([r["base_err_mm"] for r in records]),
+            "final_estimate": summary_stats([r.base_err_mm for r in records]),
         },
         "iface_err_mm_all_fixes": summary_stats(iface),
         # Against the budgets of the executor settings every campaign episode runs with.
@@ -473,32 +456,34 @@ def _block(records: list[dict]) -> dict:
     }
 
 
-def _steps_block(records: list[dict]) -> list[dict]:
-    """Per step of the program, in order: episodes that carried it out and that succeeded at it
-    (records from before multi-step programs give none)."""
+def _steps_block(records: list[EpisodeRecord]) -> list[dict]:
+    """Per step of the program, in order: episodes that carried it out and that succeeded at
+    it."""
     out: list[dict] = []
     for r in records:
-        for k, step in enumerate(r.get("steps", [])):
+        for k, step in enumerate(r.steps):
             if k == len(out):
-                out.append({"name": step["name"], "interface": step["interface"],
+                out.append({"name": step.name, "interface": step.interface,
                             "completed": 0, "successes": 0})  # fmt: skip
-            out[k]["completed"] += bool(step["completed"])
-            out[k]["successes"] += bool(step["success"])
+            out[k]["completed"] += step.completed
+            out[k]["successes"] += step.success
     return out
 
 
-def fixes_of_kind(records: list[dict], kind: FixKind) -> list[tuple[dict, dict, float]]:
+def fixes_of_kind(
+    records: list[EpisodeRecord], kind: FixKind
+) -> list[tuple[EpisodeRecord, FixScore, float]]:
     """``(record, fix, processing ms)`` of every accepted fix of one kind in some episode
-    records. Records from before the kinds were told apart count a stereo fix as ``stereo``."""
+    records."""
     return [
         (r, f, ms)
         for r in records
-        for f, ms in zip(r.get("fixes", []), r.get("fix_processing_ms", []), strict=False)
-        if f.get("kind", "tracked" if f.get("tracked") else "stereo") == kind.value
+        for f, ms in zip(r.fixes, r.fix_processing_ms, strict=True)
+        if f.kind is kind
     ]
 
 
-def _fix_block(records: list[dict], kind: FixKind, budget_s: float) -> dict:
+def _fix_block(records: list[EpisodeRecord], kind: FixKind, budget_s: float) -> dict:
     """A kind of fix's processing times (ms: ``n``, median, p95, p99, max), its budget and
     how many fixes overran it."""
     ms = [m for _, _, m in fixes_of_kind(records, kind)]
@@ -519,21 +504,23 @@ def seed_ranges(seeds: list[int]) -> list[list[int]]:
     return runs
 
 
-def summarise(records: list[dict], spec: CampaignSpec, elapsed_s: float, ran: int) -> dict:
+def summarise(
+    records: list[EpisodeRecord], spec: CampaignSpec, elapsed_s: float, ran: int
+) -> dict:
     """The campaign summary: success with its Wilson interval, failures by cause, errors,
     throughput. ``episodes_per_min`` and ``real_time_factor`` are over the episodes this run
     carried out (``ran``), the factor as simulated time over elapsed wall time."""
     from ta40_task.versions import package_versions
 
     new = records[-ran:] if ran else []
-    sim = sum(r["sim_time_s"] for r in new)
+    sim = sum(r.sim_time_s for r in new)
     summary = {
         "command": "campaign",
         "env": spec.env,
         "task": spec.task,
         "mode": spec.mode.value,
         "seed": spec.seed,
-        "seed_ranges": seed_ranges([int(r["seed"]) for r in records]),
+        "seed_ranges": seed_ranges([r.seed for r in records]),
         "backend": spec.backend.value,
         "workers": spec.workers,
         **_block(records),
@@ -541,7 +528,7 @@ def summarise(records: list[dict], spec: CampaignSpec, elapsed_s: float, ran: in
         "elapsed_s": elapsed_s,
         "episodes_per_min": 60.0 * ran / elapsed_s if ran and elapsed_s > 0 else None,
         "real_time_factor": sim / elapsed_s if ran and elapsed_s > 0 else None,
-        "episode_real_time_factor": summary_stats([r["real_time_factor"] for r in new]),
+        "episode_real_time_factor": summary_stats([r.real_time_factor for r in new]),
         "versions": package_versions(
             "ta40_task", "numpy", "pybullet", "opencv-python-headless", "ruckig", "gymnasium"
         ),
@@ -551,14 +538,14 @@ def summarise(records: list[dict], spec: CampaignSpec, elapsed_s: float, ran: in
             "path": spec.sweep.path,
             "values": list(spec.sweep.values),
             "by_value": [
-                {"value": v, **_block([r for r in records if r.get("sweep_value") == v])}
+                {"value": v, **_block([r for r in records if r.sweep_value == v])}
                 for v in spec.sweep.values
             ],
         }
     return summary
 
 
-def write_plots(records: list[dict], out: Path, sweep: Sweep | None) -> list[Path]:
+def write_plots(records: list[EpisodeRecord], out: Path, sweep: Sweep | None) -> list[Path]:
     """PNG plots: success against docking offset and against drift, the localisation error
     histogram, and success against a swept parameter."""
     import matplotlib
@@ -568,12 +555,9 @@ def write_plots(records: list[dict], out: Path, sweep: Sweep | None) -> list[Pat
 
     if not records:
         return []
-    ok = np.array([bool(r["success"]) for r in records])
-    # Records written before the ground-truth rename call it docking_offset.
-    offset_mm = np.array([1e3 * np.linalg.norm(r.get("true_docking_offset",
-                                                     r.get("docking_offset"))[:3])
-                          for r in records])  # fmt: skip
-    drift_mm = np.array([r["drift_rms_mm"] for r in records])
+    ok = np.array([r.success for r in records])
+    offset_mm = np.array([1e3 * np.linalg.norm(r.true_docking_offset[:3]) for r in records])
+    drift_mm = np.array([r.drift_rms_mm for r in records])
     written = []
 
     def save(fig, name: str) -> None:
@@ -583,11 +567,10 @@ def write_plots(records: list[dict], out: Path, sweep: Sweep | None) -> list[Pat
         written.append(path)
 
     classes = ("damaged", "failed", "aborted", "success")
-    cls = np.array([classes.index(r.get("outcome_class", "success" if r["success"] else "failed"))
-                    for r in records])  # fmt: skip
-    onset = np.array([min((f["start_s"] for f in r.get("true_faults", [])), default=np.nan)
+    cls = np.array([classes.index(r.outcome_class.value) for r in records])
+    onset = np.array([min((f["start_s"] for f in r.true_faults), default=np.nan)
                       for r in records])  # fmt: skip
-    speed = np.array([r.get("true_drift_speed_max_mm_s", np.nan) for r in records], float)
+    speed = np.array([r.true_drift_speed_max_mm_s for r in records], float)
     panels = [
         (offset_mm, "docking offset (mm)", "success_vs_offset.png"),
         (drift_mm, "base drift during the episode, RMS (mm)", "success_vs_drift.png"),
@@ -611,7 +594,7 @@ def write_plots(records: list[dict], out: Path, sweep: Sweep | None) -> list[Pat
         ax.legend(loc="center right", fontsize=8)
         fig.tight_layout()
         save(fig, name)
-    errs = [f["base_err_mm"] for r in records for f in r.get("fixes", [])[:1]]
+    errs = [r.fixes[0].base_err_mm for r in records if r.fixes]
     fig, ax = plt.subplots(figsize=(6, 3.5))
     if errs:
         ax.hist(errs, bins=30)
@@ -622,8 +605,8 @@ def write_plots(records: list[dict], out: Path, sweep: Sweep | None) -> list[Pat
     if sweep is not None:
         rates, los, his = [], [], []
         for v in sweep.values:
-            sel = [r for r in records if r.get("sweep_value") == v]
-            k = sum(bool(r["success"]) for r in sel)
+            sel = [r for r in records if r.sweep_value == v]
+            k = sum(r.success for r in sel)
             lo, hi = wilson95(k, len(sel))
             rates.append(k / len(sel) if sel else math.nan)
             los.append(lo)

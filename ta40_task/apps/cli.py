@@ -442,16 +442,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     result = run_episode(args.env, args.task, args.seed, Mode(args.mode), gui=args.gui,
                          video=args.video, robot_model=args.robot_model)  # fmt: skip
     if args.json:
-        _print_json(result)
+        _print_json(result.to_json())
     else:
-        print(f"{result['task']} ({result['mode']}): success={result['success']} "
-              f"reason={result['reason']} base_err={result['base_err_mm']:.2f} mm "
-              f"sim {result['sim_time_s']:.1f} s in {result['wall_time_s']:.1f} s")  # fmt: skip
-        if len(result["steps"]) > 1:
-            for k, st in enumerate(result["steps"]):
-                state = "success" if st["success"] else (
-                    "not carried out" if not st["completed"] else "failed")  # fmt: skip
-                print(f"  step {k + 1} {st['name']} ({st['interface']}): {state}")
+        print(f"{result.task} ({result.mode.value}): success={result.success} "
+              f"reason={result.reason} base_err={result.base_err_mm:.2f} mm "
+              f"sim {result.sim_time_s:.1f} s in {result.wall_time_s:.1f} s")  # fmt: skip
+        if len(result.steps) > 1:
+            for k, st in enumerate(result.steps):
+                state = "success" if st.success else (
+                    "not carried out" if not st.completed else "failed")  # fmt: skip
+                print(f"  step {k + 1} {st.name} ({st.interface}): {state}")
     return 0
 
 

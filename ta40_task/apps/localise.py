@@ -1,8 +1,11 @@
-"""Localisation surveys: seeded dockings, each localised from the survey pose and scored.
+"""Localisation surveys: seeded dockings, each surveyed as the executor surveys, and scored.
 
-This is ``ta40 localise``. The localiser is built from what a real system has: the calibration
-file, the panel CAD and the nominal kinematic model. The simulator's truth is read only to score
-each estimate.
+This is ``ta40 localise``, and the survey preview of ``ta40 validate``. Each docking is an
+episode of the site in which the executor runs its survey alone (``Executor.survey``: the
+planned views, their order and fall-backs, the image checks, fused weak views), through the
+same robot interface as a task episode, with a localiser built from what a real system has:
+the calibration, the panel CAD and the nominal kinematic model. The simulator's truth is read
+only afterwards, to score the estimate.
 """
 
 from __future__ import annotations
@@ -12,33 +15,20 @@ from pathlib import Path
 
 import numpy as np
 
-from ta40_task.config import EnvConfig, TaskName, load_env
-from ta40_task.control.executor import ExecutorConfig
+from ta40_task.config import EnvConfig, load_env
+from ta40_task.control.executor import Executor, ExecutorConfig
 from ta40_task.control.localiser import build_localiser
-from ta40_task.motion.joint import plan_joint_move
-from ta40_task.motion.trajectory import JointTrajectory
+from ta40_task.kinematics.se3 import pose_error
 from ta40_task.panel.cad import PanelCAD
-from ta40_task.panel.interfaces import ToolKind
-from ta40_task.tasks.survey_plan import (
-    Q_REF,
-    SurveyOrder,
-    SurveyRig,
-    SurveySite,
-    survey_planner,
-)
 from ta40_task.versions import package_versions
 from ta40_task.vision.rig import StereoCalibration
 
 SILENT_WRONG_M = 0.020
 """An accepted estimate this far off is a silent wrong pose."""
-SETTLE_S = 0.5
-"""Time the arm holds the survey pose before the capture."""
-
 
 
 def _rot_deg(A: np.ndarray, B: np.ndarray) -> float:
-    R = A[:3, :3].T @ B[:3, :3]
-    return math.degrees(math.acos(float(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+    return math.degrees(float(pose_error(A, B)[1]))
 
 
 def _stats(values: list[float], keys=("median", "p95", "max")) -> dict[str, float | None]:
@@ -49,14 +39,6 @@ def _stats(values: list[float], keys=("median", "p95", "max")) -> dict[str, floa
     return {k: out[k] for k in keys}
 
 
-def _stream(world, traj: JointTrajectory, control_dt_s: float) -> None:
-    """Stream a joint trajectory to the simulated arm at the control rate."""
-    steps = max(1, round(control_dt_s / world.dt_s))
-    for k in range(len(traj.q)):
-        world.command_joints(traj.q[k], traj.qd[k])
-        world.step(steps)
-
-
 def run_localise(
     env: str | EnvConfig,
     episodes: int,
@@ -64,23 +46,28 @@ def run_localise(
     calibration: StereoCalibration | None = None,
     calibration_source: str = "",
     cache_dir: Path | None = None,
+    task: str | Path | None = None,
 ) -> dict:
-    """Localise the base in ``episodes`` seeded dockings and score against the truth.
+    """Survey ``episodes`` seeded dockings as the executor does and score each estimate.
 
     Args:
         env: Environment id, name, path, or a loaded config.
-        episodes: Number of dockings; episode ``i`` uses seed ``seed + i``.
+        episodes: Number of dockings; episode ``i`` uses seed ``seed + i`` (the same docking
+            and drift as a campaign episode of that seed).
         seed: First seed.
         calibration: The rig calibration to use; None runs (or reuses) the site's calibration.
         calibration_source: Where ``calibration`` came from, for the summary.
         cache_dir: Cache for textures, maps and calibrations.
+        task: The program whose tool the arm carries (name or path); None is the environment's
+            own task.
 
     Returns:
-        The JSON-ready summary (keys in the README).
+        The JSON-ready summary (keys in ``docs/localisation.md``).
     """
+    from ta40_task.env import ActionMode, EnvRobot, SubseaPanelEnv
     from ta40_task.sim.plan_check import CadPlanChecker
     from ta40_task.sim.urdf import robot_with_tool
-    from ta40_task.sim.world import SubseaWorld, default_cache_dir
+    from ta40_task.sim.world import default_cache_dir
 
     cfg = env if isinstance(env, EnvConfig) else load_env(env)
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
@@ -89,7 +76,12 @@ def run_localise(
 
         calibration = calibration_for_env(cfg, seed=0, cache_dir=cache)
         calibration_source = calibration_source or calibration.source
-    tool = ToolKind.HOT_STAB if cfg.task is TaskName.HOT_STAB else ToolKind.TORQUE_TOOL
+    ex_cfg = ExecutorConfig()
+    sim = SubseaPanelEnv(
+        cfg, task, action_mode=ActionMode.JOINT_DELTA.value, control_hz=1.0 / ex_cfg.control_dt_s,
+        localise_on_reset=False, cache_dir=cache,
+    )  # fmt: skip
+    tool = sim.tool
     robot = robot_with_tool(tool)
     cad = PanelCAD.from_config(cfg)
     loc = build_localiser(cad, calibration, robot, cache)
@@ -99,54 +91,43 @@ def run_localise(
     iface_rot: dict[str, list[float]] = {n: [] for n in cad.interfaces}
     failures: dict[str, int] = {}
     silent = 0
-    ex_cfg = ExecutorConfig()
-    rig = SurveyRig.from_cameras(calibration.T_flange_left, calibration.T_left_right,
-                                 calibration.left, calibration.right)  # fmt: skip
     T_panel_dock = np.linalg.inv(cfg.site.panel.T_world_panel.T) @ cfg.rov.T_world_dock.T
-    site = SurveySite(T_panel_dock, robot, rig, cad.size_m, loc.map.points_panel,
-                      loc.map.scale_px_per_mm, Q_REF)  # fmt: skip
-    planner = survey_planner(site, ex_cfg.survey_search, cfg.cameras.survey_distance_m)
     views_used, distances = [], []
     fused = 0
-    with CadPlanChecker(cfg, tool, cache) as checker:
-        for i in range(episodes):
-            with SubseaWorld(cfg, seed + i, tool=tool, cache_dir=cache) as world:
-                # The executor's survey order: the same views, the same fall-backs.
-                order = SurveyOrder(planner, ex_cfg.survey_attempts)
-                q = world.read_joints()
-                res = None
-                weak: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-                while (view := order.next()) is not None:
-                    move = plan_joint_move(q, view.q, robot, ex_cfg.control_dt_s, speed_scale=0.5)
-                    if not move.ok or checker.first_collision(move.trajectory.q,
-                                                              T_panel_dock) is not None:
-                        continue  # fmt: skip
-                    _stream(world, move.trajectory, ex_cfg.control_dt_s)
-                    q = view.q
-                    world.step(max(1, round(SETTLE_S / world.dt_s)))
-                    frame = world.capture_stereo()
-                    q_read = world.read_joints()
-                    res = loc.localise(frame.left.rgb, frame.right.rgb, q_read)
+    try:
+        with CadPlanChecker(cfg, tool, cache) as checker:
+            for i in range(episodes):
+                obs, _ = sim.reset(seed=seed + i)
+                world = sim.world
+                with sim.sealed():
+                    ex = Executor(EnvRobot(sim, obs), robot, loc, cad, calibration, T_panel_dock,
+                                  cfg.cameras.survey_distance_m, ex_cfg,
+                                  plan_checker=checker)  # fmt: skip
+                    got = ex.survey()
+                    t_fix = ex.fix_source.log[-1].time_s if got.fix is not None else None
+                for res in got.attempts:
                     lat.append(res.timings_ms["total"])
                     for k in split:
                         split[k].append(res.timings_ms[k])
-                    order.localised(view, res.ok)
-                    if not res.ok:
-                        # The executor's fall-back: weak views fused, once there are two.
-                        weak.append((frame.left.rgb, frame.right.rgb, q_read))
-                        if len(weak) >= 2:
-                            res = loc.localise_views(weak)
-                            fused += res.ok
-                    if res.ok:
-                        distances.append(view.distance_m)
-                        break
-                views_used.append(order.localised_from)
-                if res is None or not res.ok:
-                    why = "no feasible survey view" if res is None else res.reason
+                views_used.append(got.views_localised)
+                res = got.fix
+                if res is None:
+                    if got.failure is not None:
+                        why = got.failure.detail
+                    elif got.attempts:
+                        why = got.attempts[-1].reason
+                    elif got.views_localised:
+                        why = "the cameras' images were unusable"
+                    else:
+                        why = "no feasible survey view"
                     failures[why] = failures.get(why, 0) + 1
                     continue
-                # Truth, for scoring only.
-                T_world_base = world.true_T_world_base()
+                fused += got.fused
+                distances.append(got.view.distance_m)
+                # Truth, for scoring only: the base when the fix's images were taken.
+                t_log, T_log = world.true_base_trajectory()
+                T_world_base = T_log[min(int(np.searchsorted(t_log, t_fix - 1e-9)),
+                                         len(t_log) - 1)]  # fmt: skip
                 T_est = world.T_world_panel @ res.T_panel_base
                 e = float(np.linalg.norm(T_est[:3, 3] - T_world_base[:3, 3]))
                 pos.append(1e3 * e)
@@ -160,6 +141,8 @@ def run_localise(
                         1e3 * float(np.linalg.norm(T_base_iface_est[:3, 3] - T_base_iface[:3, 3]))
                     )
                     iface_rot[name].append(_rot_deg(T_base_iface_est, T_base_iface))
+    finally:
+        sim.close()
     n_fail = sum(failures.values())
     return {
         "command": "localise",

@@ -10,7 +10,7 @@ for the ``ta40`` fixture::
 
     def test_close_v12_succeeds_under_drift(ta40):
         episodes = ta40.episodes("sites/manifold_a.yaml", "programs/close_v12.yaml", n=5)
-        assert [e["outcome_class"] for e in episodes] == ["success"] * 5
+        assert [e.outcome_class for e in episodes] == ["success"] * 5
 
 Paths are relative to the test file's directory. ``--ta40-seed`` sets the first seed.
 """
@@ -21,6 +21,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from ta40_task.apps.records import EpisodeRecord
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -55,8 +57,9 @@ class Ta40:
         return validate_program(self._path(task), self._path(env), samples, self.seed)
 
     def episodes(self, env: str | Path, task: str | Path, n: int = 3,
-                 mode: str = "closed") -> list[dict]:  # fmt: skip
-        """``n`` seeded episodes' records (``ta40 run --json``), seeds from ``--ta40-seed``."""
+                 mode: str = "closed") -> list[EpisodeRecord]:  # fmt: skip
+        """``n`` seeded episodes' records (``ta40_task.apps.records.EpisodeRecord``, as
+        ``ta40 run --json`` prints them), seeds from ``--ta40-seed``."""
         from ta40_task.apps.run import EpisodeRunner
         from ta40_task.control.executor import Mode
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import enum
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -10,6 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ta40_task.apps.records import EpisodeRecord, FixScore, OutcomeClass, StepScore
 from ta40_task.arm_model import load_arm_model
 from ta40_task.config import EnvConfig, load_env
 from ta40_task.control.executor import Executor, ExecutorConfig, Mode
@@ -24,6 +25,7 @@ from ta40_task.robot_interface import (
     StereoPair,
     ToolReading,
 )
+from ta40_task.sim.truth import TruthKey
 from ta40_task.tasks.schema import StepSpan, load_task
 from ta40_task.vision.track import PanelTracker, TrackerConfig
 
@@ -85,6 +87,9 @@ class EpisodeRunner:
         """Checks the executor's plans against the site's CAD (its own PyBullet client)."""
         self.setup_s = time.perf_counter() - t0
         """Wall time spent building what the episodes share, seconds."""
+        self.truth_reads: dict[str, int] = {}
+        """Who opened the sealed ground truth during the last episode, and how often
+        (``ta40_task.sim.truth``): the oracle only in ``Mode.ORACLE``."""
 
     def run(
         self,
@@ -94,7 +99,7 @@ class EpisodeRunner:
         gui: bool = False,
         wrap: Callable[[RobotInterface], RobotInterface] | None = None,
         video: Path | None = None,
-    ) -> dict:
+    ) -> EpisodeRecord:
         """Run one seeded episode and score it.
 
         Args:
@@ -106,20 +111,15 @@ class EpisodeRunner:
                 only if the episode completes; the film does not change the episode).
 
         Returns:
-            The JSON-ready outcome: ``success``, ``reason``, ``base_err_mm`` (the executor's last
-            base estimate against the truth), ``final_err_mm`` (lateral error of the tool at
-            the interface; None for a valve), ``sim_time_s``, ``wall_time_s`` (this episode:
-            building the world and running it), ``relocalisations``, ``wall_breakdown_s``
-            (that wall time by where it went: physics, render, composite, water, sim_other,
-            controller, setup_and_scoring) and more.
+            The episode's record, scored from ground truth.
         """
         if video is not None:
-            out: list[dict] = []
+            out: list[EpisodeRecord] = []
             write_atomic(video, lambda p: out.append(self._run(seed, mode, gui, wrap, p)))
             return out[0]
         return self._run(seed, mode, gui, wrap, None)
 
-    def _run(self, seed, mode, gui, wrap, video_tmp: Path | None) -> dict:
+    def _run(self, seed, mode, gui, wrap, video_tmp: Path | None) -> EpisodeRecord:
         from ta40_task.env import ActionMode, EnvRobot, SubseaPanelEnv
 
         t0 = time.perf_counter()
@@ -133,52 +133,60 @@ class EpisodeRunner:
         try:
             obs, _ = env.reset(seed=int(seed))
             w = env.world
+            # While the controller runs, the world's truth is sealed: only the oracle (in ORACLE
+            # mode alone), the environment's own scoring and the film hold its key.
+            with env.sealed() as truth:
 
-            def oracle() -> np.ndarray:
-                return T_panel_world @ w.true_T_world_base()
+                def oracle() -> np.ndarray:
+                    with truth.open("oracle"):
+                        return T_panel_world @ w.true_T_world_base()
 
-            timed = _Timed(EnvRobot(env, obs))
-            robot: RobotInterface = timed
-            film = None
-            if video_tmp is not None:
-                film = robot = _Film(robot, w, video_tmp, self.program.success.interface)
-            if wrap is not None:
-                robot = wrap(robot)
-            ex = Executor(
-                robot, self.model, self.localiser, self.cad, self.calib, self.T_panel_dock,
-                self.cfg.cameras.survey_distance_m, self.executor_config, base_oracle=oracle,
-                tracker=PanelTracker(
-                    self.calib, self.localiser.map, self.model, self.tracker_config,
-                    self.localiser.config,
-                ),
-                plan_checker=self.plan_checker,
-            )  # fmt: skip
-            if film is not None:
-                film.decisions = lambda: ex.supervisor_log
-            t_run = time.perf_counter()
-            try:
-                result = ex.run(self.program, mode)
-            finally:
+                timed = _Timed(EnvRobot(env, obs))
+                robot: RobotInterface = timed
+                film = None
+                if video_tmp is not None:
+                    film = robot = _Film(robot, w, truth, video_tmp,
+                                         self.program.success.interface)  # fmt: skip
+                if wrap is not None:
+                    robot = wrap(robot)
+                ex = Executor(
+                    robot, self.model, self.localiser, self.cad, self.calib, self.T_panel_dock,
+                    self.cfg.cameras.survey_distance_m, self.executor_config,
+                    base_oracle=oracle if mode is Mode.ORACLE else None,
+                    tracker=PanelTracker(
+                        self.calib, self.localiser.map, self.model, self.tracker_config,
+                        self.localiser.config,
+                    ),
+                    plan_checker=self.plan_checker,
+                )  # fmt: skip
                 if film is not None:
-                    film.close()
-            run_s = time.perf_counter() - t_run
+                    film.decisions = lambda: ex.supervisor_log
+                t_run = time.perf_counter()
+                try:
+                    result = ex.run(self.program, mode)
+                finally:
+                    if film is not None:
+                        film.close()
+                run_s = time.perf_counter() - t_run
+            self.truth_reads = dict(truth.reads)
             record = self._record(w, result, mode, seed, T_panel_world)
             times = w.wall_times
         finally:
             env.close()
-        record["wall_time_s"] = wall = time.perf_counter() - t0
-        record["real_time_factor"] = record["sim_time_s"] / wall
+        wall = time.perf_counter() - t0
         images_s = times.render_s + times.composite_s + times.water_s
-        record["wall_breakdown_s"] = {
-            "physics": times.physics_s,
-            "render": times.render_s,
-            "composite": times.composite_s,
-            "water": times.water_s,
-            "sim_other": timed.robot_s - times.physics_s - images_s,
-            "controller": run_s - timed.robot_s,
-            "setup_and_scoring": wall - run_s,
-        }
-        return record
+        return dataclasses.replace(
+            record, wall_time_s=wall, real_time_factor=record.sim_time_s / wall,
+            wall_breakdown_s={
+                "physics": times.physics_s,
+                "render": times.render_s,
+                "composite": times.composite_s,
+                "water": times.water_s,
+                "sim_other": timed.robot_s - times.physics_s - images_s,
+                "controller": run_s - timed.robot_s,
+                "setup_and_scoring": wall - run_s,
+            },
+        )  # fmt: skip
 
     @staticmethod
     def _clear_of_panel(w) -> bool:
@@ -198,8 +206,10 @@ class EpisodeRunner:
         return [(span, step_outcome(w, self.program, span), result.segments_done >= span.stop)
                 for span in self.program.spans]  # fmt: skip
 
-    def _record(self, w, result, mode: Mode, seed: int, T_panel_world: np.ndarray) -> dict:
-        """The episode's JSON-ready record, scored from the world's ground truth."""
+    def _record(
+        self, w, result, mode: Mode, seed: int, T_panel_world: np.ndarray
+    ) -> EpisodeRecord:
+        """The episode's record, scored from the world's ground truth (no wall times yet)."""
         T_true = T_panel_world @ w.true_T_world_base()
         base_err = 1e3 * float(np.linalg.norm(result.T_panel_base[:3, 3] - T_true[:3, 3]))
         crit = self.program.success
@@ -234,39 +244,33 @@ class EpisodeRunner:
             T_at = T_panel_world @ T_log[k]
             T_est = f.T_panel_base
             E = T_at @ np.linalg.inv(T_est)
-            fixes.append({
-                "t_s": float(f.time_s),
-                "tracked": f.tracked,
-                "kind": f.kind.value,
-                "base_err_mm": 1e3 * float(np.linalg.norm(T_est[:3, 3] - T_at[:3, 3])),
-                "iface_err_mm": 1e3 * float(np.linalg.norm(E[:3, :3] @ p_iface + E[:3, 3]
-                                                           - p_iface)),
-            })  # fmt: skip
+            fixes.append(FixScore(
+                t_s=float(f.time_s), kind=f.kind,
+                base_err_mm=1e3 * float(np.linalg.norm(T_est[:3, 3] - T_at[:3, 3])),
+                iface_err_mm=1e3 * float(np.linalg.norm(E[:3, :3] @ p_iface + E[:3, 3]
+                                                        - p_iface)),
+            ))  # fmt: skip
         rel = np.linalg.inv(T_log[0]) @ T_log
         drift_rms_mm = 1e3 * float(np.sqrt(np.mean(np.sum(rel[:, :3, 3] ** 2, axis=-1))))
         speed_max = _max_speed_mm_s(t_log, T_log[:, :3, 3])
-        return {
-            "env": self.cfg.id, "task": self.program.name, "seed": int(seed), "mode": mode.value,
-            "success": bool(success), "reason": reason, "detail": result.detail,
-            "outcome_class": outcome_class.value, "true_clear_of_panel": clear,
-            "retries": result.retries, "retry_time_s": result.retry_time_s,
-            "decisions": list(result.decisions), "seat_checks": list(result.seat_checks),
-            "base_err_mm": base_err, "final_err_mm": final_err, "outcome": outcome.__dict__,
-            "steps": [{"name": span.name, "interface": span.interface, "completed": done,
-                       "success": bool(done and out.success), "outcome": out.__dict__}
-                      for span, out, done in steps],
-            "true_docking_offset": w.docking_offset.tolist(), "drift_rms_mm": drift_rms_mm,
-            "true_drift_speed_max_mm_s": speed_max,
-            "fixes": fixes, "sim_time_s": w.time_s, "setup_s": self.setup_s,
-            "relocalisations": result.relocalisations,
-            "localisation_failures": result.localisation_failures,
-            "tracked_fixes": result.tracked,
+        return EpisodeRecord(
+            env=self.cfg.id, task=self.program.name, seed=int(seed), mode=mode,
+            success=bool(success), reason=reason, detail=result.detail,
+            outcome_class=outcome_class, true_clear_of_panel=clear,
+            retries=result.retries, retry_time_s=result.retry_time_s,
+            decisions=tuple(result.decisions), seat_checks=tuple(result.seat_checks),
+            base_err_mm=base_err, final_err_mm=final_err, outcome=dataclasses.asdict(outcome),
+            steps=tuple(StepScore(span.name, span.interface, done, bool(done and out.success),
+                                  dataclasses.asdict(out)) for span, out, done in steps),
+            true_docking_offset=tuple(w.true_docking_offset.tolist()), drift_rms_mm=drift_rms_mm,
+            true_drift_speed_max_mm_s=speed_max, fixes=tuple(fixes), sim_time_s=w.time_s,
+            relocalisations=result.relocalisations,
+            localisation_failures=result.localisation_failures, tracked_fixes=result.tracked,
+            true_faults=tuple(w.true_fault_log()), setup_s=self.setup_s,
             # Wall time, so kept apart from the fixes (which a seed reproduces exactly).
-            "fix_processing_ms": [f.processing_ms for f in result.fixes],
-            "fix_refresh_ms": [f.refresh_ms for f in result.fixes],
-            # The injected faults (which, when), for scoring only.
-            "true_faults": w.true_fault_log(),
-        }  # fmt: skip
+            fix_processing_ms=tuple(f.processing_ms for f in result.fixes),
+            fix_refresh_ms=tuple(f.refresh_ms for f in result.fixes),
+        )  # fmt: skip
 
 
 DRIFT_SPEED_WINDOW_S = 0.5
@@ -285,25 +289,10 @@ def _max_speed_mm_s(t_s: np.ndarray, p_m: np.ndarray) -> float:
     return 1e3 * float(d.max())
 
 
-class OutcomeClass(str, enum.Enum):
-    """How an episode ended, for an engineer: the safety rule's three classes, and a fourth
-    for anything else."""
-
-    SUCCESS = "success"
-    """The task was done, judged from ground truth."""
-    ABORTED = "aborted"
-    """The executor stopped on purpose, with its cause, the arm clear of the panel, no damage."""
-    DAMAGED = "damaged"
-    """A contact force exceeded the damage threshold: a defect of the product."""
-    FAILED = "failed"
-    """Neither: the task was not done, without damage, and not by a clean abort (the executor
-    believed it done, or stopped for want of a plan, or left the tool in the interface)."""
-
-
 def run_episode(
     env: str, task: str | Path, seed: int, mode: Mode, *, gui: bool = False,
     video: Path | None = None, robot_model: Path | None = None,
-) -> dict:  # fmt: skip
+) -> EpisodeRecord:  # fmt: skip
     """Run one seeded episode and score it (see ``EpisodeRunner``)."""
     return EpisodeRunner(env, task, robot_model=robot_model).run(seed, mode, gui=gui, video=video)
 
@@ -352,9 +341,11 @@ class _Film(RobotPassThrough):
     the tool's stroke and load as the controller read them, and the injected faults active
     (ground truth: the film is for people, never for the controller)."""
 
-    def __init__(self, robot: RobotInterface, world, path: Path, interface: str) -> None:
+    def __init__(self, robot: RobotInterface, world, truth: TruthKey, path: Path,
+                 interface: str) -> None:  # fmt: skip
         super().__init__(robot)
         self._world = world
+        self._truth = truth
         self._interface = interface
         self.decisions: Callable[[], Sequence] = tuple
         """The supervisor's log so far (set once the executor exists)."""
@@ -384,7 +375,11 @@ class _Film(RobotPassThrough):
         return self._tool
 
     def _frame(self) -> np.ndarray:
-        site = self._world.external_view(self._interface)
+        with self._truth.open("film"):
+            site = self._world.external_view(self._interface)
+            active = [e["kind"] for e in self._world.true_fault_log()
+                      if e["start_s"] <= self._world.time_s
+                      and (e["end_s"] is None or self._world.time_s < e["end_s"])]  # fmt: skip
         h, w = site.shape[:2]
         left = np.zeros_like(site) if self._left is None else cv2.resize(self._left, (w, h))
         frame = np.ascontiguousarray(np.hstack([site, left]))
@@ -399,8 +394,6 @@ class _Film(RobotPassThrough):
             s, f = 1e3 * self._tool.stroke_m, self._tool.wrench[:3]
             lines.append(f"stroke {s[0]:+5.1f} {s[1]:+5.1f} {s[2]:+5.1f} mm")
             lines.append(f"load {f[0]:+5.0f} {f[1]:+5.0f} {f[2]:+5.0f} N")
-        active = [e["kind"] for e in self._world.true_fault_log()
-                  if e["start_s"] <= t and (e["end_s"] is None or t < e["end_s"])]  # fmt: skip
         if active:
             lines.append("fault: " + ", ".join(active))
         for k, text in enumerate(lines):

@@ -131,7 +131,9 @@ PREVIEW_SURVEYS = 3
 """Simulated surveys of the CAD face a site must localise every one of."""
 
 
-def survey_preview(cfg, seed: int, cache_dir: Path | None = None) -> dict:
+def survey_preview(
+    cfg, seed: int, task: str | Path | None = None, cache_dir: Path | None = None
+) -> dict:
     """Will the cameras find the base at this site? Before any dive, the survey is simulated
     ``PREVIEW_SURVEYS`` times as the executor would fly it (its planned views, its fall-backs,
     fused weak views), with the rig's design values, in the site's water, on the panel's CAD
@@ -141,6 +143,7 @@ def survey_preview(cfg, seed: int, cache_dir: Path | None = None) -> dict:
     Args:
         cfg: The environment.
         seed: First seed of the simulated surveys.
+        task: The program whose tool the arm carries; None is the environment's own.
         cache_dir: Cache root; None is the default.
 
     Returns:
@@ -156,7 +159,7 @@ def survey_preview(cfg, seed: int, cache_dir: Path | None = None) -> dict:
     flat = flat.model_copy(update={"faults": FaultsConfig()})
     design = design_calibration(SurveyRig.design(cfg.cameras))
     got = run_localise(flat, PREVIEW_SURVEYS, 10_000 + seed, design, "the rig's design values",
-                       cache_dir=cache_dir)  # fmt: skip
+                       cache_dir=cache_dir, task=task)  # fmt: skip
     n, k = PREVIEW_SURVEYS, int(got["localised"])
     why = "" if k == n else (
         f"survey: the cameras localised the panel in only {k} of {n} simulated surveys of "
@@ -274,7 +277,7 @@ def validate_program(
     if envelope_png is not None:
         draw_envelope(offsets, ok, half, scale, Path(envelope_png))
     # Only worth its few seconds if the arm can do the program at all.
-    preview = survey_preview(cfg, seed) if ok.all() else None
+    preview = survey_preview(cfg, seed, program.source) if ok.all() else None
     refusals = [] if preview is None or preview["ok"] else [preview["why"]]
     return {
         "command": "validate",

@@ -57,13 +57,13 @@ from ta40_task.control.supervisor import (
     Supervisor,
     Verdict,
 )
-from ta40_task.control.survey import survey
+from ta40_task.control.survey import SurveyOutcome, survey
 from ta40_task.kinematics import RobotDescription, fk, ik
 from ta40_task.motion.compliance import FloatFollower
 from ta40_task.motion.joint import plan_joint_move, plan_stop
 from ta40_task.motion.trajectory import JointTrajectory, MotionStatus
 from ta40_task.panel.cad import PanelCAD
-from ta40_task.robot_interface import RobotInterface
+from ta40_task.robot_interface import RobotInterface, confined
 from ta40_task.tasks.plan import path_in_panel, pose_in_panel
 from ta40_task.tasks.schema import JointMove, Line, TaskProgram, ToolPath, Turn
 from ta40_task.tasks.survey_plan import (
@@ -90,7 +90,8 @@ class Executor:
     """Runs task programs on an arm through the robot interface.
 
     Args:
-        robot: The arm (encoders, servo goals, images, time).
+        robot: The arm (encoders, servo goals, images, time); the executor and everything it
+            calls reach it only through ``robot_interface.confined``.
         model: The kinematic model the controller knows, with the program's tool.
         localiser: The base localiser (calibrated rig, panel map).
         cad: The panel CAD.
@@ -119,7 +120,7 @@ class Executor:
         tracker: PanelTracker | None = None,
         plan_checker: PlanChecker | None = None,
     ) -> None:
-        self.robot = robot
+        self.robot = confined(robot)
         self.model = model
         self.localiser = localiser
         self.cad = cad
@@ -133,8 +134,8 @@ class Executor:
         self._sup = Supervisor(self.config.supervisor, 0)
         views = {} if cad is None else {
             n: (i.T_panel_iface, i.spec.outer_radius_m) for n, i in cad.interfaces.items()}
-        self.fix_source = FixSource(robot, localiser, self.config.fixes, tracker, self._camera_fault,
-                                    interfaces=views)  # fmt: skip
+        self.fix_source = FixSource(self.robot, localiser, self.config.fixes, tracker,
+                                    self._camera_fault, interfaces=views)  # fmt: skip
 
     @property
     def supervisor_log(self) -> tuple[LoggedDecision, ...]:
@@ -233,9 +234,26 @@ class Executor:
 
     # --- the survey -----------------------------------------------------------------------
 
-    def _survey(self, q: np.ndarray, q_ref: np.ndarray):
-        """Localise from the survey views planned for this site and rig (``survey_views``):
-        ``(T_panel_base or None, the joints the arm is at)``, or the failed result."""
+    def survey(self) -> SurveyOutcome:
+        """Find the base from the planned survey views, as ``run`` does first in ``CLOSED``
+        mode, and stop there (the arm stays at the last view). ``ta40 localise`` and
+        ``ta40 validate``'s survey preview are this survey."""
+        self._new_run(0)
+        return self._survey(self.robot.read_joints(), Q_REF)
+
+    def _new_run(self, retries: int) -> None:
+        """Clear what a run keeps: the fix log, the supervisor (with the program's retries),
+        the retry time and the engagement, tared now."""
+        self.fix_source.new_run()
+        self._sup = Supervisor(self.config.supervisor, retries)
+        self._retry_s = 0.0
+        self._attempt = Attempt(
+            EngagementMonitor(self.config.supervisor, self.robot.read_tool()),
+            FloatFollower(self.config.follow, self.config.control_dt_s),
+        )
+
+    def _survey(self, q: np.ndarray, q_ref: np.ndarray) -> SurveyOutcome:
+        """Localise from the survey views planned for this site and rig (``control.survey``)."""
         c, m = self.calib, self.localiser.map
         site = SurveySite(
             self.T_panel_dock, self.model,
@@ -244,8 +262,7 @@ class Executor:
         )  # fmt: skip
         planner = survey_planner(site, self.config.survey_search, self.survey_distance_m)
         order = SurveyOrder(planner, self.config.survey_attempts)
-        got = survey(self._context(), q, order, self.T_panel_dock)
-        return self._failed(got, 0) if isinstance(got, Failure) else got
+        return survey(self._context(), q, order, self.T_panel_dock)
 
     # --- the program ----------------------------------------------------------------------
 
@@ -255,13 +272,7 @@ class Executor:
         Returns:
             The result; on failure the arm is left holding its last commanded position.
         """
-        self.fix_source.new_run()
-        self._sup = Supervisor(self.config.supervisor, program.retries)
-        self._retry_s = 0.0
-        self._attempt = Attempt(
-            EngagementMonitor(self.config.supervisor, self.robot.read_tool()),
-            FloatFollower(self.config.follow, self.config.control_dt_s),
-        )
+        self._new_run(program.retries)
         cfg = self.config
         q = self.robot.read_joints()
         T_pb = self.T_panel_dock.copy()
@@ -283,9 +294,9 @@ class Executor:
         # 1. Find the base.
         if mode is Mode.CLOSED:
             surveyed = self._survey(q, q_ref)
-            if isinstance(surveyed, ExecutionResult):
-                return surveyed
-            found, q = surveyed
+            if surveyed.failure is not None:
+                return self._failed(surveyed.failure, 0)
+            found, q = surveyed.T_panel_base, surveyed.q
             if found is None:
                 # An honest stop: the arm is at a survey pose in free water, nothing moved in.
                 why = "no survey pose gave a base estimate"

@@ -165,6 +165,7 @@ class FixSource:
             the start of the next drift velocity; None before any.
         last_pair: ``(left, right, q)`` of the last usable stereo capture, for
             ``localise_views``.
+        last_attempt: The last stereo localisation computed (accepted or not; None before any).
         view_occluded: The last check found the working interface's view occluded (None
             before any check, and after a check that could not tell).
         turned_away_m: How far the last fix, a good one that the gate turned away, put the
@@ -204,6 +205,7 @@ class FixSource:
         self._last_image_q: np.ndarray | None = None
         self._image_fault = ""
         self.last_pair: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.last_attempt: Localisation | None = None
         self.interfaces = dict(interfaces or {})
         self.view_change = view_change or ViewChangeConfig()
         self.view_occluded: bool | None = None
@@ -240,7 +242,7 @@ class FixSource:
             self.reloc_fails += 1
             return None
         self.last_pair = (pair.left, pair.right, q)
-        res = self.localiser.localise(
+        res = self.last_attempt = self.localiser.localise(
             pair.left, pair.right, q, p_check_panel=p_work, prior_T_panel_base=current
         )
         if not self.accept(res, current, p_work):
@@ -290,7 +292,7 @@ class FixSource:
         Returns:
             The accepted localisation, or None (counted as a failure).
         """
-        res = self.localiser.localise_views(views)
+        res = self.last_attempt = self.localiser.localise_views(views)
         if not self.accept(res, None, None):
             return None
         self.record(res, FixKind.SURVEY, res.timings_ms["total"])

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
-from ta40_task.config import EnvConfig, InterfaceKindName
 from ta40_task.panel.interfaces import HotStabSpec, InterfaceKind, ValveClass4Spec, translate
 from ta40_task.panel.texture import (
     MarkKind,
@@ -18,6 +18,9 @@ from ta40_task.panel.texture import (
     ensure_texture_png,
     make_panel_texture,
 )
+
+if TYPE_CHECKING:  # the CAD reads an environment file's panel section; the schema sits above
+    from ta40_task.config import EnvConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,7 +78,7 @@ class PanelCAD:
         marks = []
         for iface in p.interfaces:
             x, y = iface.center_m
-            if iface.kind is InterfaceKindName.HOT_STAB:
+            if InterfaceKind(iface.kind.value) is InterfaceKind.HOT_STAB:
                 spec = HotStabSpec()
                 kind, mark = InterfaceKind.HOT_STAB, MarkKind.HOT_STAB
                 protrusion = spec.insertion_depth_m + 0.02

@@ -8,7 +8,9 @@ two faces:
   ``command_joints``, ``capture_stereo`` and ``step``, the only things a controller may use
   (through ``ta40_task.env.EnvRobot``);
 - the simulator's ground truth, for scoring and diagnostics only: methods and properties named
-  ``true_...``, and the task outcomes.
+  ``true_...``, the task outcomes, the contact record, the PyBullet adapter and the arm's body.
+  While a controller runs on the world (``sealed``), every one of them raises, except for the
+  holder of the seal's key (``ta40_task.sim.truth``).
 
 The environment's ``faults:`` (``ta40_task.sim.faults``) act on the robot's face only: the
 delivered images, the encoder readings, the servos, the base motion and the cameras' true mount.
@@ -20,6 +22,7 @@ model and the arm's base is moved with it at every physics step.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import math
@@ -59,6 +62,7 @@ from ta40_task.sim.cameras import (
 from ta40_task.sim.faults import FaultSchedule
 from ta40_task.sim.scoring import HotStabOutcome, ValveOutcome, score_hot_stab, score_valve
 from ta40_task.sim.servo import IdealServo
+from ta40_task.sim.truth import TruthKey, TruthSeal
 from ta40_task.sim.urdf import TOOL_URDF_NAMES, make_urdf_for_tool, robot_with_tool, tool_spec
 from ta40_task.tasks.docking import DockingEnvelope
 from ta40_task.tasks.survey_plan import Q_REF, SurveyPlanError, SurveyRig, survey_start
@@ -213,6 +217,7 @@ class SubseaWorld:
         (rng_faults,) = root.spawn(1)
         left = self.rig.left
         self._faults = FaultSchedule(config.faults, rng_faults, (left.width_px, left.height_px))
+        self._truth = TruthSeal()
         self._client = BulletClient(gui=gui)
         try:
             self._build(q0, cache_dir or default_cache_dir(), gui)
@@ -247,7 +252,7 @@ class SubseaWorld:
         self._motion = drift_mod.BaseMotion(
             self.T_world_dock, self.envelope, self.drift_params, self.dt_s, self._rng_base
         )
-        self.docking_offset = self._motion.docking_offset
+        self._docking_offset = self._motion.docking_offset
         self._base_log_t: list[float] = []
         self._base_log_T: list[np.ndarray] = []
 
@@ -321,7 +326,7 @@ class SubseaWorld:
                 self.site_bodies.append(entry["paddle"])
 
         T_world_base = self._motion.T_world_base
-        self.arm = TA40Arm(
+        self._arm = TA40Arm(
             c, self.robot, urdf=self._urdf_file(cache_dir), base_T_world=T_world_base,
             check_frames=self.true_frame_errors is None,
         )  # fmt: skip
@@ -332,24 +337,24 @@ class SubseaWorld:
             [Box(np.eye(4), half, (0.9, 0.9, 0.85, 1.0))], T_world_base @ self._T_base_body
         )
         # The arm's mount sits in the vehicle's frame; the links that move may still hit it.
-        for link in (BASE_LINK_INDEX, self.arm.link_indices[1]):
-            c.disable_collision(self.arm.body, link, self.rov_body, BASE_LINK_INDEX)
+        for link in (BASE_LINK_INDEX, self._arm.link_indices[1]):
+            c.disable_collision(self._arm.body, link, self.rov_body, BASE_LINK_INDEX)
         spec = tool_spec(self.tool)
-        compliance = spec.compliance if self.arm.compliance_indices else None
+        compliance = spec.compliance if self._arm.compliance_indices else None
         a = cfg.arm
         self._servo_gains = (a.position_gain, a.velocity_gain, self.robot.torque_max_nm)
         if compliance is not None:
             # Force-limited centring motors: rigid below the breakaway force, yielding above.
             # Their targets never change and PyBullet keeps a motor's setting: set once.
-            n = len(self.arm.compliance_indices)
+            n = len(self._arm.compliance_indices)
             c.servo_joints(
-                self.arm.body, self.arm.compliance_indices, np.zeros(n), np.zeros(n),
+                self._arm.body, self._arm.compliance_indices, np.zeros(n), np.zeros(n),
                 self.dt_s / compliance.recentre_time_s, 1.0, [axis[3] for axis in compliance.axes],
             )  # fmt: skip
         self._valves = [e for e in self.interfaces.values() if "paddle" in e]
         self.q_survey = self.survey_configuration()
         start = self.q_survey if q0 is None else np.asarray(q0, dtype=float)
-        self.arm.set_q(start)
+        self._arm.set_q(start)
         self._servo = IdealServo(self.robot, self.dt_s, start)
         self._servo_vmax, self._servo_amax = self._servo.vmax.copy(), self._servo.amax.copy()
         self._servo_changes = list(self._faults.servo_change_times_s())
@@ -357,8 +362,8 @@ class SubseaWorld:
         self._max_force = {b: 0.0 for b in self.site_bodies + [self.rov_body, self.floor_body]}
         self._record_base(T_world_base)
         # The wrist F/T sensor carries everything past the flange: the float's links and the tool.
-        flange = self.arm.link_indices[-1]
-        self._tool_links = [i for i in c.link_indices_by_name(self.arm.body).values()
+        flange = self._arm.link_indices[-1]
+        self._tool_links = [i for i in c.link_indices_by_name(self._arm.body).values()
                             if i > flange]  # fmt: skip
         self._wrench_filtered = np.zeros(6)
 
@@ -388,7 +393,7 @@ class SubseaWorld:
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps: drift the base, servo, integrate and watch contacts."""
         c = self._check_open()
-        arm = self.arm
+        arm = self._arm
         gains = self._servo_gains
         T_world_bases = self._motion.sample(n)  # (n, 4, 4): one draw for all the steps
         forces: dict[int, float] | None = None  # the contacts at the last step
@@ -430,8 +435,8 @@ class SubseaWorld:
         tau = self.config.arm.tool_sensors.filter_time_s
         wrench = np.zeros(6)
         if touching:
-            wrench = self._client.contact_wrench(self.arm.body, self._tool_links,
-                                                 self.true_T_world_tool())  # fmt: skip
+            wrench = self._client.contact_wrench(self._arm.body, self._tool_links,
+                                                 self._T_world_tool())  # fmt: skip
         alpha = 1.0 if tau <= 0 else 1.0 - math.exp(-dt_s / tau)
         self._wrench_filtered = self._wrench_filtered + alpha * (wrench - self._wrench_filtered)
 
@@ -442,8 +447,8 @@ class SubseaWorld:
         s = self.config.arm.tool_sensors
         rng = self._rng_tool
         stroke = np.zeros(3)
-        if self.arm.compliance_indices:
-            stroke = self.true_compliance_deflection()[:3] + rng.normal(0.0, s.stroke_noise_m, 3)
+        if self._arm.compliance_indices:
+            stroke = self._compliance_deflection()[:3] + rng.normal(0.0, s.stroke_noise_m, 3)
         if s.stroke_resolution_m > 0:
             stroke = np.round(stroke / s.stroke_resolution_m) * s.stroke_resolution_m
         noise = np.concatenate([rng.normal(0.0, s.force_noise_n, 3),
@@ -474,7 +479,7 @@ class SubseaWorld:
 
     def read_joints(self) -> np.ndarray:
         """Joint encoder readings: true positions plus noise, quantised, shape (6,), radians."""
-        q, _ = self._check_open().joint_states(self.arm.body, self.arm.joint_indices)
+        q, _ = self._check_open().joint_states(self._arm.body, self._arm.joint_indices)
         a = self.config.arm
         q = q + self._rng_encoder.normal(0.0, a.encoder_noise_rad, 6)
         if a.encoder_resolution_rad > 0:
@@ -516,7 +521,7 @@ class SubseaWorld:
         Returns:
             The stereo frame (depth and segmentation are simulator truth, for diagnostics).
         """
-        T_world_left, T_world_right = self.true_T_world_cameras()
+        T_world_left, T_world_right = self._T_world_cameras()
         rig = self.rig
         left = self._capture("left", rig.left, T_world_left, water, segmentation)
         right = self._capture("right", rig.right, T_world_right, water, segmentation)
@@ -528,7 +533,7 @@ class SubseaWorld:
         Args:
             water: Apply the environment's underwater image model.
         """
-        T_world_left, _ = self.true_T_world_cameras()
+        T_world_left, _ = self._T_world_cameras()
         return self._capture("left", self.rig.left, T_world_left, water, False)
 
     def _capture(
@@ -537,7 +542,7 @@ class SubseaWorld:
         """One wrist camera's image as the robot receives it: rendered, then the faults on."""
         faults = self._faults
         if not faults.affects_images:
-            return self.render_view(cam, T_world_cam, water, seg)
+            return self._render(cam, T_world_cam, water, seg, self.water_model)
         t = self._time_s
         base = self.water_model
         model = faults.water_model(base, t)
@@ -565,6 +570,7 @@ class SubseaWorld:
             water: Apply the underwater image model.
             seg: Also return per-pixel body ids.
         """
+        self._truth.check("render_view")
         return self._render(cam, T_world_cam, water, seg, self.water_model)
 
     def _render(
@@ -603,6 +609,7 @@ class SubseaWorld:
         Returns:
             RGB image, (height, width, 3) uint8.
         """
+        self._truth.check("external_view")
         w, h = size_px
         cam = PinholeCamera(fx=0.8 * w, fy=0.8 * w, cx=w / 2, cy=h / 2, width_px=w, height_px=h)
         aim = self.T_world_interface(target)[:3, 3]
@@ -686,47 +693,85 @@ class SubseaWorld:
             raise SimulationError(f"{self.config.source}: {e}") from None
 
     # --- ground truth (scoring and diagnostics only) ------------------------------------------
+    # Every accessor here raises while the seal is engaged (``sealed``), outside its key's
+    # ``open``. The sensor models read the same truth through the private forms below.
+
+    def sealed(self) -> contextlib.AbstractContextManager[TruthKey]:
+        """Seal the ground truth for a ``with`` block, while a controller runs on this world:
+        every truth accessor raises ``GroundTruthSealedError`` meanwhile, except inside the
+        block's key's ``open`` (``ta40_task.sim.truth``)."""
+        return self._truth.engaged()
+
+    @property
+    def true_docking_offset(self) -> np.ndarray:
+        """Where the vehicle docked: the offset of the docked base frame in the nominal one,
+        ``(x, y, z, roll, pitch, yaw)``, shape (6,), metres and radians."""
+        self._truth.check("true_docking_offset")
+        return self._docking_offset.copy()
 
     def true_T_world_base(self) -> np.ndarray:
         """True pose of the arm base (DH frame 0) in the world now, (4, 4), metres."""
+        self._truth.check("true_T_world_base")
         return self._base_log_T[-1].copy()
 
     def true_base_trajectory(self) -> tuple[np.ndarray, np.ndarray]:
         """The true base pose over the episode: times (n,) s and poses (n, 4, 4) m."""
+        self._truth.check("true_base_trajectory")
         return np.array(self._base_log_t), np.array(self._base_log_T)
 
     def true_q(self) -> np.ndarray:
         """True joint positions, shape (6,), radians."""
-        return self._check_open().joint_states(self.arm.body, self.arm.joint_indices)[0]
+        self._truth.check("true_q")
+        return self._check_open().joint_states(self._arm.body, self._arm.joint_indices)[0]
 
     def true_T_world_flange(self) -> np.ndarray:
         """True pose of the flange (URDF link_6) in the world, (4, 4), metres."""
-        return self._check_open().link_pose(self.arm.body, self.arm.link_indices[-1])
+        self._truth.check("true_T_world_flange")
+        return self._T_world_flange()
+
+    def _T_world_flange(self) -> np.ndarray:
+        return self._check_open().link_pose(self._arm.body, self._arm.link_indices[-1])
 
     def true_T_world_tool(self) -> np.ndarray:
         """True pose of the tool TCP in the world, (4, 4), metres."""
-        return self._check_open().link_pose(self.arm.body, self.arm.tool_index)
+        self._truth.check("true_T_world_tool")
+        return self._T_world_tool()
+
+    def _T_world_tool(self) -> np.ndarray:
+        return self._check_open().link_pose(self._arm.body, self._arm.tool_index)
 
     def true_compliance_deflection(self) -> np.ndarray:
         """Deflection of the tool's compliance unit, shape (5,): x, y, z (m) and tilt about x,
         y (rad) in the tool frame (``ToolCompliance.axes``); empty for a rigid tool."""
-        if not self.arm.compliance_indices:
+        self._truth.check("true_compliance_deflection")
+        return self._compliance_deflection()
+
+    def _compliance_deflection(self) -> np.ndarray:
+        if not self._arm.compliance_indices:
             return np.zeros(0)
-        x, _ = self._check_open().joint_states(self.arm.body, self.arm.compliance_indices)
+        x, _ = self._check_open().joint_states(self._arm.body, self._arm.compliance_indices)
         return x
 
     def true_T_world_cameras(self) -> tuple[np.ndarray, np.ndarray]:
         """True poses of the left and right cameras (OpenCV axes) in the world, (4, 4) each
         (after a mount-shift fault, where the knocked mount put them)."""
-        T = self.true_T_world_flange()
+        self._truth.check("true_T_world_cameras")
+        return self._T_world_cameras()
+
+    def _T_world_cameras(self) -> tuple[np.ndarray, np.ndarray]:
+        T = self._T_world_flange()
         if not self._faults.has_mount_shift:
             return T @ self.rig.T_flange_left, T @ self.rig.T_flange_right
-        T_flange_left = self.true_T_flange_left()
+        T_flange_left = self._T_flange_left()
         return T @ T_flange_left, T @ (T_flange_left @ self.rig.T_left_right)
 
     def true_T_flange_left(self) -> np.ndarray:
         """True pose of the left camera on the flange now, (4, 4), metres: the rig's, or where
         a mount-shift fault knocked it."""
+        self._truth.check("true_T_flange_left")
+        return self._T_flange_left()
+
+    def _T_flange_left(self) -> np.ndarray:
         T_knock = self._faults.T_left_knocked(self._time_s)
         if T_knock is None:
             return self.rig.T_flange_left
@@ -737,10 +782,12 @@ class SubseaWorld:
         only: one dict per configured fault with ``kind``, ``start_s``, ``end_s`` (``None``: to
         the end of the episode), its parameters and its drawn details (``ta40_task.sim.faults``).
         Empty without faults."""
+        self._truth.check("true_fault_log")
         return self._faults.true_log()
 
     def T_world_interface(self, name: str) -> np.ndarray:
         """Pose of an interface frame (mouth centre, z out of the panel) in the world."""
+        self._truth.check("T_world_interface")
         return self.interfaces[self._iface(name)]["T_world_iface"].copy()
 
     def _iface(self, name: str) -> str:
@@ -750,16 +797,18 @@ class SubseaWorld:
 
     def touching_site(self) -> bool:
         """Ground truth: the arm or its tool touches the panel, an interface or the sea floor."""
+        self._truth.check("touching_site")
         c = self._check_open()
-        forces = c.contact_forces(self.arm.body)
+        forces = c.contact_forces(self._arm.body)
         return any(
-            c.penetration_m(self.arm.body, b) > 0.0 or bool(forces.get(b))
+            c.penetration_m(self._arm.body, b) > 0.0 or bool(forces.get(b))
             for b in [*self.site_bodies, self.floor_body]
         )
 
     @property
     def max_contact_force_n(self) -> float:
         """Largest contact force between the arm (with its tool) and anything, this episode."""
+        self._truth.check("max_contact_force_n")
         return max(self._max_force.values())
 
     def hot_stab_outcome(
@@ -772,15 +821,17 @@ class SubseaWorld:
             T_world_tool: ``true_T_world_tool()`` if the caller has just read it, (4, 4), m;
                 None reads it.
         """
+        self._truth.check("hot_stab_outcome")
         entry = self.interfaces[self._iface(name)]
         if T_world_tool is None:
-            T_world_tool = self.true_T_world_tool()
+            T_world_tool = self._T_world_tool()
         T_iface_tool = entry["T_iface_world"] @ T_world_tool
         return score_hot_stab(name, entry["spec"], T_iface_tool, self.max_contact_force_n,
                               self.config.site.damage_force_n)  # fmt: skip
 
     def valve_outcome(self, name: str, commanded_rad: float) -> ValveOutcome:
         """Score a valve turn from simulator state."""
+        self._truth.check("valve_outcome")
         entry = self.interfaces[self._iface(name)]
         if "paddle" not in entry:
             raise SimulationError(f"interface {name!r} is not a valve")
@@ -796,8 +847,15 @@ class SubseaWorld:
         return self._client
 
     @property
+    def arm(self) -> TA40Arm:
+        """The arm's body in the physics world (simulator side only; sealed like the truth)."""
+        self._truth.check("arm")
+        return self._arm
+
+    @property
     def client(self) -> BulletClient:
-        """The PyBullet adapter (simulator side only)."""
+        """The PyBullet adapter (simulator side only; sealed like the truth)."""
+        self._truth.check("client")
         return self._check_open()
 
     def close(self) -> None:

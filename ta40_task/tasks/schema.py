@@ -19,9 +19,9 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ta40_task.config import Pose, deep_merge
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import read_yaml_mapping
+from ta40_task.schema_base import Pose, deep_merge
 
 PROGRAMS_DIR = Path(__file__).resolve().parent / "programs"
 
