@@ -32,10 +32,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ta40_task.config import load_env
-from ta40_task.kinematics import fk
-from ta40_task.panel.cad import PanelCAD
-from ta40_task.panel.interfaces import translate
 from ta40_task.control.localiser import build_localiser
+from ta40_task.kinematics import fk
+from ta40_task.kinematics.se3 import translate
+from ta40_task.panel.cad import PanelCAD
 from ta40_task.vision.features import stereo_match
 from ta40_task.vision.pose import rigid_ransac
 from ta40_task.vision.rig import StereoCalibration

@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from ta40_task.kinematics import ik
-from ta40_task.panel.interfaces import rot_z, translate
+from ta40_task.kinematics.se3 import rot_z, translate
 from ta40_task.sim.world import SubseaWorld
 
 CONTROL_HZ = 60.0

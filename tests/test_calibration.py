@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from ta40_task.config import load_env
+from ta40_task.kinematics.se3 import rotation_angle_rad
 from ta40_task.vision.calibration import (
     ArucoDictionary,
     CalibrationInputError,
@@ -32,7 +33,6 @@ from ta40_task.vision.calibration import (
     calibrate_stereo,
     detect_charuco,
     refine_hand_eye,
-    rotation_angle_rad,
     stereo_yaw_rad,
 )
 from ta40_task.vision.camera import PinholeCamera

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from ta40_task.config import load_env
-from ta40_task.panel.interfaces import Box, Cyl, HotStabSpec, ValveClass4Spec, translate
+from ta40_task.kinematics.se3 import translate
+from ta40_task.panel.interfaces import Box, Cyl, HotStabSpec, ValveClass4Spec
 from ta40_task.panel.texture import make_panel_texture
 from ta40_task.sim.bullet import BulletClient
 from ta40_task.sim.cameras import gl_projection_from_K, gl_view_from_pose

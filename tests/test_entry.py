@@ -1,5 +1,5 @@
-"""The hold before an entry (``ta40_task.control.entry``), driven without the simulator: a fake arm that
-follows every command, a fake fix source, the real supervisor and monitor."""
+"""The hold before an entry (``ta40_task.control.entry``), driven without the simulator: a fake arm
+that follows every command, a fake fix source, the real supervisor and monitor."""
 
 from __future__ import annotations
 

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from ta40_task.errors import TA40Error
-from ta40_task.panel import texture as texture_mod
 from ta40_task.panel.texture import (
     MARK_RING_RGB,
     MarkKind,
@@ -25,6 +24,7 @@ from ta40_task.panel.texture import (
     px_to_panel_xy,
     texture_cache_path,
 )
+from ta40_task.panel.texture import face as texture_face
 
 FOCAL_PX = 622.7
 CAM_W, CAM_H = 640, 480
@@ -328,7 +328,7 @@ def test_png_cache(tmp_path: Path, default_spec, default_texture, monkeypatch):
     def no_redraw(spec):
         raise AssertionError("texture redrawn although cached")
 
-    monkeypatch.setattr(texture_mod, "make_panel_texture", no_redraw)
+    monkeypatch.setattr(texture_face, "make_panel_texture", no_redraw)
     assert ensure_texture_png(PanelTextureSpec(**vars(default_spec)), cache) == path
     assert path.stat().st_mtime_ns == mtime
     monkeypatch.undo()

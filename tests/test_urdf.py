@@ -259,7 +259,8 @@ def test_tool_urdfs_match_the_generator_and_fk(kind):
 def test_tool_cylinders_collide_at_their_radius(angle):
     # PyBullet turns URDF cylinders into faceted hulls 1 mm fatter unless told not to; that
     # would eat two thirds of the hot stab's 1.5 mm radial clearance.
-    from ta40_task.panel.interfaces import Box, HotStabSpec, rot_z, translate
+    from ta40_task.kinematics.se3 import rot_z, translate
+    from ta40_task.panel.interfaces import Box, HotStabSpec
     from ta40_task.sim.urdf import TOOL_URDF_NAMES, robot_with_tool
 
     spec = HotStabSpec()

@@ -2,8 +2,9 @@
 (``Cause``), its settings (``ExecutorConfig``), what it did (``ExecutionResult``), and what the
 parts of the loop share (``LoopContext``, ``Attempt``, ``BackOff``, ``Streamed``).
 
-Kept apart from ``ta40_task.control.executor`` so that the parts it delegates to (``ta40_task.control.entry``,
-``ta40_task.control.segment``) share them without importing it; the executor re-exports the first four.
+Kept apart from ``ta40_task.control.executor`` so that the parts it delegates to
+(``ta40_task.control.entry``, ``ta40_task.control.segment``) share them without importing it; the
+executor re-exports the first four.
 """
 
 from __future__ import annotations

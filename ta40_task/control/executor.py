@@ -18,8 +18,8 @@ The parts it delegates to, each over a ``LoopContext``:
 - ``ta40_task.control.survey``: the base found from the planned survey views;
 - ``ta40_task.control.entry``: the hold before an entry, until the supervisor lets the tool in;
 - ``ta40_task.control.segment``: a line, turn or tool path, corrected on the fly and watched;
-- ``ta40_task.control.fixes.FixSource``: the base estimate's front end (stereo and tracked fixes, the
-  image checks, the innovation gate, the fix log and the drift extrapolation);
+- ``ta40_task.control.fixes.FixSource``: the base estimate's front end (stereo and tracked fixes,
+  the image checks, the innovation gate, the fix log and the drift extrapolation);
 - ``ta40_task.control.supervisor``: the rules (go, hold, back off, retry, abort).
 
 Its vocabulary (``Mode``, ``Cause``, ``ExecutorConfig``, ``ExecutionResult``) is

@@ -9,7 +9,8 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from ta40_task.panel.interfaces import HotStabSpec, InterfaceKind, ValveClass4Spec, translate
+from ta40_task.kinematics.se3 import translate
+from ta40_task.panel.interfaces import HotStabSpec, InterfaceKind, ValveClass4Spec
 from ta40_task.panel.texture import (
     MarkKind,
     PanelMark,

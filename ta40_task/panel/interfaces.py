@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+from ta40_task.kinematics.se3 import rot_z, translate
+
 
 class ToolKind(enum.Enum):
     """The tools the arm can carry."""
@@ -203,29 +205,6 @@ STEEL = (0.62, 0.64, 0.66, 1.0)
 DARK = (0.18, 0.18, 0.2, 1.0)
 ORANGE = (0.95, 0.45, 0.08, 1.0)
 RECEPTACLE_GREY = (0.45, 0.47, 0.5, 1.0)
-
-
-def translate(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
-    """A pure translation, shape (4, 4), metres."""
-    T = np.eye(4)
-    T[:3, 3] = (x, y, z)
-    return T
-
-
-def rot_z(angle_rad: float) -> np.ndarray:
-    """A rotation about z, shape (4, 4)."""
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    T = np.eye(4)
-    T[:2, :2] = ((c, -s), (s, c))
-    return T
-
-
-def rot_x(angle_rad: float) -> np.ndarray:
-    """A rotation about x, shape (4, 4)."""
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    T = np.eye(4)
-    T[1:3, 1:3] = ((c, -s), (s, c))
-    return T
 
 
 def _cone_stave(phi: float, n: int, r_mouth: float, r_bottom: float, depth: float) -> Box:

@@ -12,7 +12,8 @@ from ta40_task.assets import urdf_path
 from ta40_task.errors import RobotDescriptionError
 from ta40_task.kinematics.fk import fk_frames
 from ta40_task.kinematics.robot import N_JOINTS, TA40, RobotDescription
-from ta40_task.sim.bullet import BulletClient, BulletError, _inverse_pose
+from ta40_task.kinematics.se3 import rigid_inverse
+from ta40_task.sim.bullet import BulletClient, BulletError
 
 _PER_JOINT_IK_ARGS = (
     "lower_limits",
@@ -144,7 +145,7 @@ class TA40Arm:
         Returns:
             ``T_base_link``, shape (7, 4, 4), metres.
         """
-        return _inverse_pose(self.base_T_world) @ self.link_frames(q)
+        return rigid_inverse(self.base_T_world) @ self.link_frames(q)
 
     def tool_pose(self) -> np.ndarray:
         """World pose of the ``tool`` link at the current joint positions, shape (4, 4)."""

@@ -19,6 +19,7 @@ from types import ModuleType, TracebackType
 import numpy as np
 
 from ta40_task.errors import DisplayUnavailableError, TA40Error
+from ta40_task.kinematics.se3 import rigid_inverse, translate
 from ta40_task.panel.interfaces import Box, Mesh, Solid
 
 
@@ -192,19 +193,6 @@ def matrix_to_pose(T: np.ndarray) -> tuple[list[float], list[float]]:
         raise ValueError(f"expected a finite (4, 4) pose, got shape {T.shape}")
     rows = T.tolist()
     return [rows[0][3], rows[1][3], rows[2][3]], _quat_xyzw_of_rows(rows)
-
-
-def _translation(x: float, y: float, z: float) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, 3] = (x, y, z)
-    return T
-
-
-def _inverse_pose(T: np.ndarray) -> np.ndarray:
-    inv = np.eye(4)
-    inv[:3, :3] = T[:3, :3].T
-    inv[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return inv
 
 
 @dataclasses.dataclass(frozen=True)
@@ -447,7 +435,7 @@ class BulletClient:
             T_link_com = pose_to_matrix(
                 state[_LINK_LOCAL_INERTIAL_POSITION], state[_LINK_LOCAL_INERTIAL_ORIENTATION]
             )
-        return T_world_com @ _inverse_pose(T_link_com)
+        return T_world_com @ rigid_inverse(T_link_com)
 
     # --- world building and stepping ---------------------------------------------------------
 
@@ -629,18 +617,18 @@ class BulletClient:
         rim = 0.004
         edges = [
             Box(
-                _translation(0, h / 2 - rim / 2, -t / 2 - 1e-4), (w / 2, rim / 2, t / 2), rgba_edges
+                translate(0, h / 2 - rim / 2, -t / 2 - 1e-4), (w / 2, rim / 2, t / 2), rgba_edges
             ),
             Box(
-                _translation(0, -h / 2 + rim / 2, -t / 2 - 1e-4),
+                translate(0, -h / 2 + rim / 2, -t / 2 - 1e-4),
                 (w / 2, rim / 2, t / 2),
                 rgba_edges,
             ),
             Box(
-                _translation(w / 2 - rim / 2, 0, -t / 2 - 1e-4), (rim / 2, h / 2, t / 2), rgba_edges
+                translate(w / 2 - rim / 2, 0, -t / 2 - 1e-4), (rim / 2, h / 2, t / 2), rgba_edges
             ),
             Box(
-                _translation(-w / 2 + rim / 2, 0, -t / 2 - 1e-4),
+                translate(-w / 2 + rim / 2, 0, -t / 2 - 1e-4),
                 (rim / 2, h / 2, t / 2),
                 rgba_edges,
             ),
@@ -973,7 +961,7 @@ class BulletClient:
         if current_positions is not None:
             # Given currentPositions, PyBullet reads the target in the base's inertial frame, not
             # in the world (PhysicsServerCommandProcessor, IK_HAS_CURRENT_JOINT_POSITIONS).
-            T_target = _inverse_pose(self._base_com_pose(body)) @ T_target
+            T_target = rigid_inverse(self._base_com_pose(body)) @ T_target
         position, orientation = matrix_to_pose(T_target)
         kwargs: dict[str, object] = {}
         null_space = (lower_limits, upper_limits, joint_ranges, rest_poses)

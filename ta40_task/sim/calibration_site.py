@@ -49,6 +49,7 @@ from ta40_task.errors import TA40Error
 from ta40_task.faults import FaultsConfig
 from ta40_task.fileio import write_atomic
 from ta40_task.kinematics import RobotDescription, fk, fk_frames, ik
+from ta40_task.kinematics.se3 import rotation_angle_rad, transform_points
 from ta40_task.sim.world import SubseaWorld, default_cache_dir
 from ta40_task.vision.calibration import (
     MIN_CORNERS_PER_VIEW,
@@ -66,7 +67,6 @@ from ta40_task.vision.calibration import (
     detect_charuco,
     hand_eye_reprojection_rms_px,
     refine_hand_eye,
-    rotation_angle_rad,
     stereo_yaw_rad,
 )
 from ta40_task.vision.camera import PinholeCamera
@@ -183,7 +183,10 @@ class ViewPlanParams:
 
 
 def _look_at(p_cam: np.ndarray, p_target: np.ndarray, up: np.ndarray, roll_rad: float):
-    """Camera pose (OpenCV axes) at ``p_cam`` looking at ``p_target``, rolled about its axis."""
+    """Camera pose (OpenCV axes) at ``p_cam`` looking at ``p_target``, rolled about its axis.
+
+    A view-planning construction in the cameras' axes, so it stays here rather than in
+    ``kinematics.se3``."""
     z = p_target - p_cam
     z = z / np.linalg.norm(z)
     x = np.cross(z, up)
@@ -195,12 +198,8 @@ def _look_at(p_cam: np.ndarray, p_target: np.ndarray, up: np.ndarray, roll_rad: 
     return T
 
 
-def _transform(T: np.ndarray, p: np.ndarray) -> np.ndarray:
-    return p @ T[:3, :3].T + T[:3, 3]
-
-
 def _visible_fraction(cam: PinholeCamera, T_cam_face: np.ndarray, spec: CharucoBoardSpec) -> float:
-    p_cam = _transform(T_cam_face @ spec.T_face_board, spec.object_points())
+    p_cam = transform_points(T_cam_face @ spec.T_face_board, spec.object_points())
     if np.any(p_cam[:, 2] <= 0.05):
         return 0.0
     uv = cam.project(p_cam)
@@ -233,7 +232,8 @@ class _Box:
     half_m: np.ndarray
 
     def hit(self, pts_base: np.ndarray) -> bool:
-        return bool(np.any(np.all(np.abs(_transform(self.T_box_base, pts_base)) < self.half_m, 1)))
+        inside = np.abs(transform_points(self.T_box_base, pts_base)) < self.half_m
+        return bool(np.any(np.all(inside, 1)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -271,7 +271,7 @@ class _Obstacles:
     def clear(self, q: np.ndarray, robot: RobotDescription, X: np.ndarray) -> bool:
         """Whether the arm at ``q`` stays above the board and out of the boxes."""
         pts = _arm_points(q, robot, X)
-        p = _transform(self.T_face_base, pts)
+        p = transform_points(self.T_face_base, pts)
         w2, h2 = self.board_half_m
         over = (np.abs(p[:, 0]) < w2 + 0.3) & (np.abs(p[:, 1]) < h2 + 0.3)
         if np.any(over & (p[:, 2] < self.clearance_m)):

@@ -37,15 +37,10 @@ from ta40_task.config import EnvConfig, TaskName
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
 from ta40_task.kinematics import TA40
-from ta40_task.kinematics.se3 import offset_to_transform
+from ta40_task.kinematics.se3 import offset_to_transform, translate
 from ta40_task.panel.as_built import AsBuiltSpec, ensure_as_built_png
 from ta40_task.panel.cad import PanelCAD
-from ta40_task.panel.interfaces import (
-    Box,
-    InterfaceKind,
-    ToolKind,
-    translate,
-)
+from ta40_task.panel.interfaces import Box, InterfaceKind, ToolKind
 from ta40_task.panel.texture import ensure_texture_png
 from ta40_task.robot_interface import ToolReading
 from ta40_task.sim import drift as drift_mod

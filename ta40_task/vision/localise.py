@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 from ta40_task.errors import TA40Error
 from ta40_task.kinematics import RobotDescription, fk
 from ta40_task.kinematics._arrays import as_joints
+from ta40_task.kinematics.se3 import pose_from_vector, vector_from_pose
 from ta40_task.vision.features import (
     DescriptorIndex,
     FeatureParams,
@@ -45,9 +46,7 @@ from ta40_task.vision.pose import (
     PoseParams,
     PoseStatus,
     estimate_panel_pose,
-    pose_from_vector,
     rigid_ransac,
-    vector_from_pose,
 )
 from ta40_task.vision.rig import StereoCalibration
 

@@ -15,8 +15,8 @@ import math
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
+from ta40_task.kinematics.se3 import pose_from_vector, vector_from_pose
 from ta40_task.vision.rig import StereoCalibration
 
 
@@ -98,19 +98,6 @@ class PanelPose:
         return cls(status, nan, np.full((6, 6), np.nan), il, ir, matches)
 
 
-def pose_from_vector(x: np.ndarray) -> np.ndarray:
-    """Pose (4, 4) from ``(rotation vector rad, translation m)``, shape (6,)."""
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_rotvec(x[:3]).as_matrix()
-    T[:3, 3] = x[3:]
-    return T
-
-
-def vector_from_pose(T: np.ndarray) -> np.ndarray:
-    """``(rotation vector rad, translation m)``, shape (6,), of a pose (4, 4)."""
-    return np.concatenate([Rotation.from_matrix(T[:3, :3]).as_rotvec(), T[:3, 3]])
-
-
 def _project(K: np.ndarray, P: np.ndarray) -> np.ndarray:
     return np.column_stack(
         [K[0, 0] * P[:, 0] / P[:, 2] + K[0, 1] * P[:, 1] / P[:, 2] + K[0, 2],
@@ -120,6 +107,9 @@ def _project(K: np.ndarray, P: np.ndarray) -> np.ndarray:
 
 def kabsch(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Rigid transform T with ``B ~ T A`` in least squares (unweighted Kabsch).
+
+    An estimator (it fits two point sets), so it lives here beside ``rigid_ransac``, not among the
+    rigid-transform helpers of ``kinematics.se3``.
 
     Args:
         A: (N, 3) points.
@@ -194,9 +184,7 @@ def refine_panel_pose(
     """
     T_rl = calib.T_right_left
     Kl, Kr = calib.left.K, calib.right.K
-    x0 = np.concatenate(
-        [Rotation.from_matrix(T0_left_panel[:3, :3]).as_rotvec(), T0_left_panel[:3, 3]]
-    )
+    x0 = vector_from_pose(T0_left_panel)
 
     def residuals(x: np.ndarray) -> np.ndarray:
         T = pose_from_vector(x)
