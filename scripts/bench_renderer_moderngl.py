@@ -157,8 +157,8 @@ def main() -> None:
     args = ap.parse_args()
     os.environ["LP_NUM_THREADS"] = str(args.threads)  # read when the context is made
 
-    from ta40_task.control.executor import Mode
     from ta40_task.apps.run import EpisodeRunner
+    from ta40_task.control.executor import Mode
     from ta40_task.sim import world as world_mod
     from ta40_task.sim.cameras import gl_projection_from_K, gl_view_from_pose, linearise_depth
     from ta40_task.versions import package_versions

@@ -23,9 +23,9 @@ import time
 import numpy as np
 import pybullet
 
+from ta40_task.apps.run import EpisodeRunner
 from ta40_task.config import load_env
 from ta40_task.control.executor import Mode
-from ta40_task.apps.run import EpisodeRunner
 from ta40_task.sim import world as world_mod
 from ta40_task.sim.cameras import gl_projection_from_K, gl_view_from_pose
 from ta40_task.versions import package_versions

@@ -368,8 +368,8 @@ def bench_episode(env: str, task: str, episodes: int, seed: int, mode: str) -> d
     from ta40_task.apps.run import EpisodeRunner
     from ta40_task.control.executor import Mode
 
-    runner = EpisodeRunner(env, task)
-    records = [runner.run(s, Mode(mode)) for s in range(seed, seed + episodes)]
+    with EpisodeRunner(env, task) as runner:
+        records = [runner.run(s, Mode(mode)) for s in range(seed, seed + episodes)]
     return {
         "benchmark": "episode",
         "env": runner.cfg.id,

@@ -75,7 +75,7 @@ def _ta40_runners() -> Iterator[dict]:
     runners: dict = {}
     yield runners
     for runner in runners.values():  # their collision checkers hold physics clients
-        runner.plan_checker.close()
+        runner.close()
 
 
 @pytest.fixture

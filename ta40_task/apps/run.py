@@ -48,6 +48,9 @@ class EpisodeRunner:
         ConfigError: For a bad environment file.
         TaskFileError: For a bad task file.
         ArmModelError: For a bad arm model file.
+
+    The runner holds a physics client of its own (its plan checker): ``close()`` it (it is a
+    context manager).
     """
 
     def __init__(
@@ -188,6 +191,16 @@ class EpisodeRunner:
             },
         )  # fmt: skip
 
+    def close(self) -> None:
+        """Release the plan checker's physics client; safe to call more than once."""
+        self.plan_checker.close()
+
+    def __enter__(self) -> EpisodeRunner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     @staticmethod
     def _clear_of_panel(w) -> bool:
         """Ground truth: the tool is out of every interface and the arm touches nothing of the
@@ -294,7 +307,8 @@ def run_episode(
     video: Path | None = None, robot_model: Path | None = None,
 ) -> EpisodeRecord:  # fmt: skip
     """Run one seeded episode and score it (see ``EpisodeRunner``)."""
-    return EpisodeRunner(env, task, robot_model=robot_model).run(seed, mode, gui=gui, video=video)
+    with EpisodeRunner(env, task, robot_model=robot_model) as runner:
+        return runner.run(seed, mode, gui=gui, video=video)
 
 
 class _Timed(RobotPassThrough):

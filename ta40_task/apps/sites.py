@@ -208,15 +208,15 @@ def trial_site(path: Path, params: dict, task: str, seed: int, closed: int, open
         rec["validate_reasons"] = [str(e)]
     episodes = []
     try:
-        runner = EpisodeRunner(str(path), task)
-        for k in range(closed):
-            r = runner.run(seed + k, Mode.CLOSED)
-            episodes.append({"mode": "closed", "seed": seed + k,
-                             "outcome": r.outcome_class.value, "reason": r.reason})  # fmt: skip
-        for k in range(open_):
-            r = runner.run(seed + k, Mode.OPEN)
-            episodes.append({"mode": "open", "seed": seed + k,
-                             "outcome": r.outcome_class.value, "reason": r.reason})  # fmt: skip
+        with EpisodeRunner(str(path), task) as runner:
+            for k in range(closed):
+                r = runner.run(seed + k, Mode.CLOSED)
+                episodes.append({"mode": "closed", "seed": seed + k,
+                                 "outcome": r.outcome_class.value, "reason": r.reason})  # fmt: skip
+            for k in range(open_):
+                r = runner.run(seed + k, Mode.OPEN)
+                episodes.append({"mode": "open", "seed": seed + k,
+                                 "outcome": r.outcome_class.value, "reason": r.reason})  # fmt: skip
         rec["setup"] = "ok"
     except TA40Error as e:
         rec["setup"] = str(e)

@@ -36,7 +36,7 @@ def gl_projection_from_K(camera: PinholeCamera, near_m: float, far_m: float) -> 
     n, f = near_m, far_m
     # TinyRenderer samples pixel (i, j) at window coordinates (i, H - 1 - j): so NDC x maps to
     # 2 u / W - 1 and NDC y to 1 - 2 (v + 1) / H for OpenCV pixel coordinates (u, v). The image
-    # test in tests/test_cameras.py measures this.
+    # test in tests/sim/test_cameras.py measures this.
     return np.array(
         [
             [2 * camera.fx / W, -2 * camera.skew / W, 1 - 2 * camera.cx / W, 0.0],

@@ -9,6 +9,7 @@ nothing below ``apps/`` imports ``apps/``; and there are no import circles.
 from __future__ import annotations
 
 import ast
+import functools
 import subprocess
 import sys
 from pathlib import Path
@@ -68,6 +69,19 @@ def part_of(path: Path, pkg: Path) -> str:
     return rel.parts[0] if len(rel.parts) > 1 else rel.stem
 
 
+def _parse(path: Path) -> ast.AST:
+    """A file's syntax tree, parsed once per version of the file (the checks read every file
+    many times)."""
+    st = path.stat()
+    return _parse_text(str(path), st.st_mtime_ns, st.st_size)
+
+
+@functools.cache
+def _parse_text(path: str, mtime_ns: int, size: int) -> ast.AST:
+    del mtime_ns, size  # the cache key: a file written again is parsed again
+    return ast.parse(Path(path).read_text(), filename=path)
+
+
 def _type_checking_nodes(tree: ast.AST) -> set[int]:
     """Nodes under ``if TYPE_CHECKING:``, which only type checkers see."""
     skip: set[int] = set()
@@ -79,7 +93,14 @@ def _type_checking_nodes(tree: ast.AST) -> set[int]:
 
 def imports_of(path: Path) -> set[str]:
     """Every module a file imports at run time, at module level or inside functions."""
-    tree = ast.parse(path.read_text(), filename=str(path))
+    st = path.stat()
+    return set(_imports_of(str(path), st.st_mtime_ns, st.st_size))
+
+
+@functools.cache
+def _imports_of(path_s: str, mtime_ns: int, size: int) -> frozenset[str]:
+    path = Path(path_s)
+    tree = _parse(path)
     skip = _type_checking_nodes(tree)
     names: set[str] = set()
     for node in ast.walk(tree):
@@ -93,7 +114,7 @@ def imports_of(path: Path) -> set[str]:
                 names.update(f"ta40_task.{a.name}" for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level > 0:
             raise AssertionError(f"{path}: use absolute imports (ta40_task....)")
-    return names
+    return frozenset(names)
 
 
 def package_files(pkg: Path = PKG) -> list[Path]:
@@ -166,7 +187,7 @@ def internal_imports(path: Path, pkg: Path = PKG) -> set[str]:
     from a module if that is a module itself, and every parent package (whose ``__init__`` runs
     first)."""
     names: set[str] = set()
-    tree = ast.parse(path.read_text(), filename=str(path))
+    tree = _parse(path)
     skip = _type_checking_nodes(tree)
     for node in ast.walk(tree):
         if id(node) in skip:

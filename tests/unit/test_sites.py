@@ -1,0 +1,118 @@
+"""The seeded site generator: sites are reproducible, valid, in their ranges, and share
+calibrations where they should; the trial's summary counts what it should (the site report in
+``tests/sim/test_site_report.py``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ta40_task.apps.sites import (
+    EDGE_M,
+    INTERFACE_SPACING_M,
+    SiteTrial,
+    SiteTrialError,
+    generate_site,
+    summarise,
+    write_site,
+)
+from ta40_task.config import TaskName, load_env
+
+BASE = load_env("subsea_panel")
+
+
+@pytest.mark.parametrize("task", list(TaskName))
+def test_sites_are_seeded_valid_and_in_their_ranges(tmp_path, task):
+    styles, waters = set(), set()
+    for i in range(40):
+        site = generate_site(np.random.default_rng([3, i]), task, i, BASE)
+        again = generate_site(np.random.default_rng([3, i]), task, i, BASE)
+        assert site == again
+        cfg = load_env(write_site(site, tmp_path))  # a valid environment file
+        p = cfg.site.panel
+        x, y, z = p.T_world_panel.xyz_m
+        assert 1.75 <= x <= 2.0 and abs(y) <= 0.2 and 1.05 <= z <= 1.35
+        assert 0.04 <= cfg.cameras.baseline_m <= 0.12
+        assert 540 <= cfg.cameras.left.fx <= 720
+        names = [f.name for f in p.interfaces]
+        assert 1 <= len(names) <= 6 and len(set(names)) == len(names)
+        assert ("HS-1" if task is TaskName.HOT_STAB else "V-101") in names
+        c = np.array([f.center_m for f in p.interfaces])
+        w, h = p.size_m
+        assert np.all(np.abs(c[:, 0]) <= w / 2 - EDGE_M + 1e-9)
+        assert np.all(np.abs(c[:, 1]) <= h / 2 - EDGE_M + 1e-9)
+        d = np.linalg.norm(c[:, None] - c[None], axis=-1)[np.triu_indices(len(c), 1)]
+        assert np.all(d >= INTERFACE_SPACING_M - 1e-3)  # centres are rounded to 0.1 mm
+        styles.add(p.texture.style.value)
+        waters.add(cfg.water.type.value)
+        assert site["site_params"]["style"] == p.texture.style.value
+    assert styles == {"rich", "plain", "fouled"}
+    assert waters == {"clear_oceanic", "coastal_1c", "turbid_5c"}
+
+
+def _rec(style, feasible, closed, open_="failed", baseline=50.0, setup="ok"):
+    return {"site": f"s{np.random.default_rng().integers(1e9)}", "style": style,
+            "water": "clear_oceanic", "baseline_mm": baseline, "feasible": feasible,
+            "validate_reasons": [] if feasible else ["waypoint seated: unreachable"],
+            "setup": setup,
+            "episodes": [{"mode": "closed", "outcome": closed}, {"mode": "open", "outcome": open_}]}
+
+
+def test_the_summary_judges_the_verdict_on_feasible_sites_only():
+    recs = [_rec("rich", True, "success"), _rec("rich", True, "aborted"),
+            _rec("plain", False, "damaged", open_="damaged", baseline=100.0),
+            _rec("plain", True, "success", open_="success", setup="ok")]  # fmt: skip
+    s = summarise(recs)
+    a = s["all"]
+    assert a["sites"] == 4 and a["feasible"] == 3 and a["feasible_fraction"] == 0.75
+    assert a["closed_success_on_feasible"] == pytest.approx(2 / 3)
+    assert a["closed_success_all"] == 0.5 and a["open_success_all"] == 0.25
+    assert a["damaged_closed"] == 1 and a["damaged_open"] == 1
+    assert a["infeasible_without_reason"] == 0
+    assert s["by_style"]["plain"]["feasible"] == 1
+    assert set(s["by_rig"]) == {"baseline < 70 mm", "baseline >= 95 mm"}
+    assert s["infeasible_reasons"] == ["waypoint seated: unreachable"]
+
+
+@pytest.mark.parametrize("field, value", [("count", 0), ("closed", 0), ("open", -1), ("rigs", -2),
+                                          ("workers", True)])  # fmt: skip
+def test_bad_trials_name_the_argument(field, value):
+    kwargs = {"count": 2, "seed": 0, "task": TaskName.HOT_STAB} | {field: value}
+    with pytest.raises(SiteTrialError, match=f"--{field}"):
+        SiteTrial(**kwargs)
+
+
+def test_sites_sharing_a_rig_and_a_water_share_one_calibration(tmp_path):
+    from ta40_task.apps.sites import draw_rig
+    from ta40_task.sim.calibration_site import calibration_cache_key, calibration_session_config
+
+    fleet = [draw_rig(np.random.default_rng([5, 1, r]), BASE) for r in range(2)]
+    keys: dict[tuple, set] = {}
+    for i in range(12):
+        g = np.random.default_rng([5, i])
+        own = generate_site(np.random.default_rng([5, i]), TaskName.HOT_STAB, i, BASE)
+        site = generate_site(g, TaskName.HOT_STAB, i, BASE, fleet[i % 2])
+        # The fleet replaces the rig only: the rest of the site is drawn the same.
+        assert site["site"] == own["site"] and site["water"] == own["water"]
+        cfg = load_env(write_site(site, tmp_path / f"{i}"))
+        session = calibration_session_config(cfg)
+        # The session runs at the base's site, with the site's rig and water.
+        assert session.site == BASE.site and session.water == cfg.water
+        assert session.cameras.baseline_m == fleet[i % 2]["baseline_m"]
+        keys.setdefault((i % 2, cfg.water.type), set()).add(calibration_cache_key(session, 0))
+    assert all(len(k) == 1 for k in keys.values())
+    assert len(set().union(*keys.values())) == len(keys)  # another rig or water: another file
+    # A site with the reference rig and water, calibrated at the reference site, shares its file.
+    ref = BASE.with_overrides({"cameras": {"calibrated_at": "subsea_panel"},
+                               "site": {"panel": {"size_m": [1.4, 0.9]}}})  # fmt: skip
+    assert calibration_cache_key(calibration_session_config(ref), 0) == calibration_cache_key(
+        calibration_session_config(BASE), 0)
+
+
+def test_a_calibration_site_that_does_not_exist_is_named(tmp_path):
+    from ta40_task.config import EnvConfigError
+
+    path = tmp_path / "site.yaml"
+    path.write_text("base: subsea_panel\nid: Mine-v0\ncameras:\n  calibrated_at: nowhere\n")
+    with pytest.raises(EnvConfigError, match=r"site.yaml: cameras.calibrated_at: .*'nowhere'"):
+        load_env(path)
