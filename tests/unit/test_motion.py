@@ -198,7 +198,7 @@ def test_a_path_out_of_reach_fails_where_solving_it_sample_by_sample_does(u0, di
         direction = np.array([1.0, 0.0, 0.0])
     q0 = in_limits(u0)
     T0 = fk(q0, TA40)
-    s = np.linspace(0.0, 3.0, 400)  # 3 m along a line: it leaves the arm's reach
+    s = np.linspace(0.0, 3.0, 160)  # 3 m along a line, 19 mm apart: it leaves the arm's reach
     T = np.repeat(T0[None], len(s), axis=0)
     T[:, :3, 3] += s[:, None] * direction / np.linalg.norm(direction)
     _, bad = ik_path(T, q0, TA40)

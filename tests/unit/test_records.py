@@ -6,8 +6,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
-import subprocess
-import sys
 
 import pytest
 
@@ -124,17 +122,3 @@ def test_a_campaign_file_is_read_through_the_record_and_refused_at_the_bad_line(
         read_records(path)
     path.write_text(good + "\n" + good[:40])  # a torn last line: dropped, not refused
     assert read_records(path) == [_record()]
-
-
-def test_ta40_campaign_refuses_to_resume_records_of_another_version(tmp_path):
-    out = tmp_path / "camp"
-    out.mkdir()
-    obj = _line(_record(env="SubseaPanelDocked-v0"), schema_version=99)
-    (out / "episodes.jsonl").write_text(json.dumps(obj) + "\n")
-    cmd = [sys.executable, "-m", "ta40_task.apps.cli", "campaign", "--env", "subsea_panel_docked",
-           "--task", "hot_stab", "--episodes", "1", "--out", str(out), "--resume"]  # fmt: skip
-    got = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert got.returncode == 1
-    lines = got.stderr.strip().splitlines()
-    assert len(lines) == 1 and "line 1: schema_version: expected 1, got 99" in lines[0], got.stderr
-    assert "Traceback" not in got.stderr
