@@ -43,6 +43,8 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+from ta40_task.apps.campaign import wilson95
+
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO / "runs" / "results"
 DEFAULT_PAGE = REPO / "docs" / "results.md"
@@ -677,17 +679,6 @@ def pct(x: Any, digits: int = 1) -> str:
     if isinstance(x, int | float) and not isinstance(x, bool):
         return f"{100 * x:.{digits}f} %"
     return num(x)
-
-
-def wilson95(successes: int, n: int) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion, 95 % (the campaign summary's formula)."""
-    if n == 0:
-        return (0.0, 1.0)
-    z = 1.959963984540054
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def of(k: Any, n: Any, interval: Any = MISSING) -> str:

@@ -8,6 +8,7 @@ import json
 import re
 
 import pytest
+from campaign_helpers import make_record
 
 from ta40_task.apps.campaign import CampaignError, read_records
 from ta40_task.apps.records import (
@@ -17,32 +18,21 @@ from ta40_task.apps.records import (
     FixScore,
     OutcomeClass,
     RecordError,
-    StepScore,
 )
-from ta40_task.control.execution import Mode
 from ta40_task.control.fixes import FixKind
 from ta40_task.fileio import dumps_strict
 
 
 def _record(**over) -> EpisodeRecord:
-    base = dict(
-        env="SubseaPanel-v0", task="hot_stab", seed=7, mode=Mode.CLOSED, success=False,
-        reason="back_off", detail="segment 4: load 950 N", outcome_class=OutcomeClass.ABORTED,
-        true_clear_of_panel=True, retries=1, retry_time_s=6.5,
-        decisions=({"t_s": 1.0, "phase": "engage", "decision": "back_off", "reason": "load"},),
-        seat_checks=(), base_err_mm=0.8, final_err_mm=None,
-        outcome={"interface": "HS-1", "depth_m": 0.0, "damaged": False},
-        steps=(StepScore("insert", "HS-1", False, False, {"interface": "HS-1"}),),
-        true_docking_offset=(0.01, -0.02, 0.03, 0.001, 0.002, -0.003), drift_rms_mm=9.5,
-        true_drift_speed_max_mm_s=12.0,
-        fixes=(FixScore(2.5, FixKind.SURVEY, 0.7, 0.9), FixScore(9.0, FixKind.TRACKED, 0.5, 0.6)),
-        sim_time_s=40.0, relocalisations=2, localisation_failures=0, tracked_fixes=1,
-        true_faults=(), setup_s=3.0, fix_processing_ms=(300.0, 40.0), fix_refresh_ms=(0.0, 0.0),
-        wall_time_s=12.0, real_time_factor=3.3, wall_breakdown_s={"physics": 2.0},
-        config_hash="abcdef0123456789", sweep_value=None,
-    )  # fmt: skip
-    base.update(over)
-    return EpisodeRecord(**base)
+    """A made-up record of an aborted episode with two fixes, one tracked."""
+    return make_record(**{
+        "seed": 7, "success": False, "reason": "back_off", "detail": "segment 4: load 950 N",
+        "outcome_class": OutcomeClass.ABORTED, "retries": 1, "retry_time_s": 6.5,
+        "decisions": ({"t_s": 1.0, "phase": "engage", "decision": "back_off", "reason": "load"},),
+        "final_err_mm": None, "fixes": (FixScore(2.5, FixKind.SURVEY, 0.7, 0.9),
+                                        FixScore(9.0, FixKind.TRACKED, 0.5, 0.6)),
+        **over,
+    })  # fmt: skip
 
 
 def _line(record: EpisodeRecord, **over) -> dict:
