@@ -160,8 +160,9 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument(
         "--samples",
         type=_non_negative_int,
-        default=50,
-        help="random dockings besides the 64 envelope corners",
+        default=None,
+        help="dockings drawn from the envelope besides its 64 corners and the nominal dock "
+             "(default: validate's own, as the pytest plugin uses)",
     )
     val.add_argument("--seed", type=_non_negative_int, default=0)
     val.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -235,6 +236,47 @@ def build_parser() -> argparse.ArgumentParser:
     sites.add_argument("--json", action="store_true", help="print the summary as JSON")
     sites.set_defaults(func=_cmd_sites)
 
+    env = sub.add_parser("envelope", help="up to what sea state a task holds: an adaptive search")
+    env.add_argument("env", help="environment id, name or YAML path")
+    env.add_argument("--task", required=True, help="task name or YAML path")
+    env.add_argument("--axis", action="append", required=True, metavar="FIELD=LO:HI:STEP",
+                     help="a sea-state field of the environment file and its grid, e.g. "
+                          "drift.gust_amplitude_mm=0:300:20; repeat for more")  # fmt: skip
+    env.add_argument("--min-success", type=float, default=0.9,
+                     help="the success a level must keep (default 0.9)")  # fmt: skip
+    env.add_argument("--tolerance", type=float, default=0.1,
+                     help="a level passes early once its Wilson lower bound reaches "
+                          "min-success minus this (default 0.1)")  # fmt: skip
+    env.add_argument("--batch", type=_positive_int, default=10, help="episodes added at a time")
+    env.add_argument("--max-episodes", type=_positive_int, default=50,
+                     help="most episodes at one level")  # fmt: skip
+    env.add_argument("--alpha", type=float, default=None,
+                     help="operational limit = alpha x design limit (default 0.89, DNV-ST-N001)")
+    env.add_argument("--seed", type=_non_negative_int, default=0, help="seed of episode 0")
+    env.add_argument("--workers", type=_positive_int, default=2)
+    env.add_argument("--backend", choices=["local", "ray"], default="local")
+    env.add_argument("--address", help="Ray cluster address (default: a local Ray instance)")
+    env.add_argument("--out", type=Path, required=True, help="output directory")
+    env.add_argument("--resume", action="store_true", help="continue the search in --out")
+    env.add_argument("--json", action="store_true", help="print envelope.json")
+    env.set_defaults(func=_cmd_envelope)
+
+    plan = sub.add_parser("plan", help="the dive plan: one self-contained HTML page and its JSON")
+    plan.add_argument("env", help="environment id, name or YAML path")
+    plan.add_argument("--task", action="append", required=True, metavar="TASK",
+                      help="a program (name or YAML path); repeat for more")  # fmt: skip
+    plan.add_argument("--out", type=Path, required=True, help="directory for plan.html")
+    plan.add_argument("--envelope", type=Path, action="append", default=[], metavar="DIR",
+                      help="an earlier ta40 envelope search of this site for one of the "
+                           "programs; repeat for more")  # fmt: skip
+    plan.add_argument("--axis", action="append", default=[], metavar="FIELD=LO:HI:STEP",
+                      help="search this sea-state axis now for every program without an "
+                           "earlier search (ta40 envelope's rule); repeat for more")  # fmt: skip
+    plan.add_argument("--seed", type=_non_negative_int, default=0)
+    plan.add_argument("--workers", type=_positive_int, default=2)
+    plan.add_argument("--json", action="store_true", help="print plan.json")
+    plan.set_defaults(func=_cmd_plan)
+
     site = sub.add_parser("site", help="what a site offers before anything moves, and warnings")
     site.add_argument("env", help="environment id, name or YAML path")
     site.add_argument("--out", type=Path, required=True, help="directory for site.json and PNGs")
@@ -244,6 +286,73 @@ def build_parser() -> argparse.ArgumentParser:
     site.add_argument("--json", action="store_true", help="print the report as JSON")
     site.set_defaults(func=_cmd_site)
     return parser
+
+
+def _cmd_envelope(args: argparse.Namespace) -> int:
+    from ta40_task.apps.campaign import Backend
+    from ta40_task.apps.envelope import (
+        DEFAULT_ALPHA,
+        Axis,
+        EnvelopeSpec,
+        StoppingRule,
+        run_envelope,
+    )
+
+    spec = EnvelopeSpec(
+        env=args.env, task=args.task, axes=tuple(Axis.parse(a) for a in args.axis),
+        rule=StoppingRule(args.min_success, args.tolerance, args.batch, args.max_episodes),
+        seed=args.seed, workers=args.workers, backend=Backend(args.backend), out=args.out,
+        alpha=DEFAULT_ALPHA if args.alpha is None else args.alpha, address=args.address,
+        resume=args.resume,
+    )  # fmt: skip
+    report = run_envelope(spec)
+    if args.json:
+        _print_json(report)
+        return 0
+    for a in report["axes"]:
+        if a["design_limit"] is None:
+            limit = f"below the grid: it fails at {a['lo']:g}"
+        elif a["beyond_grid"]:
+            limit = f"at least {a['design_limit']:g} (the grid's top; it holds there)"
+        else:
+            limit = (f"design limit {a['design_limit']:g}, operational {a['operational_limit']:.3g}"
+                     f" (alpha {report['alpha']:g}); it fails at {a['first_failing']:g}")
+        print(f"{a['axis']}: {limit}; {a['episodes']} episodes, {a['damaged']} damaged")
+        for r in a["levels"]:
+            print(f"  {r['value']:>8g}  {r['successes']:>3}/{r['episodes']:<3} "
+                  f"({100 * r['wilson95'][0]:.0f}..{100 * r['wilson95'][1]:.0f} %)  "
+                  f"{r['damaged']} damaged  {r['decision']}")
+    print(f"results in {args.out}")
+    return 0
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from ta40_task.apps.campaign import Backend
+    from ta40_task.apps.envelope import Axis, EnvelopeSpec, StoppingRule
+    from ta40_task.apps.plan import make_plan
+
+    spec = None
+    if args.axis:
+        spec = EnvelopeSpec(
+            env=args.env, task=args.task[0], axes=tuple(Axis.parse(a) for a in args.axis),
+            rule=StoppingRule(), seed=args.seed, workers=args.workers, backend=Backend.LOCAL,
+            out=args.out / "envelope", resume=True,
+        )  # fmt: skip
+    plan = make_plan(args.env, tuple(args.task), args.out, envelope_dirs=tuple(args.envelope),
+                     search=spec, seed=args.seed)  # fmt: skip
+    if args.json:
+        _print_json(plan)
+        return 0
+    for p in plan["programs"]:
+        r = p["report"]
+        print(f"{p['task']}: {r['verdict']}, predicted success "
+              f"{100 * r['predicted_success']['p']:.0f} %")  # fmt: skip
+        for lim in p["limits"]:
+            print(f"  {lim['axis']}: design limit {lim['design_limit']}, operational "
+                  f"{lim['operational_limit']:.3g}" if lim["operational_limit"] is not None
+                  else f"  {lim['axis']}: no level held")  # fmt: skip
+    print(f"{len(plan['warnings'])} warnings; the plan in {args.out / 'plan.html'}")
+    return 0
 
 
 def _cmd_site(args: argparse.Namespace) -> int:
@@ -279,14 +388,33 @@ def _cmd_sites(args: argparse.Namespace) -> int:
     summary = run_trial(trial, args.out)
     if args.json:
         _print_json(summary)
-    else:
-        a = summary["all"]
-        rate = a["closed_success_on_feasible"]
-        print(f"{a['sites']} sites: {a['feasible']} feasible ({a['feasible_fraction']:.0%}); "
-              f"closed-loop success on them "
-              f"{'n/a' if rate is None else f'{rate:.0%}'}; {a['damaged_closed']} damaged "
-              f"closed-loop; {summary['calibration_sessions']} calibration sessions; "
-              f"summary in {args.out / 'summary.json'}")  # fmt: skip
+        return 0
+    a = summary["all"]
+    print(f"{a['sites']} sites, {summary['calibration_sessions']} calibration sessions; "
+          f"{a['damaged_closed']} closed-loop episodes damaged; summary in "
+          f"{args.out / 'summary.json'}")  # fmt: skip
+
+    def line(label: str, b: dict, extra: str = "") -> None:
+        rate = "n/a" if b["success_rate"] is None else (
+            f"{b['success_rate']:.0%} (95 % {b['wilson95'][0]:.0%}..{b['wilson95'][1]:.0%})")
+        failed = f", {b['setup_failed']} whose setup failed" if b["setup_failed"] else ""
+        print(f"  {label:<32} {b['sites']:>4} sites{failed}: {b['successes']}/{b['episodes']} "
+              f"closed-loop episodes succeeded, {rate}{extra}")  # fmt: skip
+
+    print("by verdict:")
+    for verdict, b in summary["by_verdict"].items():
+        if b["sites"]:
+            line(verdict, b)
+    pred = summary["prediction"]
+    print("by predicted success:" + ("" if pred["brier"] is None
+                                     else f" (Brier score {pred['brier']:.3f})"))  # fmt: skip
+    for name, b in pred["bins"].items():
+        if b["sites"]:
+            inside = b["prediction_inside_wilson95"]
+            line(name, b, f"; mean predicted {b['mean_predicted']:.0%}, "
+                          f"{'inside' if inside else 'OUTSIDE'} the interval")  # fmt: skip
+    for why in summary["setup_refusals"]:
+        print(f"  setup refused: {why}")
     return 0
 
 
@@ -458,35 +586,67 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_validate(args: argparse.Namespace) -> int:
     from ta40_task.apps.validate import validate_program
 
-    report = validate_program(args.task, args.env, args.samples, args.seed,
-                              trajectory_out=args.trajectory,
-                              envelope_png=args.envelope_png)  # fmt: skip
+    samples = {} if args.samples is None else {"samples": args.samples}
+    report = validate_program(args.task, args.env, seed=args.seed, trajectory_out=args.trajectory,
+                              envelope_png=args.envelope_png, **samples)  # fmt: skip
     if args.json:
         _print_json(report)
     else:
-        verdict = "feasible" if report["feasible"] else "NOT feasible"
-        print(
-            f"{report['task']} on {report['env']}: {verdict} in "
-            f"{100 * report['feasible_fraction']:.0f}% of {report['n']} dockings"
-        )
-        for name, rate in report["waypoint_pass_rate"].items():
-            print(f"  {name:<14} {100 * rate:5.1f}% pass")
-    if report["feasible"]:
+        _print_verdict(report)
+    if report["verdict"] != "infeasible":
         return 0
     # Like every failure, one line on stderr; the report above says the rest.
-    first = (report["refusals"] or report["failures"][0]["reasons"])[0]
-    bad = report["n"] - round(report["feasible_fraction"] * report["n"])
-    print(f"ta40: validate {args.task}: not feasible in {bad} of {report['n']} dockings; "
-          f"first: {first}", file=sys.stderr)  # fmt: skip
+    print(f"ta40: validate {args.task}: infeasible: {report['verdict_reasons'][0]}",
+          file=sys.stderr)  # fmt: skip
     return EXIT_FAILED
+
+
+def _print_verdict(report: dict) -> None:
+    """``ta40 validate``'s report for a person: the verdict, its box, the prediction."""
+    verdict = report["verdict"]
+    box = report["docking_box"]
+    if verdict == "feasible if docked within BOX":
+        x, y, z, roll, pitch, yaw = box["half_widths_mm_deg"]
+        verdict = (f"feasible if docked within +-{x:.0f}, {y:.0f}, {z:.0f} mm and +-{roll:.1f}, "
+                   f"{pitch:.1f}, {yaw:.1f} deg of the nominal dock ({box['scale']:.0%} of the "
+                   "envelope)")  # fmt: skip
+    p = report["predicted_success"]
+    reach, passed = report["envelope_reach"], report["envelope_pass"]
+    print(f"{report['task']} on {report['env']}: {verdict}")
+    print(f"  predicted closed-loop success {p['p']:.0%} (95 % {p['interval'][0]:.0%} to "
+          f"{p['interval'][1]:.0%}), for a docking drawn from the envelope")  # fmt: skip
+    if reach["of"]:
+        print(f"  the executor can carry it out from {reach['passed']} of {reach['of']} drawn "
+              f"dockings, with the margins from {passed['passed']}")  # fmt: skip
+    preview = report["survey_preview"]
+    if preview is not None:
+        print(f"  survey preview: {preview['localised']} of {preview['surveys']} localised, "
+              f"{preview['water']} water, {preview['calibration']}")  # fmt: skip
+    for why in report["verdict_reasons"]:
+        print(f"  - {why}")
+    for why in report["warnings"]:
+        print(f"  warning: {why}")
+    for name, rate in report["waypoint_pass_rate"].items():
+        print(f"  {name:<14} {100 * rate:5.1f}% of dockings pass")
 
 
 def _cmd_calibrate_cameras(args: argparse.Namespace) -> int:
     from ta40_task.config import load_env
-    from ta40_task.sim.calibration_site import run_calibration
+    from ta40_task.sim.calibration_site import CalibrationRefusedError, run_calibration
 
     cfg = load_env(args.env)
-    calib, report = run_calibration(cfg, args.seed, args.views, water=not args.no_water)
+    try:
+        calib, report = run_calibration(cfg, args.seed, args.views, water=not args.no_water)
+    except CalibrationRefusedError as exc:
+        # The figures that failed, then the one line of every failure.
+        report = {"accepted": False, "refusal": str(exc), "gate": exc.gate,
+                  "repairs": list(exc.repairs)}  # fmt: skip
+        if args.json:
+            _print_json(report)
+        else:
+            _print_gate(exc.gate)
+        print(f"ta40: {args.env}: {_one_line(str(exc))}", file=sys.stderr)
+        return EXIT_FAILED
     if args.out:
         report["calibration_file"] = str(calib.save(args.out))
     if args.json:
@@ -495,7 +655,20 @@ def _cmd_calibrate_cameras(args: argparse.Namespace) -> int:
         for key, value in report.items():
             if isinstance(value, float):
                 print(f"{key:<22}  {value:.4g}")
+        for repair in report["repairs"]:
+            print(f"repaired: {repair}")
+        _print_gate(report["gate"])
     return 0
+
+
+def _print_gate(gate: dict | None) -> None:
+    """A calibration gate's figures against their limits, one a line."""
+    if gate is None:
+        return
+    print("gate " + ("passed" if gate["passed"] else "FAILED"))
+    for name, f in gate["figures"].items():
+        value = "n/a" if f["value"] is None else f"{f['value']:.4g}"
+        print(f"  {name:<20}  {value:>10}  limit {f['limit']:g}  {'ok' if f['ok'] else 'FAIL'}")
 
 
 def _cmd_localise(args: argparse.Namespace) -> int:

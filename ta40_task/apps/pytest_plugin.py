@@ -50,11 +50,16 @@ class Ta40:
         p = Path(name)
         return str(p if p.is_absolute() or not (self.root / p).exists() else self.root / p)
 
-    def validate(self, task: str | Path, env: str | Path, samples: int = 0) -> dict:
-        """``ta40 validate``'s report for ``task`` on ``env`` (a file or a shipped name)."""
-        from ta40_task.apps.validate import validate_program
+    def validate(
+        self, task: str | Path, env: str | Path, samples: int | None = None, seed: int = 0
+    ) -> dict:
+        """``ta40 validate``'s report for ``task`` on ``env`` (a file or a shipped name), with
+        the command's defaults: the same answer as ``ta40 validate TASK --env ENV``
+        (``samples`` None is the command's default; ``seed`` is the command's ``--seed``)."""
+        from ta40_task.apps.validate import DEFAULT_SAMPLES, validate_program
 
-        return validate_program(self._path(task), self._path(env), samples, self.seed)
+        n = DEFAULT_SAMPLES if samples is None else samples
+        return validate_program(self._path(task), self._path(env), n, seed)
 
     def episodes(self, env: str | Path, task: str | Path, n: int = 3,
                  mode: str = "closed") -> list[EpisodeRecord]:  # fmt: skip

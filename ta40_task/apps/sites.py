@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ta40_task.apps.campaign import wilson95
 from ta40_task.config import EnvConfig, TaskName, load_env
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
@@ -188,9 +189,9 @@ def rig_label(params: dict) -> str:
 def trial_site(path: Path, params: dict, task: str, seed: int, closed: int, open_: int) -> dict:
     """Judge one site: ``validate``'s verdict, then seeded closed- and open-loop episodes.
 
-    Episodes run whatever the verdict says, so the verdict itself is judged: success on sites it
-    calls feasible, and whether it refused the others with a reason before the arm moved.
-    A site whose setup refuses (the survey or the calibration) is recorded with the reason.
+    Episodes run whatever the verdict says, so the verdict itself is judged: success on sites
+    by verdict, and against the success it predicted. A site whose setup refuses (the survey or
+    the calibration) is recorded with the reason; its episodes did not run.
     """
     from ta40_task.apps.run import EpisodeRunner
     from ta40_task.apps.validate import validate_program
@@ -199,13 +200,18 @@ def trial_site(path: Path, params: dict, task: str, seed: int, closed: int, open
     t0 = time.perf_counter()
     rec: dict = {"site": str(path.name), **params, "task": task}
     try:
-        report = validate_program(task, str(path), samples=0, seed=seed)
-        rec["feasible"] = bool(report["feasible"])
-        rec["validate_reasons"] = report.get("refusals", []) + sorted({
-            r for f in report.get("failures", []) for r in f.get("reasons", [])})[:5]  # fmt: skip
+        report = validate_program(task, str(path), seed=seed)
+        rec["verdict"] = report["verdict"]
+        rec["predicted_success"] = report["predicted_success"]["p"]
+        rec["docking_box_scale"] = report["docking_box"]["scale"]
+        rec["validate_reasons"] = report["verdict_reasons"][:5]
     except TA40Error as e:
-        rec["feasible"] = False
+        rec["verdict"] = "refused"
+        rec["predicted_success"] = 0.0
+        rec["docking_box_scale"] = 0.0
         rec["validate_reasons"] = [str(e)]
+    rec["feasible"] = rec["verdict"] == "feasible"
+    rec["closed_planned"] = closed
     episodes = []
     try:
         with EpisodeRunner(str(path), task) as runner:
@@ -245,10 +251,28 @@ def _calibrate(path: Path) -> None:
 
 
 def summarise(records: list[dict]) -> dict:
-    """The trial's figures: verdicts, success on feasible sites, damage, refusals, per class."""
+    """The trial's figures: success by verdict and against the predicted success, damage,
+    refusals, per class of site.
+
+    A closed-loop episode planned on a site whose setup then refused did not run: it counts as
+    a failure of that site's verdict and prediction (``setup_failed``), as it would at sea.
+    """
 
     def rate(eps: list[dict], cls: str) -> float | None:
         return sum(e["outcome"] == cls for e in eps) / len(eps) if eps else None
+
+    def outcomes(r: dict) -> list[bool]:
+        """Each planned closed-loop episode of a site: succeeded or not."""
+        got = [e["outcome"] == "success" for e in r["episodes"] if e["mode"] == "closed"]
+        return got + [False] * (r.get("closed_planned", len(got)) - len(got))
+
+    def judged(recs: list[dict]) -> dict:
+        ys = [y for r in recs for y in outcomes(r)]
+        k, n = sum(ys), len(ys)
+        lo, hi = wilson95(k, n)
+        return {"sites": len(recs), "episodes": n, "successes": k,
+                "success_rate": k / n if n else None, "wilson95": [lo, hi],
+                "setup_failed": sum(r["setup"] != "ok" for r in recs)}  # fmt: skip
 
     def block(recs: list[dict]) -> dict:
         feas = [r for r in recs if r["feasible"]]
@@ -267,11 +291,33 @@ def summarise(records: list[dict]) -> dict:
             "damaged_open": sum(e["outcome"] == "damaged" for e in open_all),
             "setup_refused": sum(r["setup"] != "ok" for r in recs),
             "infeasible_without_reason": sum(
-                not r["feasible"] and not r["validate_reasons"] for r in recs
+                r["verdict"] in ("infeasible", "refused") and not r["validate_reasons"]
+                for r in recs
             ),
         }
 
     out = {"all": block(records)}
+    verdicts = ("feasible", "feasible if docked within BOX", "infeasible", "refused")
+    out["by_verdict"] = {v: judged([r for r in records if r["verdict"] == v]) for v in verdicts}
+    bins = (("p >= 0.9", 0.9, 1.01), ("0.5 <= p < 0.9", 0.5, 0.9), ("p < 0.5", -0.01, 0.5))
+    calibration = {}
+    for name, lo_p, hi_p in bins:
+        sel = [r for r in records if lo_p <= r["predicted_success"] < hi_p]
+        block_b = judged(sel)
+        ps = [r["predicted_success"] for r in sel for _ in outcomes(r)]
+        mean_p = float(np.mean(ps)) if ps else None
+        lo, hi = block_b["wilson95"]
+        block_b["mean_predicted"] = mean_p
+        # A hair of tolerance: the interval's bound at 1 is computed, not exact.
+        block_b["prediction_inside_wilson95"] = (
+            None if mean_p is None else bool(lo - 1e-9 <= mean_p <= hi + 1e-9))  # fmt: skip
+        calibration[name] = block_b
+    pairs = [(r["predicted_success"], y) for r in records for y in outcomes(r)]
+    out["prediction"] = {
+        "bins": calibration,
+        "brier": float(np.mean([(p - y) ** 2 for p, y in pairs])) if pairs else None,
+        "episodes": len(pairs),
+    }
     for key, label in (("style", lambda r: r["style"]), ("water", lambda r: r["water"]),
                        ("rig", rig_label)):  # fmt: skip
         groups: dict[str, list[dict]] = {}

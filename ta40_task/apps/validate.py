@@ -1,8 +1,9 @@
-"""``ta40 validate``: is an offline program feasible everywhere the ROV may dock?
+"""``ta40 validate``: can this program run at this site, how well must the pilot dock, and how
+likely is the closed loop to succeed?
 
-The docking envelope's 64 corners, the nominal dock and N seeded samples. For each docking the
-program is planned from the survey pose (as the executor would, with the design camera mount),
-and checked:
+The docking envelope's 64 corners, the nominal dock and N seeded samples (drawn as the simulator
+docks). For each docking the program is planned from the survey pose (as the executor would,
+with the design camera mount), and checked:
 - every waypoint reachable, with a joint-limit margin and a singularity margin;
 - every segment planned (Ruckig durations, the sampled trajectory within all limits);
 - no collision of the arm or tool with the panel, the receptacles, the ROV or the sea floor
@@ -10,18 +11,26 @@ and checked:
   the valve's bucket and paddle while turning, or the interface a line leaves, which the task
   expects.
 
-The safe envelope reported is the largest scaled copy of the envelope in which every docking
-tried passed (up to the farthest passing one nearer than the nearest that failed).
+The survey is then simulated in the site's water with the calibrated rig (or its design values
+before any calibration). The verdict (``Verdict``) is graded: feasible; feasible if docked within
+the docking box (the largest scaled copy of the envelope in which the executor can carry out
+every docking tried); or infeasible. The predicted closed-loop success for a docking drawn from
+the envelope is the share of drawn dockings the executor can carry out, times the share of
+surveys that localise, times the loop's own record with the tool on the reference site.
+Dockings that keep less than the margins are warnings, not refusals: the executor carries them
+out.
 """
 
 from __future__ import annotations
 
+import enum
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from ta40_task.apps.campaign import wilson95
 from ta40_task.config import load_env
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
@@ -94,7 +103,7 @@ def draw_envelope(offsets: np.ndarray, ok: np.ndarray, half: np.ndarray, scale: 
         offsets: Dockings tried, (N, 6): x, y, z m; roll, pitch, yaw rad (docked base frame).
         ok: Whether each passed, (N,).
         half: The envelope's half-widths, (6,), same units.
-        scale: The safe envelope's scale (``safe_envelope.scale``).
+        scale: The docking box's scale (``docking_box.scale``).
         path: The PNG to write.
     """
     import matplotlib
@@ -127,18 +136,67 @@ class ValidateError(TA40Error, ValueError):
     """An argument of ``ta40 validate`` is invalid; the message names it."""
 
 
-PREVIEW_SURVEYS = 3
-"""Simulated surveys of the CAD face a site must localise every one of."""
+DEFAULT_SAMPLES = 50
+"""Dockings drawn from the envelope, besides its 64 corners and the nominal dock: the
+command's default, and the pytest plugin's."""
+PREVIEW_SURVEYS = 5
+"""Simulated surveys of the CAD face: the share that localises is the survey's part of the
+predicted success."""
+MIN_PREDICTED = 0.5
+"""Below this predicted success a program is infeasible at the site."""
+LOOP_RECORD = Path(__file__).with_name("loop_record.json")
+"""The closed loop's record on the reference site, per tool (``scripts/measure_loop.py``)."""
+LOOP_RECORD_FORMAT = 1
+
+
+def loop_record(tool: ToolKind, path: Path = LOOP_RECORD) -> dict:
+    """The closed loop's record with ``tool`` on the reference site: what the loop itself
+    achieves where the arm reaches and the cameras localise (``scripts/measure_loop.py``).
+
+    Returns:
+        ``{"env", "task", "episodes", "successes", "damaged", "wilson95", "seeds", ...}``.
+
+    Raises:
+        ValidateError: If the record is missing, of another format, or lacks the tool.
+    """
+    try:
+        record = json.loads(Path(path).read_text())
+        if record.get("format") != LOOP_RECORD_FORMAT:
+            raise ValidateError(f"{path}: format {record.get('format')!r}, expected "
+                                f"{LOOP_RECORD_FORMAT} (run scripts/measure_loop.py)")  # fmt: skip
+        entry = record["by_tool"][tool.value]
+        int(entry["episodes"]), int(entry["successes"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        if isinstance(exc, ValidateError):
+            raise
+        raise ValidateError(f"{path}: no loop record for the {tool.value} tool "
+                            f"({type(exc).__name__}; run scripts/measure_loop.py)") from None
+    return {**entry, "commit": record.get("commit"), "command": record.get("command")}
+
+
+class Verdict(str, enum.Enum):
+    """What ``ta40 validate`` says of a program at a site."""
+
+    FEASIBLE = "feasible"
+    """Every docking tried passes with the margins, and every simulated survey localised."""
+    WITHIN_BOX = "feasible if docked within BOX"
+    """The program passes wherever the vehicle docks inside the docking box (a scaled copy of
+    the envelope around the nominal dock); outside it, some dockings fail."""
+    INFEASIBLE = "infeasible"
+    """No go: the predicted success is below ``MIN_PREDICTED``, the rig failed its calibration,
+    or the program fails at the nominal dock."""
 
 
 def survey_preview(
     cfg, seed: int, task: str | Path | None = None, cache_dir: Path | None = None
 ) -> dict:
     """Will the cameras find the base at this site? Before any dive, the survey is simulated
-    ``PREVIEW_SURVEYS`` times as the executor would fly it (its planned views, its fall-backs,
-    fused weak views), with the rig's design values, in the site's water, on the panel's CAD
-    face (not as built: the wear is not known before the dive, and only makes it harder), the
-    vehicle docked anywhere in the envelope and still.
+    ``PREVIEW_SURVEYS`` times as the executor flies it (``Executor.survey``: its planned views,
+    its fall-backs, fused weak views), in the site's water, on the panel's CAD face (not as
+    built: the wear is not known before the dive, and only makes it harder), the vehicle
+    docked anywhere in the envelope and still. The rig is the calibrated one where its session
+    has run (``calibration_site.cached_calibration``), else its design values; which one is
+    said.
 
     Args:
         cfg: The environment.
@@ -147,47 +205,107 @@ def survey_preview(
         cache_dir: Cache root; None is the default.
 
     Returns:
-        ``{"surveys", "localised", "water", "ok", "why"}``: ``ok`` if every survey localised;
-        ``why`` says what failed ("" if none did).
+        ``{"surveys", "localised", "share", "water", "calibration", "ok", "why"}``: ``ok`` if
+        every survey localised; ``why`` says what failed ("" if none did); ``calibration``
+        names the rig used.
+
+    Raises:
+        CalibrationRefusedError: If the rig's calibration session ran and failed its gate.
     """
     from ta40_task.apps.localise import run_localise
     from ta40_task.control.localiser import design_calibration
     from ta40_task.faults import FaultsConfig
+    from ta40_task.sim.calibration_site import cached_calibration
 
+    calib = cached_calibration(cfg, seed=0, cache_dir=cache_dir)
+    if calib is None:
+        calib = design_calibration(SurveyRig.design(cfg.cameras))
+        which = "the rig's design values (no calibration session has run for this rig)"
+    else:
+        which = "the calibrated rig"
     flat = cfg.with_overrides({"site": {"panel": {"as_built": {"level": 0.0}}},
                                "drift": {"profile": "docked"}})  # fmt: skip
     flat = flat.model_copy(update={"faults": FaultsConfig()})
-    design = design_calibration(SurveyRig.design(cfg.cameras))
-    got = run_localise(flat, PREVIEW_SURVEYS, 10_000 + seed, design, "the rig's design values",
-                       cache_dir=cache_dir, task=task)  # fmt: skip
+    got = run_localise(flat, PREVIEW_SURVEYS, 10_000 + seed, calib, which, cache_dir=cache_dir,
+                       task=task)  # fmt: skip
     n, k = PREVIEW_SURVEYS, int(got["localised"])
     why = "" if k == n else (
         f"survey: the cameras localised the panel in only {k} of {n} simulated surveys of "
-        f"its CAD face in {cfg.water.type.value} water (failures: "
+        f"its CAD face in {cfg.water.type.value} water with {which} (failures: "
         + ", ".join(f"{v} {r}" for r, v in got["failures_by_reason"].items())
         + "); the face as built can only be harder to see"
     )  # fmt: skip
-    return {"surveys": n, "localised": k, "water": cfg.water.type.value, "ok": k == n,
-            "why": why}  # fmt: skip
+    return {"surveys": n, "localised": k, "share": k / n, "water": cfg.water.type.value,
+            "calibration": which, "ok": k == n, "why": why}  # fmt: skip
+
+
+def _sea_warnings(cfg) -> list[str]:
+    """What the site's own current gusts mean for the loop: the prediction assumes a sea the
+    task holds in, and the executor does not engage in gusts faster than it survives."""
+    from ta40_task.config import DriftProfileName
+    from ta40_task.control.supervisor import SupervisorConfig
+
+    d = cfg.drift
+    if d.profile is not DriftProfileName.SURGE or d.gust_rate_per_min <= 0:
+        return []
+    peak = math.pi * d.gust_amplitude_mm / d.gust_duration_s
+    survivable = 1e3 * SupervisorConfig().sea_survivable_m_s
+    out = [f"the site has current gusts ({d.gust_amplitude_mm:g} mm over {d.gust_duration_s:g} s, "
+           f"{d.gust_rate_per_min:g} a minute, {peak:.0f} mm/s at their peak): the predicted "
+           "success holds only within the task's operability limit (ta40 envelope)"]  # fmt: skip
+    if peak > survivable:
+        out.append(f"the site's gusts peak at {peak:.0f} mm/s, faster than the {survivable:.0f} "
+                   "mm/s the executor engages in: expect aborts with cause sea_state")  # fmt: skip
+    return out
+
+
+def _box_scale(norm: np.ndarray, good: np.ndarray) -> float:
+    """The scale of the largest copy of the envelope (its ``norm``: each docking's largest
+    offset as a share of the half-widths) that holds only ``good`` dockings: up to the largest
+    good one nearer than the nearest bad one; 1 if none is bad."""
+    if good.all():
+        return 1.0
+    first_bad = float(norm[~good].min())
+    below = norm[good & (norm < first_bad)]
+    return float(below.max()) if len(below) else 0.0
+
+
+def _share(k: int, n: int) -> dict:
+    lo, hi = wilson95(k, n)
+    return {"passed": int(k), "of": int(n), "share": k / n if n else None, "wilson95": [lo, hi]}
 
 
 def validate_program(
-    task: str, env: str, samples: int = 50, seed: int = 0, margin_deg: float = 5.0,
+    task: str, env: str, samples: int = DEFAULT_SAMPLES, seed: int = 0, margin_deg: float = 5.0,
     singular_deg: float = 5.0, trajectory_out: Path | None = None,
-    envelope_png: Path | None = None,
+    envelope_png: Path | None = None, cache_dir: Path | None = None,
 ) -> dict:  # fmt: skip
-    """Sweep the docking envelope and report per-waypoint pass rates and the safe envelope.
+    """A program checked over the site's docking envelope, with a graded verdict and the
+    closed-loop success it predicts.
+
+    Every docking tried (the envelope's 64 corners, the nominal dock, ``samples`` drawn
+    uniformly, as the simulator docks) is planned from the survey pose, as the executor would
+    plan it, and checked twice: whether the executor can carry it out at all (every pose
+    reachable, every segment planned within the limits, no collision: ``reach``), and whether
+    it does so with the joint-limit and singularity margins (``pass``). The predicted
+    success of a docking drawn from the envelope is the share of drawn dockings the executor
+    can carry out, times the share of simulated surveys that localise, times the loop's own
+    success with this tool on the reference site (``loop_record``); each share has its Wilson
+    interval, and the prediction the product of their bounds.
 
     With ``trajectory_out`` (``.csv`` or ``.json``), the plan for the nominal dock is written
     there (``write_trajectory``), whether or not the program is feasible. With
-    ``envelope_png``, the dockings tried and the safe envelope are drawn there
+    ``envelope_png``, the dockings tried and the docking box are drawn there
     (``draw_envelope``).
 
     Returns:
-        The JSON-ready report; ``feasible`` is True only if every docking passes and every
-        simulated survey localised (``survey_preview``, None when a docking failed and the
-        surveys were not simulated; a failed preview's reason is in ``refusals``).
+        The JSON-ready report: ``verdict`` (a ``Verdict`` value) and ``verdict_reasons``,
+        ``predicted_success``, ``envelope_reach`` and ``envelope_pass`` (shares of the drawn
+        dockings), ``docking_box`` (the largest scaled copy of the envelope in which every
+        docking tried passed), ``survey_preview``, ``feasible`` (the verdict is ``feasible``),
+        the per-waypoint pass rates and the failures.
     """
+    from ta40_task.sim.calibration_site import CalibrationRefusedError
     from ta40_task.sim.plan_check import CadPlanChecker
     from ta40_task.sim.urdf import robot_with_tool, tool_spec
 
@@ -219,7 +337,7 @@ def validate_program(
     names = list(program.poses)
     passes = {n: 0 for n in names}
     results = []
-    with CadPlanChecker(cfg, tool) as checker:
+    with CadPlanChecker(cfg, tool, cache_dir) as checker:
         # A press past a line's pose must stay within the tool float's axial travel.
         float_travel = tool_spec(tool).compliance.axial_travel_m
         press_reasons = [
@@ -230,22 +348,23 @@ def validate_program(
         ]
         for k, off in enumerate(offsets):
             T_panel_base = T_panel_dock @ offset_to_transform(off)
-            reasons = []
+            blocking, marginal = [], []
             for w in check_waypoints(program, cad, robot, T_panel_base, survey_q):
                 ok = w.reachable and w.limit_margin_rad >= margin and min(
                     w.wrist_margin_rad, w.elbow_margin_rad) >= singular  # fmt: skip
                 passes[w.name] += ok
-                if not ok:
-                    why = "unreachable" if not w.reachable else "limit or singularity margin"
-                    reasons.append(f"waypoint {w.name}: {why}")
+                if not w.reachable:
+                    blocking.append(f"waypoint {w.name}: unreachable")
+                elif not ok:
+                    marginal.append(f"waypoint {w.name}: limit or singularity margin")
             plans = plan_program(program, cad, robot, T_panel_base, survey_q, CONTROL_DT_S)
             if k == NOMINAL_INDEX:
                 nominal_plans = plans
             duration = sum(p.trajectory.duration_s for p in plans if p.trajectory is not None)
             for p in plans:
                 if p.status.value != "ok":
-                    reasons.append(f"segment {p.index} ({p.kind}): {p.status.value} {p.detail}")
-            reasons += press_reasons
+                    blocking.append(f"segment {p.index} ({p.kind}): {p.status.value} {p.detail}")
+            blocking += press_reasons
             # Collisions on the posed arm, base where this docking puts it: the executor's check.
             for p in plans:
                 if p.trajectory is None:
@@ -256,29 +375,87 @@ def validate_program(
                         T_panel_base @ fk(p.trajectory.q[0], robot) @ robot.tool, cad),
                 )
                 if hit is not None:
-                    reasons.append(f"segment {p.index} ({p.kind}): {hit}")
+                    blocking.append(f"segment {p.index} ({p.kind}): {hit}")
                     break
+            reasons = blocking + marginal
             results.append({"offset": off.tolist(), "corner": k < 64, "ok": not reasons,
-                            "duration_s": duration, "reasons": reasons})  # fmt: skip
+                            "reach": not blocking, "duration_s": duration,
+                            "reasons": reasons})  # fmt: skip
     if trajectory_out is not None:
         write_trajectory(nominal_plans, Path(trajectory_out))
     ok = np.array([r["ok"] for r in results])
+    reach = np.array([r["reach"] for r in results])
     n = len(results)
-    # The largest scaled copy of the envelope in which every docking tried passed: a bounding
-    # box of the passing dockings would still span the whole envelope with corners failing.
+    drawn = slice(NOMINAL_INDEX + 1, n)
     half = envelope.half_widths
     with np.errstate(divide="ignore", invalid="ignore"):
         norm = np.where(half > 0, np.abs(offsets) / half, 0.0).max(axis=1)
-    first_fail = float(norm[~ok].min()) if (~ok).any() else math.inf
-    passed_below = norm[ok & (norm < first_fail)]
-    # Up to the largest docking tried that passed, nearer than the nearest that failed.
-    scale = 1.0 if not (~ok).any() else (float(passed_below.max()) if len(passed_below) else 0.0)
-    inside = (norm <= scale) & ok
+    # The docking box: the largest scaled copy of the envelope in which the executor can carry
+    # out every docking tried (a bounding box of the good dockings would still span the whole
+    # envelope with corners failing), up to the largest good one nearer than the nearest bad.
+    scale = _box_scale(norm, reach)
+    margin_scale = _box_scale(norm, ok)
+    inside = (norm <= scale) & reach
     if envelope_png is not None:
-        draw_envelope(offsets, ok, half, scale, Path(envelope_png))
-    # Only worth its few seconds if the arm can do the program at all.
-    preview = survey_preview(cfg, seed, program.source) if ok.all() else None
-    refusals = [] if preview is None or preview["ok"] else [preview["why"]]
+        draw_envelope(offsets, reach, half, scale, Path(envelope_png))
+    reasons: list[str] = []
+    preview = None
+    if not reach[NOMINAL_INDEX]:
+        reasons.append("the program fails at the nominal dock: "
+                       + results[NOMINAL_INDEX]["reasons"][0])  # fmt: skip
+    else:
+        try:  # only worth its seconds if the arm can carry the program out somewhere
+            preview = survey_preview(cfg, seed, program.source, cache_dir)
+        except CalibrationRefusedError as exc:
+            reasons.append(f"the rig's {exc}")
+    reach_share = _share(int(reach[drawn].sum()), n - NOMINAL_INDEX - 1)
+    pass_share = _share(int(ok[drawn].sum()), n - NOMINAL_INDEX - 1)
+    loop = loop_record(tool)
+    warnings: list[str] = []
+    if preview is not None:
+        # Independent factors: reached, localised, then carried out as the loop does.
+        shares = (reach_share, _share(preview["localised"], preview["surveys"]),
+                  _share(loop["successes"], loop["episodes"]))  # fmt: skip
+        p = math.prod(1.0 if f["share"] is None else f["share"] for f in shares)
+        interval = [math.prod(f["wilson95"][0] for f in shares),
+                    math.prod(f["wilson95"][1] for f in shares)]  # fmt: skip
+    else:
+        p, interval = 0.0, [0.0, 0.0]
+    if reasons:
+        verdict = Verdict.INFEASIBLE
+    elif p < MIN_PREDICTED:
+        verdict = Verdict.INFEASIBLE
+        reasons.append(f"predicted success {p:.0%} is below {MIN_PREDICTED:.0%}"
+                       + (f": {preview['why']}" if not preview["ok"] else ""))  # fmt: skip
+    elif reach.all() and preview["ok"]:
+        verdict = Verdict.FEASIBLE
+    else:
+        verdict = Verdict.WITHIN_BOX
+        if not reach.all():
+            first = next(r for r in results if not r["reach"])["reasons"][0]
+            reasons.append(f"the executor cannot carry out {int((~reach).sum())} of {n} "
+                           f"dockings tried (the first: {first}); dock within {scale:.0%} of "
+                           "the envelope")  # fmt: skip
+        if not preview["ok"]:
+            reasons.append(preview["why"])
+    warnings += _sea_warnings(cfg)
+    marginal = int((reach & ~ok).sum())
+    if marginal:
+        first = next(r for r in results if r["reach"] and not r["ok"])["reasons"][0]
+        warnings.append(f"{marginal} of {n} dockings tried keep less than the {margin_deg:g} deg "
+                        f"joint-limit or {singular_deg:g} deg singularity margin (the first: "
+                        f"{first}); with the margins, dock within {margin_scale:.0%} of the "
+                        "envelope")  # fmt: skip
+    box = {
+        "scale": scale,
+        "half_widths": (scale * half).tolist(),
+        "half_widths_mm_deg": [*(1e3 * scale * half[:3]).tolist(),
+                               *np.degrees(scale * half[3:]).tolist()],
+        "dockings_inside": int(inside.sum()),
+        "share_of_envelope": float(min(scale, 1.0) ** int((half > 0).sum())),
+        "with_margins_scale": margin_scale,
+        "units": "x, y, z m; roll, pitch, yaw rad (docked base frame)",
+    }  # fmt: skip
     return {
         "command": "validate",
         "task": program.name,
@@ -287,21 +464,27 @@ def validate_program(
         "n": n,
         "corners": 64,
         "samples": samples,
-        "feasible": bool(ok.all()) and not refusals,
+        "verdict": verdict.value,
+        "verdict_reasons": reasons,
+        "warnings": warnings,
+        "feasible": verdict is Verdict.FEASIBLE,
+        "predicted_success": {
+            "p": p, "interval": interval,
+            "from": "share of drawn dockings the executor can carry out x share of simulated "
+                    "surveys that localise x the loop's success on the reference site "
+                    "(loop_record)",
+        },
+        "loop_record": loop,
+        "envelope_reach": reach_share,
+        "envelope_pass": pass_share,
         "feasible_fraction": float(ok.mean()),
+        "docking_box": box,
         "survey_preview": preview,
-        "refusals": refusals,
+        "refusals": [] if verdict is not Verdict.INFEASIBLE else reasons,
         "waypoint_pass_rate": {name: passes[name] / n for name in names},
         "duration_s": {
             "median": float(np.median([r["duration_s"] for r in results])),
             "max": float(max(r["duration_s"] for r in results)),
-        },
-        "safe_envelope": {
-            "whole": bool(ok.all()),
-            "scale": scale,
-            "half_widths": (scale * half).tolist(),
-            "dockings_passed_inside": int(inside.sum()),
-            "units": "x, y, z m; roll, pitch, yaw rad (docked base frame)",
         },
         "failures": [r for r in results if not r["ok"]][:20],
         "margins_deg": {"joint_limit": margin_deg, "singularity": singular_deg},

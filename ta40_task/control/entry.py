@@ -80,6 +80,11 @@ def hold_for_entry(
             back = _watched_hold(ctx, q, T_pb, latency_s)  # processing
         if back is not None:
             return Entry(q, T_pb, verdict, back)
+        sea = fs.sea_state(p_panel_work, sc)
+        beyond = sup.engaged_sea(sea)
+        if beyond.decision is Decision.BACK_OFF:
+            sup.note(robot.time_s, Phase.HOLD, beyond)
+            return Entry(q, T_pb, verdict, BackOff(q, T_pb, beyond.reason))
         if fix is None:
             continue
         T_pb = fs.updated(T_pb, fix, p_panel_work)

@@ -64,6 +64,10 @@ class Cause(enum.Enum):
     CALIBRATION = "calibration"
     """The cameras put a seated tool off its stop: the camera-to-flange calibration no longer
     holds, and no interface was entered again (arm at the stand-off)."""
+    SEA_STATE = "sea_state"
+    """The fixes showed gusts beyond what an engagement survives, and the sea did not calm
+    within the stand-off watch's budget: the arm withdrew, or never went in (arm at the
+    stand-off)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,6 +90,9 @@ class ExecutorConfig:
         follow: How the arm follows the tool's float while engaged.
         hold_period_s: While holding before an entry, the wait between fixes (besides their
             processing).
+        sea_watch_period_s: While watching the sea from the stand-off, the wait between fixes
+            (besides their processing): as often as the fixes of a tracked line (0.6 s), so
+            that a gust's speed reads the same either way.
         retreat_speed_m_s: Speed of a back-off along the interface axis.
         retreat_margin: A back-off from a float being compressed (the vehicle closing in)
             leaves at this many times the compression's rate, if that is faster: slower, the
@@ -107,6 +114,7 @@ class ExecutorConfig:
     supervisor: SupervisorConfig = dataclasses.field(default_factory=SupervisorConfig)
     follow: FloatFollowConfig = dataclasses.field(default_factory=FloatFollowConfig)
     hold_period_s: float = 0.3
+    sea_watch_period_s: float = 0.52
     retreat_speed_m_s: float = 0.05
     retreat_margin: float = 1.5
     retreat_max_speed_m_s: float = 0.2

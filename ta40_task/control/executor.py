@@ -311,6 +311,8 @@ class Executor:
         k, stop = -1, 0
         first = retry_from = watch = None
         t_back_off: float | None = None
+        p_work = None
+        watched = False  # the sea watched from a stand-off this run
         i = 0
         while i < len(program.segments):
             if i == stop:  # a step begins: its own engagement, stand-off and retries
@@ -322,9 +324,18 @@ class Executor:
                 watch = first
                 if first is not None and retry_from is not None and first - 1 > retry_from:
                     watch = first - 1
+                if first is not None:
+                    p_work = _end_in_panel(program.segments[first], program, self.cad)[:3, 3]
                 t_back_off = None
                 self._sup.new_step()
             seg = program.segments[i]
+            if i == watch and mode is Mode.CLOSED and retry_from is not None:
+                # From the stand-off: not before the sea allows it.
+                got = self._watch_sea(q, T_pb, p_work, not watched, i)
+                if isinstance(got, ExecutionResult):
+                    return got
+                q, T_pb = got
+                watched = True
             if i == watch:
                 self.fix_source.watch_views = True  # the way in is watched again
                 self._attempt = Attempt(
@@ -395,6 +406,37 @@ class Executor:
             i += 1
         return self._result(Cause.NONE, "", T_pb, len(program.segments))
 
+    def _watch_sea(
+        self, q: np.ndarray, T_pb: np.ndarray, p_work: np.ndarray, first: bool, i: int
+    ) -> tuple[np.ndarray, np.ndarray] | ExecutionResult:
+        """Hold at the stand-off, re-localising, until the sea state allows an approach
+        (``Supervisor.sea_watch``): ``(q, T_pb)`` to go on from, or the aborted result (cause
+        ``SEA_STATE``) once the watch's budget is spent."""
+        cfg, fs, sup, robot = self.config, self.fix_source, self._sup, self.robot
+        c = cfg.supervisor
+        t0 = robot.time_s
+        last_reason = None
+        while True:
+            sea = fs.sea_state(p_work, c)
+            verdict = sup.sea_watch(sea, robot.time_s - t0, first)
+            if verdict.decision is Decision.GO:
+                if robot.time_s > t0:
+                    why = (f"sea watched {robot.time_s - t0:.1f} s: gusts of "
+                           f"{1e3 * sea.gust_speed_m_s:.0f} mm/s ({sea.gusts} seen in "
+                           f"{sea.observed_s:.0f} s)")  # fmt: skip
+                    sup.note(robot.time_s, Phase.HOLD, Verdict(Decision.GO, why))
+                return q, T_pb
+            if verdict.reason != last_reason or verdict.decision is Decision.ABORT:
+                sup.note(robot.time_s, Phase.HOLD, verdict)
+                last_reason = verdict.reason
+            if verdict.decision is Decision.ABORT:
+                return self._result(Cause.SEA_STATE, verdict.reason, T_pb, i, aborted=True)
+            hold(robot, q, cfg.sea_watch_period_s)
+            fix, latency_s, _ = fs.on_the_fly(T_pb, p_work)
+            hold(robot, q, latency_s)  # processing
+            if fix is not None:
+                T_pb = fs.updated(T_pb, fix, p_work)
+
     def _back_off_and_decide(
         self, back: BackOff, program: TaskProgram, retry_from: int | None, mode: Mode, i: int,
         turned: bool = False,
@@ -407,14 +449,18 @@ class Executor:
         if isinstance(got, ExecutionResult):
             return got
         q, T_pb = got
+        c = self.config.supervisor
+        p_work = _end_in_panel(program.segments[i], program, self.cad)[:3, 3]
+        sea = self.fix_source.sea_state(p_work, c)
         if turned or retry_from is None:
             why = f"{back.reason} (not retried: the interface may have moved)"
             verdict = Verdict(Decision.ABORT, why)
         else:
-            verdict = self._sup.after_back_off(back.reason)
+            verdict = self._sup.after_back_off(back.reason, sea)
         self._sup.note(self.robot.time_s, Phase.RETREAT, verdict)
         if verdict.decision is not Decision.RETRY:
-            return self._result(Cause.BACK_OFF, verdict.reason, T_pb, i, aborted=True)
+            cause = Cause.SEA_STATE if back.reason.startswith("sea state") else Cause.BACK_OFF
+            return self._result(cause, verdict.reason, T_pb, i, aborted=True)
         ref = program.poses[program.segments[retry_from].to]
         return self._checkpoint(q, T_pb, pose_in_panel(ref, self.cad), mode)
 

@@ -19,7 +19,8 @@ from collections.abc import Callable
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ta40_task.control.supervisor import drift_velocity
+from ta40_task.control.sea_state import SeaState, sea_state
+from ta40_task.control.supervisor import SupervisorConfig, drift_velocity
 from ta40_task.robot_interface import RobotInterface
 from ta40_task.vision.image_health import image_health
 from ta40_task.vision.localise import Localisation, Localiser
@@ -158,6 +159,8 @@ class FixSource:
             and failed stereo localisations.
         tracked: Accepted fixes this run that came from the tracker.
         log: Every accepted fix this run.
+        motion: ``(capture time s, T_panel_base (4, 4))`` of every good localisation this run,
+            the ones the gate turned away too: what the sea state is read from.
         last_fix_s: Time of the last accepted fix, s (the gate widens from it).
         last_sigma_m: The last accepted fix's 1-sigma position uncertainty at the check point
             (or of the base, without one), m; None before any.
@@ -197,6 +200,7 @@ class FixSource:
         self.reloc_fails = 0
         self.tracked = 0
         self.log: list[FixRecord] = []
+        self.motion: list[tuple[float, np.ndarray]] = []
         self.last_fix_s = 0.0
         self.last_sigma_m: float | None = None
         self.last_update: tuple[float, np.ndarray] | None = None
@@ -215,9 +219,10 @@ class FixSource:
         self._last_view: tuple[float, np.ndarray, np.ndarray, str] | None = None
 
     def new_run(self) -> None:
-        """Clear the counters and the fix log for a new program run."""
+        """Clear the counters, the fix log and the motion log for a new program run."""
         self.relocs = self.reloc_fails = self.tracked = 0
         self.log = []
+        self.motion = []
 
     # --- fixes ----------------------------------------------------------------------------
 
@@ -401,6 +406,8 @@ class FixSource:
         two put that working point in the base frame."""
         ok = res.ok
         self.turned_away_m = None
+        if ok:
+            self.motion.append((self.robot.time_s, res.T_panel_base))
         if ok and current is not None:
             d = np.linalg.inv(current) @ res.T_panel_base
             age = self.robot.time_s - self.last_fix_s
@@ -487,6 +494,19 @@ class FixSource:
         shift = np.eye(4)
         shift[:3, 3] = -move_base
         return T_new @ shift
+
+    def sea_state(self, p_work: np.ndarray, config: SupervisorConfig) -> SeaState:
+        """The sea state (``control.sea_state``, with ``config``'s ``sea_*`` settings) at the
+        working point ``p_work`` (3,), panel frame, m, from this run's good localisations
+        (``motion``)."""
+        if not self.motion:
+            return SeaState.unobserved()
+        t = np.array([m[0] for m in self.motion])
+        T_base_panel = np.linalg.inv(np.stack([m[1] for m in self.motion]))
+        p = T_base_panel[:, :3, :3] @ p_work + T_base_panel[:, :3, 3]
+        c = config
+        return sea_state(t, p, self.robot.time_s, c.sea_memory_s, c.sea_calm_m_s,
+                         c.sea_max_gap_s, c.sea_separation_s)  # fmt: skip
 
     def drift_at(
         self, p_work: np.ndarray, window_s: float, min_fixes: int

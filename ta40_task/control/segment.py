@@ -340,6 +340,14 @@ class _Follow:
         fix, t_capture, turned_away_m = pending.fix, pending.t_capture_s, pending.turned_away_m
         if fix is not None and self.seat_iface is not None:
             self._check_seat(pending)
+        if self.monitor is not None and self.mode is Mode.CLOSED:
+            # A gust beyond what the float and a back-off can take: out, before it arrives.
+            c = self.ctx.config.supervisor
+            sea = self.ctx.fix_source.sea_state(self.plan.T_panel_goal[:3, 3], c)
+            verdict = self.ctx.supervisor.engaged_sea(sea)
+            if verdict.decision is Decision.BACK_OFF:
+                self.ctx.supervisor.note(self.ctx.robot.time_s, self.phase, verdict)
+                return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
         if not self.watch_jumps:
             return fix, t_capture
         if fix is None:

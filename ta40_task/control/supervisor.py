@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 
+from ta40_task.control.sea_state import SeaState
 from ta40_task.robot_interface import ToolReading
 
 CLOSING_MIN_SPAN_S = 0.03
@@ -118,6 +119,28 @@ class SupervisorConfig:
             within 3.25 mm calm and 3.59 mm in gusts. (A 3 mm, 0.3 degree knock before the seat
             crossed one limit or the other in 28 of 40, seeds 7000 to 7039.)
         seat_min_fixes: The seat is judged once this many fixes have seen the tool on it.
+        sea_memory_s: The sea state (``control.sea_state``) is read from the fixes of this last
+            while.
+        sea_calm_m_s: Speeds of the working point up to this are station keeping and fix
+            noise; a faster peak is a gust.
+        sea_max_gap_s: Fixes further apart than this give no speed (a gust's peak would be
+            averaged away).
+        sea_separation_s: Speeds above calm less than this apart in time are one gust.
+        sea_survivable_m_s: Gusts faster than this are more than an engagement survives: the
+            arm does not go in, and backs off if engaged. The float follower's lag at speed v is
+            v (dt / gain + 2 smoothing) = 0.31 s v with its defaults (``FloatFollowConfig``):
+            31 mm at 0.10 m/s, past the back-off's 25 mm stroke and short of the float's 40 mm
+            stop. (With the gate off, surge gusts of 120 mm, 126 mm/s at their peak, damaged 0
+            of 10 episodes of ``hot_stab_surge``, and 160 mm gusts 4 of 10, seeds 7200: the
+            float ran out of stroke across the axis.)
+        sea_watch_s: Before its first approach the arm watches the sea from the stand-off until
+            it has seen ``sea_min_gusts`` gusts or this long, re-localising: a gust's effect must
+            be seen before the tool is near.
+        sea_min_gusts: ... the gusts that make the estimate (their median speed) worth trusting.
+        sea_hold_budget_s: Longest wait at the stand-off (watch included) for a survivable sea
+            before the task is aborted (cause ``sea_state``).
+        sea_retries: Retries of a back-off in a gusty sea (a gust seen), beyond the program's
+            own.
     """
 
     entry_max_fix_age_s: float = 1.2
@@ -142,6 +165,15 @@ class SupervisorConfig:
     seat_axial_m: float = 0.0015
     seat_lateral_m: float = 0.004
     seat_min_fixes: int = 2
+    sea_memory_s: float = 120.0
+    sea_calm_m_s: float = 0.04
+    sea_max_gap_s: float = 1.2
+    sea_separation_s: float = 3.0
+    sea_survivable_m_s: float = 0.10
+    sea_watch_s: float = 40.0
+    sea_min_gusts: int = 3
+    sea_hold_budget_s: float = 90.0
+    sea_retries: int = 4
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -223,6 +255,7 @@ class Supervisor:
         self.retries_used = 0
         """Retries used over the whole execution."""
         self._step_retries = 0
+        self._sea_retries = 0
         self.log: list[LoggedDecision] = []
         self.encoders_trusted = True
         """False once an encoder reading has jumped: the arm is then stopped on its last
@@ -329,15 +362,70 @@ class Supervisor:
     def new_step(self) -> None:
         """A program's next step begins: it has its own ``retries``."""
         self._step_retries = 0
+        self._sea_retries = 0
 
-    def after_back_off(self, reason: str) -> Verdict:
-        """After a back-off to the stand-off: retry while the step has retries left, else
-        abort."""
+    def after_back_off(self, reason: str, sea: SeaState | None = None) -> Verdict:
+        """After a back-off to the stand-off: retry while the step has retries left, or, in a
+        gusty sea (``sea``, from the fixes: a gust seen), while it has sea retries left; else
+        abort. Whether the sea then allows the next approach is the stand-off watch's
+        (``sea_watch``)."""
+        c = self.config
+        gusty = sea is not None and sea.gusts > 0
         if self._step_retries < self.retries:
             self._step_retries += 1
-            self.retries_used += 1
-            return Verdict(Decision.RETRY, f"attempt {self._step_retries + 1}: after {reason}")
-        return Verdict(Decision.ABORT, f"{reason}; no retries left")
+        elif gusty and self._sea_retries < c.sea_retries:
+            self._sea_retries += 1
+        else:
+            return Verdict(Decision.ABORT, f"{reason}; no retries left")
+        self.retries_used += 1
+        why = f"attempt {self._step_retries + self._sea_retries + 1}: after {reason}"
+        if self._sea_retries:
+            why += f" (a gusty sea, {_speed(sea)}: a sea retry)"
+        return Verdict(Decision.RETRY, why)
+
+    def sea_watch(self, sea: SeaState, held_s: float, first: bool) -> Verdict:
+        """Whether the arm may leave the stand-off for an approach, from the sea state.
+
+        Args:
+            sea: The sea state from the fixes so far.
+            held_s: Time already spent watching at the stand-off for this approach, seconds.
+            first: The first approach of the run: the sea must have been watched first
+                (``sea_min_gusts`` gusts seen, or ``sea_watch_s``).
+
+        Returns:
+            ``GO``; ``HOLD`` while the watch is short or the gusts are faster than
+            ``sea_survivable_m_s``; ``ABORT`` (its reason starts ``sea state``) once
+            ``sea_hold_budget_s`` is spent.
+        """
+        c = self.config
+        why = ""
+        if sea.gust_speed_m_s > c.sea_survivable_m_s:
+            why = (f"sea state: gusts faster than the {1e3 * c.sea_survivable_m_s:.0f} mm/s an "
+                   "engagement survives")  # fmt: skip
+        elif first and sea.gusts < c.sea_min_gusts and sea.observed_s < c.sea_watch_s:
+            why = (f"watching the sea ({sea.gusts} of {c.sea_min_gusts} gusts seen, or "
+                   f"{c.sea_watch_s:.0f} s)")  # fmt: skip
+        if not why:
+            return GO
+        if held_s >= c.sea_hold_budget_s:
+            return Verdict(Decision.ABORT, f"{why} ({_speed(sea)}); held {held_s:.0f} s at the "
+                                           "stand-off")  # fmt: skip
+        return Verdict(Decision.HOLD, why)
+
+    def engaged_sea(self, sea: SeaState) -> Verdict:
+        """Whether an approach or engagement may go on: ``BACK_OFF`` once the fixes show gusts
+        faster than ``sea_survivable_m_s``, before the float runs out of stroke."""
+        c = self.config
+        if sea.gust_speed_m_s > c.sea_survivable_m_s:
+            return Verdict(Decision.BACK_OFF,
+                           f"sea state: {_speed(sea)}, faster than the "
+                           f"{1e3 * c.sea_survivable_m_s:.0f} mm/s an engagement survives")  # fmt: skip
+        return GO
+
+
+def _speed(sea: SeaState) -> str:
+    """The sea state in a reason: its gusts' speed and how many were seen."""
+    return f"gusts of {1e3 * sea.gust_speed_m_s:.0f} mm/s ({sea.gusts} seen in {sea.observed_s:.0f} s)"
 
 
 class EngagementMonitor:

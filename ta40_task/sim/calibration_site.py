@@ -69,11 +69,13 @@ from ta40_task.vision.calibration import (
     refine_hand_eye,
     stereo_yaw_rad,
 )
+from ta40_task.vision.calibration.gate import CalibrationLimits, DesignRig, GateReport, gate_report
 from ta40_task.vision.camera import PinholeCamera
 from ta40_task.vision.rig import CalibrationFileError, StereoCalibration
 
-CALIBRATION_VERSION = 1
-"""Bump when the procedure changes, so that cached calibrations are recomputed."""
+CALIBRATION_VERSION = 2
+"""Bump when the procedure changes, so that cached calibrations are recomputed (2: the gate;
+a session cached before it may hold a rig that fails it)."""
 
 DEFAULT_N_VIEWS = 30
 """Arm poses of a calibration session."""
@@ -85,6 +87,24 @@ DATASHEET_CAMERA = PinholeCamera(fx=620.0, fy=620.0, cx=320.0, cy=240.0)
 class CalibrationSiteError(TA40Error, RuntimeError):
     """The calibration session could not be run (too few reachable views, the arm would not
     settle, too few usable images)."""
+
+
+class CalibrationRefusedError(CalibrationSiteError):
+    """The session ran, but its rig failed the gate (``vision.calibration.gate``) even after
+    its repairs: the message names the figure and its limit. Such a rig is neither cached nor
+    used.
+
+    Attributes:
+        gate: The last solution's figures against the limits (``GateReport.to_json``), or None
+            if the solver gave no solution.
+        repairs: The repairs tried, in words.
+    """
+
+    def __init__(self, message: str, gate: dict | None = None,
+                 repairs: tuple[str, ...] = ()) -> None:  # fmt: skip
+        super().__init__(message)
+        self.gate = gate
+        self.repairs = repairs
 
 
 @dataclasses.dataclass(frozen=True)
@@ -613,6 +633,11 @@ class CalibrationSettings:
         handeye_init: Closed-form method that starts the refinement; ``None`` picks the one that
             best explains the images (lowest reprojection RMS with one fixed board).
         refine_handeye: Refine hand-eye and board pose on the reprojection error (both cameras).
+        limits: The gate the session's own figures must pass.
+        max_repairs: Repairs tried before a failed session is refused: re-solving the stereo
+            pair by bundle adjustment, dropping outlier views, taking replacement views.
+        replacement_views: Views taken by a repair that needs more (besides one per view
+            dropped).
     """
 
     spec: CharucoBoardSpec = dataclasses.field(default_factory=CharucoBoardSpec)
@@ -622,6 +647,9 @@ class CalibrationSettings:
     refinement: StereoRefinement = StereoRefinement.JOINT
     handeye_init: HandEyeMethod | None = None
     refine_handeye: bool = True
+    limits: CalibrationLimits = dataclasses.field(default_factory=CalibrationLimits)
+    max_repairs: int = 3
+    replacement_views: int = 10
 
 
 @dataclasses.dataclass(frozen=True)
@@ -636,6 +664,8 @@ class CalibrationOutcome:
         n_views_used: Poses whose left view entered the hand-eye solution.
         n_stereo_views: Poses used by the stereo step.
         handeye_rms_px: Reprojection RMS of the hand-eye refinement (NaN if not run).
+        gate: The session's figures against the limits (None without a design rig).
+        refinement: How the stereo pair was solved.
     """
 
     calibration: StereoCalibration
@@ -644,12 +674,15 @@ class CalibrationOutcome:
     n_views_used: int
     n_stereo_views: int
     handeye_rms_px: float
+    gate: GateReport | None = None
+    refinement: StereoRefinement = StereoRefinement.JOINT
 
 
 def calibrate_from_captures(
     captures: list[CalibrationCapture],
     robot: RobotDescription,
     settings: CalibrationSettings | None = None,
+    design: DesignRig | None = None,
 ) -> CalibrationOutcome:
     """The calibrator proper: images, encoders, the arm model and the board geometry only.
 
@@ -657,6 +690,8 @@ def calibrate_from_captures(
         captures: The calibration poses (encoder readings and detected corners).
         robot: The controller's arm model (its forward kinematics gives the flange poses).
         settings: Procedure choices (default ``CalibrationSettings()``).
+        design: The rig's drawings and datasheets; with them the outcome carries its gate
+            report (``settings.limits``).
 
     Returns:
         The calibration and how it was reached.
@@ -708,14 +743,19 @@ def calibrate_from_captures(
                 f"corner reprojection ({ref.rms_px:.3f} px rms)"
             )
     fk_kind = "nominal" if robot.frame_errors is None else "calibrated"
+    pair = ("a bundle adjustment of both cameras" if stereo.refinement is StereoRefinement.BUNDLE
+            else f"cv2.stereoCalibrate ({settings.refinement.value})")  # fmt: skip
     source = (
         f"ChArUco {spec.squares_x}x{spec.squares_y} x {spec.square_length_m * 1000:g} mm "
         f"{spec.dictionary.value} fixed on the vehicle; {len(captures)} arm poses "
         f"({len(stereo.view_indices)} stereo views); cv2.calibrateCamera "
-        f"({settings.distortion.value}) + cv2.stereoCalibrate ({settings.refinement.value}), "
+        f"({settings.distortion.value}) + {pair}, "
         f"{stereo.rms_px:.3f} px rms; hand-eye from encoder readings ({fk_kind} FK) and board PnP: "
         f"{how}"
     )
+    gate = None
+    if design is not None:
+        gate = gate_report(stereo, handeye[used], he_rms, len(use), design, settings.limits)
     return CalibrationOutcome(
         calibration=stereo.to_stereo_calibration(handeye[used], source),
         handeye=handeye,
@@ -723,7 +763,130 @@ def calibrate_from_captures(
         n_views_used=len(use),
         n_stereo_views=len(stereo.view_indices),
         handeye_rms_px=he_rms,
+        gate=gate,
+        refinement=stereo.refinement,
     )
+
+
+STEREO_FIGURES = frozenset({
+    "stereo_rms_px", "stereo_spread_mm", "stereo_spread_deg", "focal_rel", "principal_px",
+    "baseline_mm", "stereo_rotation_deg",
+})  # fmt: skip
+"""Gate figures that the stereo step decides (re-solving the pair may mend them)."""
+
+
+def design_rig(config: EnvConfig) -> DesignRig:
+    """The rig of an environment file as drawn: its datasheet intrinsics, baseline and mount."""
+    c = config.cameras
+    return DesignRig(PinholeCamera(**c.left.model_dump()), PinholeCamera(**c.right.model_dump()),
+                     c.baseline_m, c.T_flange_left.T)  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class _Attempt:
+    """One solution of a session's captures: the outcome, or why there is none."""
+
+    outcome: CalibrationOutcome | None
+    error: str = ""
+    stereo_failed: bool = False
+
+    @property
+    def passed(self) -> bool:
+        return self.outcome is not None and self.outcome.gate.passed
+
+    def why(self) -> str:
+        """The first figure past its limit, or the solver's failure."""
+        if self.outcome is None:
+            return self.error
+        return str(self.outcome.gate.failures[0])
+
+
+def _solve(captures, robot, settings, design) -> _Attempt:
+    try:
+        return _Attempt(calibrate_from_captures(captures, robot, settings, design))
+    except CalibrationFailedError as exc:
+        return _Attempt(None, str(exc), stereo_failed=True)
+    except CalibrationInputError as exc:
+        return _Attempt(None, str(exc))
+
+
+def calibrate_gated(
+    world: SubseaWorld,
+    board: int,
+    T_base_face: np.ndarray,
+    captures: list[CalibrationCapture],
+    robot: RobotDescription,
+    settings: CalibrationSettings,
+    design: DesignRig,
+    rng: np.random.Generator,
+    water: bool = True,
+) -> tuple[CalibrationOutcome, list[str]]:
+    """Solve a session's captures, gate the rig on its own figures, and repair what can be
+    repaired before refusing it.
+
+    Repairs, one a round, up to ``settings.max_repairs``: a stereo step that fails the gate
+    (or OpenCV's refinement that gives unphysical intrinsics) while each camera alone
+    calibrates is solved again by bundle adjustment (``StereoRefinement.BUNDLE``); outlier
+    views are dropped and as many replacement views taken; too few views, or a hand-eye
+    solution that fails, get ``settings.replacement_views`` more views.
+
+    Args:
+        world: The session's world (the arm takes the replacement views in it).
+        board: The board plate's body.
+        T_base_face: Where it is bolted, (4, 4), metres.
+        captures: The session's captures so far.
+        robot: The controller's arm model.
+        settings: The procedure and its gate.
+        design: The rig as drawn.
+        rng: Draws the replacement views.
+        water: The captures go through the underwater image model.
+
+    Returns:
+        The outcome that passed the gate, and the repairs made (words, in order).
+
+    Raises:
+        CalibrationRefusedError: If the rig still fails the gate; the message names the
+            figure and its limit (or the solver's failure) and the repairs tried.
+    """
+    spec = settings.spec
+    repairs: list[str] = []
+    current = settings
+    attempt = _solve(captures, robot, current, design)
+    for _ in range(settings.max_repairs):
+        if attempt.passed:
+            break
+        gate = attempt.outcome.gate if attempt.outcome is not None else None
+        failing = {f.name for f in gate.failures} if gate is not None else set()
+        stereo_only = gate is not None and "camera_rms_px" not in failing and failing <= (
+            STEREO_FIGURES | {"mount_mm", "mount_deg", "handeye_rms_px"})  # fmt: skip
+        if current.refinement is not StereoRefinement.BUNDLE and (
+            attempt.stereo_failed or (stereo_only and failing & STEREO_FIGURES)
+        ):
+            current = dataclasses.replace(current, refinement=StereoRefinement.BUNDLE)
+            repairs.append(f"stereo pair re-solved by bundle adjustment ({attempt.why()})")
+        else:
+            drop = set(gate.outlier_views) if gate is not None else set()
+            want = len(drop) + (settings.replacement_views if not drop else 0)
+            captures = [c for k, c in enumerate(captures) if k not in drop]
+            try:
+                qs = plan_views(world.config, world.robot, world.read_joints(), want, rng,
+                                spec=spec, mount=settings.mount, params=settings.plan)  # fmt: skip
+            except CalibrationSiteError:
+                qs = np.zeros((0, 6))
+            captures = captures + capture_views(world, board, T_base_face, qs, spec,
+                                                water=water)  # fmt: skip
+            what = f"dropped {len(drop)} outlier views, " if drop else ""
+            repairs.append(f"{what}took {len(qs)} replacement views ({attempt.why()})")
+        attempt = _solve(captures, robot, current, design)
+    if not attempt.passed:
+        tried = "; ".join(repairs) if repairs else "no repair applies"
+        gate = attempt.outcome.gate.to_json() if attempt.outcome is not None else None
+        raise CalibrationRefusedError(
+            f"calibration refused: {attempt.why()}, after {len(repairs)} repairs ({tried})",
+            gate, tuple(repairs),
+        )
+    return attempt.outcome, repairs
+
 
 
 # --- the session ----------------------------------------------------------------------------
@@ -828,21 +991,22 @@ def run_calibration(
         board = world.add_textured_plate(
             settings.mount.texture(spec), spec.size_m, world.true_T_world_base() @ T_base_face
         )
+        rng = np.random.default_rng(seed)
         qs = plan_views(
-            config, world.robot, world.read_joints(), int(n_views), np.random.default_rng(seed),
+            config, world.robot, world.read_joints(), int(n_views), rng,
             spec=spec, mount=settings.mount, params=settings.plan,
         )  # fmt: skip
         captures = capture_views(world, board, T_base_face, qs, spec, water=water)
-        try:
-            outcome = calibrate_from_captures(
-                captures, world.robot.with_frame_errors(frame_errors), settings
-            )
-        except (CalibrationFailedError, CalibrationInputError) as exc:
-            raise CalibrationSiteError(f"calibration failed: {exc}") from exc
+        # The gate sees the session's own figures and the rig's drawings, never the truth.
+        outcome, repairs = calibrate_gated(
+            world, board, T_base_face, captures, world.robot.with_frame_errors(frame_errors),
+            settings, design_rig(config), rng, water,
+        )  # fmt: skip
         # --- scoring against the simulator's truth: report only, after the calibration ---
         scores = _score(world, outcome)
     calib = outcome.calibration
     report = {
+        "accepted": True,
         "reprojection_rms_px": calib.reprojection_rms_px,
         "fx_err_px": scores["fx_err_px"],
         "cx_err_px": scores["cx_err_px"],
@@ -856,6 +1020,9 @@ def run_calibration(
         "seed": int(seed),
         "handeye_method_errors": scores["handeye_method_errors"],
         "water": bool(water),
+        "gate": outcome.gate.to_json(),
+        "repairs": repairs,
+        "stereo_refinement": outcome.refinement.value,
     }
     return calib, json.loads(json.dumps(report))
 
@@ -884,6 +1051,73 @@ def calibration_cache_key(
     return f"{config.id}_{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
+def _cache_paths(config: EnvConfig, seed: int, cache_dir: Path | None, n_views: int, water: bool,
+                 frame_errors: np.ndarray | None) -> tuple[Path, Path]:  # fmt: skip
+    root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    key = calibration_cache_key(config, seed, n_views, water, frame_errors)
+    path = root / "calibration" / f"{key}.json"
+    return path, path.with_name(path.stem + "_refused.json")
+
+
+def cached_calibration(
+    env_name_or_config: str | Path | EnvConfig,
+    seed: int = 0,
+    cache_dir: Path | None = None,
+    *,
+    n_views: int = DEFAULT_N_VIEWS,
+    water: bool = True,
+    frame_errors: np.ndarray | None = None,
+) -> StereoCalibration | None:
+    """The rig calibration of an environment if its session has run (``calibration_for_env``),
+    without running one: None if it has not.
+
+    Raises:
+        CalibrationRefusedError: If the session ran and its rig failed the gate.
+    """
+    config = _session(env_name_or_config)
+    path, refused = _cache_paths(config, seed, cache_dir, n_views, water, frame_errors)
+    _raise_if_refused(refused)
+    if path.is_file():
+        try:
+            return StereoCalibration.load(path)
+        except CalibrationFileError:
+            return None
+    return None
+
+
+def _raise_if_refused(refused: Path) -> None:
+    if refused.is_file():
+        got = json.loads(refused.read_text())
+        raise CalibrationRefusedError(got["reason"], got.get("gate"),
+                                      tuple(got.get("repairs", ())))  # fmt: skip
+
+
+def session_report(
+    env_name_or_config: str | Path | EnvConfig, seed: int = 0, cache_dir: Path | None = None
+) -> tuple[StereoCalibration, dict]:
+    """The rig's calibration (``calibration_for_env``: cached, or a session now) and its
+    session's report (``run_calibration``'s, kept beside it).
+
+    Raises:
+        CalibrationRefusedError: If the rig fails the gate (with its figures).
+    """
+    calib = calibration_for_env(env_name_or_config, seed, cache_dir)
+    path, _ = _cache_paths(_session(env_name_or_config), seed, cache_dir, DEFAULT_N_VIEWS, True,
+                           None)  # fmt: skip
+    report_path = path.with_name(path.stem + "_report.json")
+    report = json.loads(report_path.read_text()) if report_path.is_file() else {}
+    return calib, report
+
+
+def _session(env_name_or_config: str | Path | EnvConfig) -> EnvConfig:
+    config = (
+        env_name_or_config
+        if isinstance(env_name_or_config, EnvConfig)
+        else load_env(env_name_or_config)
+    )
+    return calibration_session_config(config)
+
+
 def calibration_for_env(
     env_name_or_config: str | Path | EnvConfig,
     seed: int = 0,
@@ -899,7 +1133,9 @@ def calibration_for_env(
     with the session's report beside them (``..._report.json``); the key hashes the config, the
     seed, ``n_views``, ``water`` and ``CALIBRATION_VERSION``. An unreadable cache file is
     recomputed. The config hashed is the session's (``calibration_session_config``), so the
-    environments calibrated at one site with one rig, arm and water find one file.
+    environments calibrated at one site with one rig, arm and water find one file. Only a rig
+    that passed the gate is cached; a refusal is remembered (``..._refused.json``, its reason),
+    so that it is not run again.
 
     Args:
         env_name_or_config: An environment name or path (``load_env``), or a loaded config.
@@ -911,24 +1147,28 @@ def calibration_for_env(
 
     Returns:
         The calibration.
+
+    Raises:
+        CalibrationRefusedError: If the rig fails the gate (now, or when its session ran).
+        CalibrationSiteError: If the session cannot run.
     """
-    config = (
-        env_name_or_config
-        if isinstance(env_name_or_config, EnvConfig)
-        else load_env(env_name_or_config)
-    )
-    config = calibration_session_config(config)
+    config = _session(env_name_or_config)
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    key = calibration_cache_key(config, seed, n_views, water, frame_errors)
-    path = root / "calibration" / f"{key}.json"
+    path, refused = _cache_paths(config, seed, root, n_views, water, frame_errors)
+    _raise_if_refused(refused)
     if path.is_file():
         try:
             return StereoCalibration.load(path)
         except CalibrationFileError:
             pass
-    calib, report = run_calibration(
-        config, seed, n_views, water, cache_dir=root, frame_errors=frame_errors
-    )
+    try:
+        calib, report = run_calibration(
+            config, seed, n_views, water, cache_dir=root, frame_errors=frame_errors
+        )
+    except CalibrationRefusedError as exc:
+        text = json.dumps({"reason": str(exc), "gate": exc.gate, "repairs": list(exc.repairs)})
+        write_atomic(refused, lambda p: p.write_text(text))
+        raise
     calib.save(path)
     text = json.dumps(report, indent=2)
     write_atomic(path.with_name(path.stem + "_report.json"), lambda p: p.write_text(text))

@@ -36,9 +36,10 @@ def sim_calibration():
 
 
 REPORT_KEYS = {
-    "reprojection_rms_px", "fx_err_px", "cx_err_px", "baseline_err_mm", "stereo_yaw_err_deg",
-    "handeye_err_mm", "handeye_err_deg", "n_views", "n_views_planned", "n_views_used", "seed",
-    "handeye_method_errors", "water",
+    "accepted", "reprojection_rms_px", "fx_err_px", "cx_err_px", "baseline_err_mm",
+    "stereo_yaw_err_deg", "handeye_err_mm", "handeye_err_deg", "n_views", "n_views_planned",
+    "n_views_used", "seed", "handeye_method_errors", "water", "gate", "repairs",
+    "stereo_refinement",
 }  # fmt: skip
 
 
@@ -60,6 +61,9 @@ def test_run_calibration_meets_loose_tolerances(sim_calibration):
     assert set(report["handeye_method_errors"]) == {m.name for m in HandEyeMethod} | {"refined"}
     assert np.abs(calib.dist_left).max() < 0.05 and np.abs(calib.dist_right).max() < 0.05
     assert "ChArUco" in calib.source
+    # The reference rig passes its gate as it is: no repair, OpenCV's joint refinement.
+    assert report["accepted"] and report["gate"]["passed"] and report["repairs"] == []
+    assert report["stereo_refinement"] == "joint"
 
 
 def test_sim_calibration_round_trips_through_json(sim_calibration, tmp_path):

@@ -46,13 +46,20 @@ def test_validate_feasible_program(tmp_path):
     assert proc.returncode == 0, proc.stderr
     check_replay_file(out, tmp_path)
     r = json.loads(proc.stdout)
-    assert r["feasible"] and r["n"] == 65  # the corners and the nominal dock
-    env = r["safe_envelope"]
-    assert env["whole"] and env["scale"] == 1.0 and env["dockings_passed_inside"] == 65
+    assert r["verdict"] == "feasible" and r["feasible"]
+    assert r["n"] == 65  # the corners and the nominal dock
+    box = r["docking_box"]
+    assert box["scale"] == 1.0 and box["dockings_inside"] == 65 and box["share_of_envelope"] == 1.0
     assert r["waypoint_pass_rate"] == {"standoff": 1.0, "mouth": 1.0, "seated": 1.0}
     assert r["duration_s"]["max"] > 5.0
-    assert r["survey_preview"]["ok"] and r["survey_preview"]["localised"] == 3
-    assert r["refusals"] == []
+    preview = r["survey_preview"]
+    assert preview["ok"] and preview["localised"] == preview["surveys"] == 5
+    assert preview["calibration"] in ("the calibrated rig", "the rig's design values "
+                                      "(no calibration session has run for this rig)")
+    # No drawn dockings: the prediction is the survey's share alone, interval from Wilson.
+    pred = r["predicted_success"]
+    assert pred["p"] == 1.0 and 0.5 < pred["interval"][0] < 1.0 == pred["interval"][1]
+    assert r["refusals"] == [] and r["verdict_reasons"] == []
 
 
 @pytest.mark.slow
@@ -65,12 +72,14 @@ def test_validate_refuses_a_site_where_the_cameras_cannot_find_the_panel(tmp_pat
     proc = run("validate", "hot_stab", "--env", str(env), "--samples", "0", "--json")
     assert proc.returncode == 1
     r = json.loads(proc.stdout)
-    assert not r["feasible"] and r["feasible_fraction"] == 1.0  # the arm reaches everywhere
-    assert not r["survey_preview"]["ok"] and r["survey_preview"]["localised"] < 3
+    assert r["verdict"] == "infeasible" and r["feasible_fraction"] == 1.0  # reach everywhere
+    preview = r["survey_preview"]
+    assert not preview["ok"] and preview["localised"] < preview["surveys"] / 2
+    assert r["predicted_success"]["p"] == preview["share"] < 0.5
     (why,) = r["refusals"]
-    assert why.startswith("survey: the cameras localised the panel in only")
-    assert "turbid_5c" in why and why in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1
+    assert why.startswith("predicted success") and "below 50%" in why
+    assert "survey: the cameras localised the panel in only" in why and "turbid_5c" in why
+    assert why in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
 
 
 def test_validate_infeasible_program_exits_1(tmp_path):
@@ -78,17 +87,21 @@ def test_validate_infeasible_program_exits_1(tmp_path):
     proc = run("validate", str(path), "--env", "subsea_panel", "--samples", "0", "--json")
     assert proc.returncode == 1
     r = json.loads(proc.stdout)
-    assert not r["feasible"] and r["waypoint_pass_rate"]["seated"] == 0.0
-    env = r["safe_envelope"]
-    assert not env["whole"] and env["scale"] == 0.0 and env["dockings_passed_inside"] == 0
+    assert r["verdict"] == "infeasible" and r["waypoint_pass_rate"]["seated"] == 0.0
+    box = r["docking_box"]
+    assert box["scale"] == 0.0 and box["dockings_inside"] == 0
     assert any("seated" in why or "segment 1" in why for why in r["failures"][0]["reasons"])
-    assert r["survey_preview"] is None and r["refusals"] == []  # not simulated: no use
+    assert r["survey_preview"] is None  # not simulated: no use
+    (why,) = r["refusals"]
+    assert why.startswith("the program fails at the nominal dock")
+    assert r["predicted_success"]["p"] == 0.0
 
 
-def test_the_safe_envelope_stops_short_of_the_nearest_docking_that_fails(tmp_path):
-    """A docking envelope too wide for the arm: the corners fail, the nominal dock passes. The
-    safe envelope is no wider than the nearest failing docking (a bounding box of the passing
-    ones would still have spanned all of it)."""
+def test_the_docking_box_stops_short_of_the_nearest_docking_that_fails(tmp_path):
+    """A docking envelope too wide for the arm: the corners fail, the nominal dock passes, so
+    the program is feasible if docked within a box. The box is no wider than the nearest
+    docking the executor cannot carry out (a bounding box of the passing ones would still have
+    spanned all of it)."""
     env = tmp_path / "wide.yaml"
     env.write_text("base: subsea_panel\nid: Wide-v0\ndescription: a wide envelope\n"
                    "drift: {envelope: {pos_mm: [600.0, 600.0, 600.0], roll_deg: 2.0, "
@@ -98,13 +111,16 @@ def test_the_safe_envelope_stops_short_of_the_nearest_docking_that_fails(tmp_pat
                "--envelope-png", str(png))  # fmt: skip
     r = json.loads(proc.stdout)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert proc.returncode == 1 and not r["feasible"]
-    safe = r["safe_envelope"]
-    assert not safe["whole"] and 0.0 <= safe["scale"] < 1.0
+    assert proc.returncode == 0 and r["verdict"] == "feasible if docked within BOX"
+    box = r["docking_box"]
+    assert 0.0 < box["scale"] < 1.0
     half = np.array([0.6, 0.6, 0.6, *np.radians([2.0, 2.0, 5.0])])
     for f in r["failures"]:
-        assert np.max(np.abs(f["offset"]) / half) > safe["scale"]
-    np.testing.assert_allclose(safe["half_widths"], safe["scale"] * half)
+        if not f["reach"]:
+            assert np.max(np.abs(f["offset"]) / half) > box["scale"]
+    np.testing.assert_allclose(box["half_widths"], box["scale"] * half)
+    assert any(f"dock within {box['scale']:.0%}" in why for why in r["verdict_reasons"])
+    assert r["refusals"] == []
 
 
 def test_validate_bad_task_is_one_line(tmp_path):

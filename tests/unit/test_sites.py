@@ -50,12 +50,18 @@ def test_sites_are_seeded_valid_and_in_their_ranges(tmp_path, task):
     assert waters == {"clear_oceanic", "coastal_1c", "turbid_5c"}
 
 
-def _rec(style, feasible, closed, open_="failed", baseline=50.0, setup="ok"):
+def _rec(style, feasible, closed, open_="failed", baseline=50.0, setup="ok", p=None,
+         verdict=None):
+    verdict = verdict or ("feasible" if feasible else "infeasible")
+    eps = [] if setup != "ok" else [{"mode": "closed", "outcome": c} for c in
+                                    ([closed] if isinstance(closed, str) else closed)]
+    eps += [] if setup != "ok" else [{"mode": "open", "outcome": open_}]
     return {"site": f"s{np.random.default_rng().integers(1e9)}", "style": style,
             "water": "clear_oceanic", "baseline_mm": baseline, "feasible": feasible,
+            "verdict": verdict, "predicted_success": (1.0 if feasible else 0.2) if p is None
+            else p, "closed_planned": 1 if isinstance(closed, str) else len(closed),
             "validate_reasons": [] if feasible else ["waypoint seated: unreachable"],
-            "setup": setup,
-            "episodes": [{"mode": "closed", "outcome": closed}, {"mode": "open", "outcome": open_}]}
+            "setup": setup, "episodes": eps}  # fmt: skip
 
 
 def test_the_summary_judges_the_verdict_on_feasible_sites_only():
@@ -72,6 +78,32 @@ def test_the_summary_judges_the_verdict_on_feasible_sites_only():
     assert s["by_style"]["plain"]["feasible"] == 1
     assert set(s["by_rig"]) == {"baseline < 70 mm", "baseline >= 95 mm"}
     assert s["infeasible_reasons"] == ["waypoint seated: unreachable"]
+
+
+def test_the_summary_judges_each_verdict_and_the_prediction():
+    recs = [
+        _rec("rich", True, ["success"] * 5, p=0.98),
+        _rec("rich", True, ["success"] * 4 + ["aborted"], p=0.96),
+        _rec("rich", True, ["success"] * 5, p=0.95, setup="calibration refused: x"),
+        _rec("plain", True, ["success", "success", "aborted", "success", "aborted"], p=0.6,
+             verdict="feasible if docked within BOX"),
+        _rec("plain", False, ["aborted"] * 5, p=0.1),
+    ]  # fmt: skip
+    s = summarise(recs)
+    feas = s["by_verdict"]["feasible"]
+    # The refused setup's five planned episodes count as failures of its verdict.
+    assert feas["sites"] == 3 and feas["setup_failed"] == 1
+    assert feas["episodes"] == 15 and feas["successes"] == 9
+    assert s["by_verdict"]["infeasible"]["success_rate"] == 0.0
+    bins = s["prediction"]["bins"]
+    assert bins["p >= 0.9"]["episodes"] == 15 and bins["0.5 <= p < 0.9"]["successes"] == 3
+    assert bins["p < 0.5"]["mean_predicted"] == pytest.approx(0.1)
+    assert bins["p < 0.5"]["prediction_inside_wilson95"] is True
+    assert bins["p >= 0.9"]["prediction_inside_wilson95"] is False  # 9 of 15 against 0.96
+    ys = [1] * 5 + [1] * 4 + [0] + [0] * 5 + [1, 1, 0, 1, 0] + [0] * 5
+    ps = [0.98] * 5 + [0.96] * 5 + [0.95] * 5 + [0.6] * 5 + [0.1] * 5
+    brier = sum((p - y) ** 2 for p, y in zip(ps, ys, strict=True)) / len(ys)
+    assert s["prediction"]["brier"] == pytest.approx(brier)
 
 
 @pytest.mark.parametrize("field, value", [("count", 0), ("closed", 0), ("open", -1), ("rigs", -2),

@@ -12,10 +12,7 @@ import cv2
 import numpy as np
 
 from ta40_task.errors import TA40Error
-from ta40_task.kinematics.se3 import (
-    nearest_rigid,
-    rigid_inverse,
-)
+from ta40_task.kinematics.se3 import nearest_rigid, rigid_inverse, rotation_angle_rad
 from ta40_task.vision.calibration.board import (
     _TERMINATION,
     MIN_CORNERS_PER_VIEW,
@@ -78,6 +75,11 @@ class StereoRefinement(enum.Enum):
     """Hold each camera's own calibration; estimate only the right camera's pose."""
     JOINT = "joint"
     """Then refine everything (both intrinsics, distortion and the pose) on the common views."""
+    BUNDLE = "bundle"
+    """Refine everything jointly by least squares from the two cameras' own solutions and the
+    median of the per-view relative poses (``bundle_stereo``), rather than from
+    ``cv2.stereoCalibrate``'s own start: the repair for a pair that OpenCV's refinement sends
+    astray though each camera alone calibrates well."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,6 +149,37 @@ class StereoResult:
             dist_right=self.dist_right, T_left_right=self.T_left_right,
             T_flange_left=T_flange_left, reprojection_rms_px=self.rms_px, source=source,
         )  # fmt: skip
+
+    def view_relative_poses(self) -> tuple[tuple[int, ...], np.ndarray]:
+        """Each stereo view's own relative pose ``T_left_right``, from the two cameras' board
+        poses alone (their own calibrations).
+
+        Returns:
+            ``(views, T_left_right)``: the views of ``view_indices`` that both cameras
+            calibrated on, and their relative poses, shape (k, 4, 4), metres.
+        """
+        T_l = dict(zip(self.left_result.view_indices, self.left_result.T_cam_board, strict=True))
+        T_r = dict(zip(self.right_result.view_indices, self.right_result.T_cam_board,
+                       strict=True))  # fmt: skip
+        views = tuple(i for i in self.view_indices if i in T_l and i in T_r)
+        rel = [T_l[i] @ rigid_inverse(T_r[i]) for i in views]
+        return views, np.array(rel).reshape(-1, 4, 4)
+
+    def relative_pose_spread(
+        self, T_left_right: np.ndarray | None = None
+    ) -> tuple[tuple[int, ...], np.ndarray, np.ndarray]:
+        """How far each stereo view's own relative pose (``view_relative_poses``) lies from
+        ``T_left_right`` (the solution's, by default): the stereo consistency.
+
+        Returns:
+            ``(views, mm, deg)``: the views, and the translation distance and rotation angle
+            of each, shapes (k,), millimetres and degrees.
+        """
+        ref = self.T_left_right if T_left_right is None else np.asarray(T_left_right, float)
+        views, rel = self.view_relative_poses()
+        mm = 1e3 * np.linalg.norm(rel[:, :3, 3] - ref[:3, 3], axis=1)
+        deg = np.array([math.degrees(rotation_angle_rad(T[:3, :3].T @ ref[:3, :3])) for T in rel])
+        return views, mm, deg
 
 
 def _image_size(image_size: object) -> tuple[int, int]:
@@ -348,6 +381,9 @@ def calibrate_stereo(
     kw = dict(distortion=distortion, min_corners=min_corners, outliers=outliers)
     left = calibrate_camera(views_left, spec, size, name="views_left", **kw)
     right = calibrate_camera(views_right, spec, size, name="views_right", **kw)
+    if refinement is StereoRefinement.BUNDLE:
+        return bundle_stereo(left, right, spec, size, distortion=distortion,
+                             min_corners=min_corners)  # fmt: skip
     used, obj, img_l, img_r = [], [], [], []
     for i, (vl, vr) in enumerate(zip(left.views, right.views, strict=True)):
         ids, pl, pr = _common(vl, vr)
@@ -390,3 +426,145 @@ def calibrate_stereo(
         refinement=refinement,
     )
 
+
+def bundle_stereo(
+    left: CameraCalibrationResult,
+    right: CameraCalibrationResult,
+    spec: CharucoBoardSpec,
+    image_size: tuple[int, int],
+    *,
+    distortion: DistortionModel = DistortionModel.RADIAL_2,
+    min_corners: int = MIN_CORNERS_PER_VIEW,
+) -> StereoResult:
+    """Refine both cameras and their relative pose together, by least squares on the
+    reprojection error of every common corner, from each camera's own calibration.
+
+    The start is each camera's intrinsics and board poses (``calibrate_camera``) and the
+    median of the per-view relative poses; it needs no start of its own, so a view whose board
+    pose OpenCV's stereo step starts from badly cannot send it astray.
+
+    Args:
+        left: The left camera's own calibration (its ``views`` are the cleaned detections).
+        right: The right camera's, on the same captures.
+        spec: The board.
+        image_size: ``(width_px, height_px)``.
+        distortion: ``NONE`` or ``RADIAL_2`` (the other models are not refined here).
+        min_corners: Fewest common corners for a view to count.
+
+    Returns:
+        The pair, ``refinement`` ``BUNDLE``.
+
+    Raises:
+        CalibrationInputError: Too few views both cameras calibrated on, or another
+            distortion model.
+        CalibrationFailedError: If the solution has unphysical intrinsics.
+    """
+    from scipy.optimize import least_squares
+    from scipy.sparse import lil_matrix
+    from scipy.spatial.transform import Rotation
+
+    if distortion not in (DistortionModel.NONE, DistortionModel.RADIAL_2):
+        raise CalibrationInputError("distortion: bundle_stereo refines NONE or RADIAL_2 only")
+    size = _image_size(image_size)
+    T_l = dict(zip(left.view_indices, left.T_cam_board, strict=True))
+    T_r = dict(zip(right.view_indices, right.T_cam_board, strict=True))
+    used, obj, uv_l, uv_r = [], [], [], []
+    for i, (vl, vr) in enumerate(zip(left.views, right.views, strict=True)):
+        if i not in T_l or i not in T_r:
+            continue
+        ids, pl, pr = _common(vl, vr)
+        o = spec.object_points(ids)
+        if ids.size >= min_corners and _spans_plane(o):
+            used += [i]
+            obj.append(o)
+            uv_l.append(pl)
+            uv_r.append(pr)
+    if len(used) < MIN_VIEWS:
+        raise CalibrationInputError(
+            f"views: need at least {MIN_VIEWS} views both cameras calibrated on with "
+            f"{min_corners}+ common corners, got {len(used)}"
+        )
+    rel = [T_r[i] @ rigid_inverse(T_l[i]) for i in used]  # T_right_left of each view
+    rv0 = Rotation.from_matrix(np.array([T[:3, :3] for T in rel])).mean().as_rotvec()
+    t0 = np.median(np.array([T[:3, 3] for T in rel]), axis=0)
+    free_k = distortion is DistortionModel.RADIAL_2
+
+    def cam_params(c: CameraCalibrationResult) -> list[float]:
+        k = [c.dist[0], c.dist[1]] if free_k else [0.0, 0.0]
+        return [c.camera.fx, c.camera.fy, c.camera.cx, c.camera.cy, *k]
+
+    poses = []
+    for i in used:
+        poses += [*Rotation.from_matrix(T_l[i][:3, :3]).as_rotvec(), *T_l[i][:3, 3]]
+    x0 = np.array([*cam_params(left), *cam_params(right), *rv0, *t0, *poses])
+    n_pts = [len(o) for o in obj]
+
+    def unpack(x: np.ndarray):
+        kl, kr = x[0:6], x[6:12]
+        T_rl = np.eye(4)
+        T_rl[:3, :3] = Rotation.from_rotvec(x[12:15]).as_matrix()
+        T_rl[:3, 3] = x[15:18]
+        pv = x[18:].reshape(-1, 6)
+        R = Rotation.from_rotvec(pv[:, :3]).as_matrix()
+        T_lb = np.tile(np.eye(4), (len(pv), 1, 1))
+        T_lb[:, :3, :3] = R
+        T_lb[:, :3, 3] = pv[:, 3:]
+        return kl, kr, T_rl, T_lb
+
+    view = np.repeat(np.arange(len(obj)), n_pts)
+    P_all = np.concatenate(obj)
+    uv_all = np.concatenate([np.concatenate(uv_l), np.concatenate(uv_r)])
+    # Residual rows go view by view in the sparsity below; ``order`` maps to them.
+    starts = np.cumsum([0, *n_pts[:-1]])
+    order = np.concatenate([np.r_[np.arange(s0, s0 + n), sum(n_pts) + np.arange(s0, s0 + n)]
+                            for s0, n in zip(starts, n_pts, strict=True)])  # fmt: skip
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        kl, kr, T_rl, T_lb = unpack(x)
+        if not free_k:
+            kl, kr = np.r_[kl[:4], 0.0, 0.0], np.r_[kr[:4], 0.0, 0.0]
+        T = T_lb[view]
+        P_l = np.einsum("nij,nj->ni", T[:, :3, :3], P_all) + T[:, :3, 3]
+        P_r = P_l @ T_rl[:3, :3].T + T_rl[:3, 3]
+        uv = []
+        for P, k in ((P_l, kl), (P_r, kr)):
+            x_, y_ = P[:, 0] / P[:, 2], P[:, 1] / P[:, 2]
+            r2 = x_ * x_ + y_ * y_
+            f = 1.0 + k[4] * r2 + k[5] * r2 * r2
+            uv.append(np.column_stack([k[0] * x_ * f + k[2], k[1] * y_ * f + k[3]]))
+        return (np.concatenate(uv) - uv_all)[order].ravel()
+
+    n_res = 4 * sum(n_pts)
+    sparsity = lil_matrix((n_res, x0.size), dtype=int)
+    row = 0
+    cam_cols = 6 if free_k else 4
+    for v, n in enumerate(n_pts):
+        pose = slice(18 + 6 * v, 24 + 6 * v)
+        sparsity[row:row + 2 * n, 0:cam_cols] = 1
+        sparsity[row:row + 2 * n, pose] = 1
+        row += 2 * n
+        sparsity[row:row + 2 * n, 6:6 + cam_cols] = 1
+        sparsity[row:row + 2 * n, 12:18] = 1
+        sparsity[row:row + 2 * n, pose] = 1
+        row += 2 * n
+    fit = least_squares(residuals, x0, jac_sparsity=sparsity, method="trf", x_scale="jac",
+                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)  # fmt: skip
+    kl, kr, T_rl, T_lb = unpack(fit.x)
+    if not free_k:
+        kl, kr = np.r_[kl[:4], 0.0, 0.0], np.r_[kr[:4], 0.0, 0.0]
+    e = fit.fun.reshape(-1, 2)
+    K_l = np.array([[kl[0], 0.0, kl[2]], [0.0, kl[1], kl[3]], [0.0, 0.0, 1.0]])
+    K_r = np.array([[kr[0], 0.0, kr[2]], [0.0, kr[1], kr[3]], [0.0, 0.0, 1.0]])
+    return StereoResult(
+        left=_camera_from_K(K_l, size, "left"),
+        right=_camera_from_K(K_r, size, "right"),
+        dist_left=np.array([kl[4], kl[5], 0.0, 0.0, 0.0]),
+        dist_right=np.array([kr[4], kr[5], 0.0, 0.0, 0.0]),
+        T_left_right=nearest_rigid(rigid_inverse(T_rl)),
+        rms_px=float(np.sqrt(np.mean(np.sum(e * e, axis=1)))),
+        left_result=left,
+        right_result=right,
+        view_indices=tuple(used),
+        T_left_board=T_lb,
+        refinement=StereoRefinement.BUNDLE,
+    )
