@@ -90,9 +90,12 @@ class ExecutorConfig:
         follow: How the arm follows the tool's float while engaged.
         hold_period_s: While holding before an entry, the wait between fixes (besides their
             processing).
-        sea_watch_period_s: While watching the sea from the stand-off, the wait between fixes
-            (besides their processing): as often as the fixes of a tracked line (0.6 s), so
-            that a gust's speed reads the same either way.
+        sea_watch_period_s: While watching the sea from the stand-off in gusts, the wait between
+            fixes (besides their processing): as often as the fixes of a tracked line (0.6 s),
+            so that a gust's speed reads the same either way.
+        sea_calm_period_s: ... and while no gust has been seen: fixes 0.8 s apart (1.15 s for a
+            stereo fix, within ``sea_max_gap_s``) still see one (a 3 s gust's mean speed over
+            0.8 s is 0.89 of its peak), for fewer images.
         retreat_speed_m_s: Speed of a back-off along the interface axis.
         retreat_margin: A back-off from a float being compressed (the vehicle closing in)
             leaves at this many times the compression's rate, if that is faster: slower, the
@@ -115,6 +118,7 @@ class ExecutorConfig:
     follow: FloatFollowConfig = dataclasses.field(default_factory=FloatFollowConfig)
     hold_period_s: float = 0.3
     sea_watch_period_s: float = 0.52
+    sea_calm_period_s: float = 0.7
     retreat_speed_m_s: float = 0.05
     retreat_margin: float = 1.5
     retreat_max_speed_m_s: float = 0.2

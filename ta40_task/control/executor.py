@@ -431,7 +431,8 @@ class Executor:
                 last_reason = verdict.reason
             if verdict.decision is Decision.ABORT:
                 return self._result(Cause.SEA_STATE, verdict.reason, T_pb, i, aborted=True)
-            hold(robot, q, cfg.sea_watch_period_s)
+            calm = sea.peak_speed_m_s <= c.sea_calm_m_s
+            hold(robot, q, cfg.sea_calm_period_s if calm else cfg.sea_watch_period_s)
             fix, latency_s, _ = fs.on_the_fly(T_pb, p_work)
             hold(robot, q, latency_s)  # processing
             if fix is not None:

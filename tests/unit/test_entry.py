@@ -12,6 +12,7 @@ from ta40_task.control.entry import HOLD_FOLLOW_M, hold_for_entry
 from ta40_task.control.execution import Attempt, ExecutorConfig
 from ta40_task.control.executor import Executor
 from ta40_task.control.fixes import FixKind, FixRecord
+from ta40_task.control.sea_state import SeaState
 from ta40_task.control.supervisor import Decision, EngagementMonitor, Phase, Supervisor
 from ta40_task.kinematics import fk
 from ta40_task.kinematics.robot import TA40
@@ -64,6 +65,9 @@ class _Fixes:
 
     def updated(self, T_pb, fix, p_work):
         return fix.T_panel_base
+
+    def sea_state(self, p_work, config):
+        return SeaState.unobserved()  # a still sea: these holds are about the estimate
 
 
 def _context(robot: _Arm, fixes: _Fixes):
