@@ -27,8 +27,11 @@ class SeaState:
 
     Attributes:
         observed_s: Time spanned by the observations the estimate uses, seconds.
-        gusts: Gusts seen (peaks of the working point's speed above the calm level).
-        gust_speed_m_s: The median peak speed of the gusts seen, m/s; 0 without one.
+        gusts: Whole gusts seen (runs of the working point's speed above the calm level that
+            began and ended within the observations).
+        gust_speed_m_s: The median peak speed of the whole gusts seen, m/s; 0 without one.
+        current_m_s: The peak speed so far of a gust still going on at the last observation,
+            m/s; 0 if none is.
         peak_speed_m_s: The fastest the working point moved between two fixes, m/s.
         n: Observations used.
     """
@@ -36,13 +39,14 @@ class SeaState:
     observed_s: float
     gusts: int
     gust_speed_m_s: float
+    current_m_s: float
     peak_speed_m_s: float
     n: int
 
     @classmethod
     def unobserved(cls) -> SeaState:
         """Nothing seen yet."""
-        return cls(0.0, 0, 0.0, 0.0, 0)
+        return cls(0.0, 0, 0.0, 0.0, 0.0, 0)
 
 
 def sea_state(
@@ -81,14 +85,18 @@ def sea_state(
     speed = np.where(usable, speed, 0.0)
     t_mid = 0.5 * (t[1:] + t[:-1])
     # A gust: a run of speeds above calm, runs less than ``separation_s`` apart joined (a
-    # pulse's rising and falling halves, with its turn between them).
-    peaks: list[float] = []
-    last_s = -np.inf
+    # pulse's rising and falling halves, with its turn between them). [first s, last s, peak]
+    runs: list[list[float]] = []
     for k in np.flatnonzero(speed > calm_m_s):
-        if t_mid[k] - last_s > separation_s or not peaks:
-            peaks.append(float(speed[k]))
+        if runs and t_mid[k] - runs[-1][1] <= separation_s:
+            runs[-1][1:] = [t_mid[k], max(runs[-1][2], float(speed[k]))]
         else:
-            peaks[-1] = max(peaks[-1], float(speed[k]))
-        last_s = t_mid[k]
-    gust = float(np.median(peaks)) if peaks else 0.0
-    return SeaState(float(t[-1] - t[0]), len(peaks), gust, float(speed.max()), len(t))
+            runs.append([t_mid[k], t_mid[k], float(speed[k])])
+    # A gust cut by the start of the observations, or still going on, is not whole: its peak
+    # so far would pull the median down.
+    start_s, end_s = t_mid[0], t_mid[-1]
+    going = bool(runs) and end_s - runs[-1][1] <= separation_s
+    whole = [r[2] for r in (runs[:-1] if going else runs) if r[0] - start_s > separation_s]
+    gust = float(np.median(whole)) if whole else 0.0
+    current = runs[-1][2] if going else 0.0
+    return SeaState(float(t[-1] - t[0]), len(whole), gust, current, float(speed.max()), len(t))

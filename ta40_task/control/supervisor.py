@@ -139,6 +139,9 @@ class SupervisorConfig:
         sea_min_gusts: ... the gusts that make the estimate (their median speed) worth trusting.
         sea_hold_budget_s: Longest wait at the stand-off (watch included) for a survivable sea
             before the task is aborted (cause ``sea_state``).
+        sea_abort_factor: Gusts this many times faster than the survivable, seen in
+            ``sea_min_gusts`` whole gusts, abort at once: no lull will do, and the arm is safer
+            gone than holding at the stand-off.
         sea_retries: Retries of a back-off in a gusty sea (a gust seen), beyond the program's
             own.
     """
@@ -172,7 +175,8 @@ class SupervisorConfig:
     sea_survivable_m_s: float = 0.10
     sea_watch_s: float = 40.0
     sea_min_gusts: int = 3
-    sea_hold_budget_s: float = 90.0
+    sea_hold_budget_s: float = 60.0
+    sea_abort_factor: float = 1.5
     sea_retries: int = 4
 
     def __post_init__(self) -> None:
@@ -370,7 +374,7 @@ class Supervisor:
         abort. Whether the sea then allows the next approach is the stand-off watch's
         (``sea_watch``)."""
         c = self.config
-        gusty = sea is not None and sea.gusts > 0
+        gusty = sea is not None and (sea.gusts > 0 or sea.current_m_s > 0.0)
         if self._step_retries < self.retries:
             self._step_retries += 1
         elif gusty and self._sea_retries < c.sea_retries:
@@ -390,16 +394,18 @@ class Supervisor:
             sea: The sea state from the fixes so far.
             held_s: Time already spent watching at the stand-off for this approach, seconds.
             first: The first approach of the run: the sea must have been watched first
-                (``sea_min_gusts`` gusts seen, or ``sea_watch_s``).
+                (``sea_min_gusts`` whole gusts seen, or ``sea_watch_s``).
 
         Returns:
-            ``GO``; ``HOLD`` while the watch is short or the gusts are faster than
-            ``sea_survivable_m_s``; ``ABORT`` (its reason starts ``sea state``) once
-            ``sea_hold_budget_s`` is spent.
+            ``GO``; ``HOLD`` while the watch is short, or the gusts (or the one going on) are
+            faster than ``sea_survivable_m_s``; ``ABORT`` (its reason starts ``sea state``)
+            once ``sea_hold_budget_s`` is spent, or at once for gusts ``sea_abort_factor``
+            times too fast.
         """
         c = self.config
         why = ""
-        if sea.gust_speed_m_s > c.sea_survivable_m_s:
+        fast = max(sea.gust_speed_m_s, sea.current_m_s)
+        if fast > c.sea_survivable_m_s:
             why = (f"sea state: gusts faster than the {1e3 * c.sea_survivable_m_s:.0f} mm/s an "
                    "engagement survives")  # fmt: skip
         elif first and sea.gusts < c.sea_min_gusts and sea.observed_s < c.sea_watch_s:
@@ -407,16 +413,20 @@ class Supervisor:
                    f"{c.sea_watch_s:.0f} s)")  # fmt: skip
         if not why:
             return GO
-        if held_s >= c.sea_hold_budget_s:
+        hopeless = (sea.gusts >= c.sea_min_gusts
+                    and sea.gust_speed_m_s > c.sea_abort_factor * c.sea_survivable_m_s)  # fmt: skip
+        if hopeless or held_s >= c.sea_hold_budget_s:
             return Verdict(Decision.ABORT, f"{why} ({_speed(sea)}); held {held_s:.0f} s at the "
                                            "stand-off")  # fmt: skip
         return Verdict(Decision.HOLD, why)
 
     def engaged_sea(self, sea: SeaState) -> Verdict:
-        """Whether an approach or engagement may go on: ``BACK_OFF`` once the fixes show gusts
-        faster than ``sea_survivable_m_s``, before the float runs out of stroke."""
+        """Whether an approach or engagement may go on: ``BACK_OFF`` once the fixes show gusts,
+        or a gust going on, faster than ``sea_survivable_m_s``, before the float runs out of
+        stroke."""
         c = self.config
-        if sea.gust_speed_m_s > c.sea_survivable_m_s:
+        fast = max(sea.gust_speed_m_s, sea.current_m_s)
+        if fast > c.sea_survivable_m_s:
             return Verdict(Decision.BACK_OFF,
                            f"sea state: {_speed(sea)}, faster than the "
                            f"{1e3 * c.sea_survivable_m_s:.0f} mm/s an engagement survives")  # fmt: skip
@@ -425,7 +435,9 @@ class Supervisor:
 
 def _speed(sea: SeaState) -> str:
     """The sea state in a reason: its gusts' speed and how many were seen."""
-    return f"gusts of {1e3 * sea.gust_speed_m_s:.0f} mm/s ({sea.gusts} seen in {sea.observed_s:.0f} s)"
+    now = f", one going on at {1e3 * sea.current_m_s:.0f} mm/s" if sea.current_m_s else ""
+    return (f"gusts of {1e3 * sea.gust_speed_m_s:.0f} mm/s ({sea.gusts} seen in "
+            f"{sea.observed_s:.0f} s{now})")  # fmt: skip
 
 
 class EngagementMonitor:

@@ -59,7 +59,7 @@ def test_station_keeping_reads_calm_and_old_gusts_are_forgotten():
     p = p + _gust(t, 5.0, 0.15, 3.0)
     assert _read(t, p).gust_speed_m_s > 0.12
     assert _read(t, p, memory_s=40.0).gusts == 0  # the gust of t = 5 s is forgotten
-    assert _read(t[:1], p[:1]) == SeaState(0.0, 0, 0.0, 0.0, 1)
+    assert _read(t[:1], p[:1]) == SeaState(0.0, 0, 0.0, 0.0, 0.0, 1)
 
 
 def test_the_median_gust_is_not_thrown_by_an_overlap_or_a_bad_fix():
@@ -92,9 +92,9 @@ def test_the_survivable_gust_is_one_the_float_follower_keeps_within_the_float():
 
 def test_the_stand_off_watch():
     sup = Supervisor(C, retries=2)
-    calm = SeaState(25.0, C.sea_min_gusts, 0.05, 0.08, 40)
-    rough = SeaState(25.0, 4, 0.15, 0.2, 40)
-    quiet_so_far = SeaState(5.0, 0, 0.0, 0.01, 8)
+    calm = SeaState(25.0, C.sea_min_gusts, 0.05, 0.0, 0.08, 40)
+    rough = SeaState(25.0, 4, 0.12, 0.0, 0.2, 40)
+    quiet_so_far = SeaState(5.0, 0, 0.0, 0.0, 0.01, 8)
     assert sup.sea_watch(quiet_so_far, 0.0, first=True).decision is Decision.HOLD
     assert sup.sea_watch(dataclasses.replace(quiet_so_far, observed_s=C.sea_watch_s), 0.0,
                          first=True).decision is Decision.GO  # fmt: skip
@@ -104,15 +104,24 @@ def test_the_stand_off_watch():
     assert held.decision is Decision.HOLD and held.reason.startswith("sea state")
     out = sup.sea_watch(rough, C.sea_hold_budget_s, first=False)
     assert out.decision is Decision.ABORT and out.reason.startswith("sea state")
-    assert "gusts of 150 mm/s (4 seen in 25 s)" in out.reason
+    assert "gusts of 120 mm/s (4 seen in 25 s)" in out.reason
     assert sup.engaged_sea(rough).decision is Decision.BACK_OFF
     assert sup.engaged_sea(calm).decision is Decision.GO
+    # A gust going on, faster than survivable: hold, or withdraw.
+    rising = dataclasses.replace(calm, current_m_s=0.15)
+    assert sup.sea_watch(rising, 0.0, first=False).decision is Decision.HOLD
+    assert sup.engaged_sea(rising).decision is Decision.BACK_OFF
+    assert "one going on at 150 mm/s" in sup.engaged_sea(rising).reason
+    # Far beyond survivable, seen in enough gusts: abort at once, no lull will do.
+    wild = dataclasses.replace(rough, gust_speed_m_s=C.sea_abort_factor * C.sea_survivable_m_s
+                               + 0.01)  # fmt: skip
+    assert sup.sea_watch(wild, 0.0, first=True).decision is Decision.ABORT
 
 
 def test_a_gusty_sea_gets_retries_beyond_the_programs():
     sup = Supervisor(C, retries=1)
     sup.new_step()
-    gusty = SeaState(30.0, 2, 0.05, 0.07, 40)
+    gusty = SeaState(30.0, 2, 0.05, 0.0, 0.07, 40)
     assert sup.after_back_off("load 950 N", gusty).decision is Decision.RETRY  # the program's
     got = [sup.after_back_off("fix jumped 40 mm", gusty) for _ in range(C.sea_retries)]
     assert all(v.decision is Decision.RETRY for v in got) and "sea retry" in got[-1].reason
@@ -121,6 +130,17 @@ def test_a_gusty_sea_gets_retries_beyond_the_programs():
     # A calm sea: only the program's own retries.
     sup2 = Supervisor(C, retries=1)
     sup2.new_step()
-    calm = SeaState(30.0, 0, 0.0, 0.01, 40)
+    calm = SeaState(30.0, 0, 0.0, 0.0, 0.01, 40)
     assert sup2.after_back_off("load", calm).decision is Decision.RETRY
     assert sup2.after_back_off("load", calm).decision is Decision.ABORT
+
+
+def test_a_gust_cut_by_the_first_fix_or_still_going_on_is_not_whole():
+    t = np.arange(0.0, 40.0, 0.5)
+    whole = _gust(t, 10.0, 0.1, 3.0) + _gust(t, 20.0, 0.1, 3.0)
+    p = whole + _gust(t, -1.0, 0.3, 3.0) + _gust(t, 39.0, 0.3, 3.0)  # cut at both ends
+    got = _read(t, p)
+    assert got.gusts == 2
+    assert got.gust_speed_m_s == pytest.approx(_read(t, whole).gust_speed_m_s)
+    assert got.current_m_s > 0.12  # the one rising at the last fix, 0.3 m over 3 s
+    assert _read(t, whole).current_m_s == 0.0
