@@ -24,10 +24,10 @@ def _rig_env(water: str):
     return base.with_overrides({"cameras": rig, "water": {"type": water}})
 
 
-def test_a_stereo_step_that_went_astray_is_repaired_and_then_accurate(tmp_path):
+def test_a_stereo_step_that_went_astray_is_repaired_and_then_accurate():
     from ta40_task.sim.calibration_site import run_calibration
 
-    calib, report = run_calibration(_rig_env("coastal_1c"), 0, cache_dir=tmp_path)
+    calib, report = run_calibration(_rig_env("coastal_1c"), 0)
     assert report["accepted"] and report["gate"]["passed"]
     assert report["stereo_refinement"] == "bundle"
     assert report["repairs"][0].startswith("stereo pair re-solved by bundle adjustment")
