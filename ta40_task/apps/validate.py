@@ -416,7 +416,8 @@ def validate_program(
         # Independent factors: reached, localised, then carried out as the loop does.
         shares = (reach_share, _share(preview["localised"], preview["surveys"]),
                   _share(loop["successes"], loop["episodes"]))  # fmt: skip
-        p = math.prod(1.0 if f["share"] is None else f["share"] for f in shares)
+        shares = [f for f in shares if f["share"] is not None]  # no trials: no factor
+        p = math.prod(f["share"] for f in shares)
         interval = [math.prod(f["wilson95"][0] for f in shares),
                     math.prod(f["wilson95"][1] for f in shares)]  # fmt: skip
     else:

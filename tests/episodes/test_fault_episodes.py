@@ -4,8 +4,8 @@ arm clear of the panel). Every episode runs under the world's truth seal (``sim/
 read of the ground truth by the closed loop would fail it, through every fault, back-off, retry
 and abort, and only the simulator's own scoring opens the truth.
 
-Onsets are placed on seed 1's timeline (survey fix at 0.7 s, stand-off fix at 5 s, then tracked
-fixes every 0.6 s from 6.9 s; engaged from about 11 s). Faults whose windows do not overlap share
+Onsets are placed on seed 1's timeline (survey fix at 0.7 s, at the stand-off from 6.4 s, where
+the sea is watched until 40.9 s; entered at about 47 s, seated by about 53.5 s). Faults whose windows do not overlap share
 an episode, to keep the suite short; each is checked in its own window.
 """
 
@@ -61,9 +61,9 @@ def cameras_lamps_encoder() -> EpisodeRecord:
         {
             "camera_blackout": {"start_s": 6.5, "duration_s": 1.5, "cameras": "both"},
             "lamp_failure": {"start_s": 9.3, "side": "port"},
-            # Inside the engagement (entered at 12.5 s, seated by about 19 s); at 12 s the jump
-            # met the arm at the hold, in free water, where it is only stopped.
-            "encoder_glitch": {"start_s": 17.5, "duration_s": 1.0, "joint": 1, "mode": "jump"},
+            # Inside the engagement (entered at about 47 s, seated by about 53.5 s); at the
+            # stand-off the jump reads as a vehicle lurch, and the sea watch holds for it.
+            "encoder_glitch": {"start_s": 52.0, "duration_s": 1.0, "joint": 1, "mode": "jump"},
         }
     )
 
@@ -73,7 +73,7 @@ def frozen_then_gusts() -> EpisodeRecord:
     return episode(
         {
             "frozen_frame": {"start_s": 6.5, "duration_s": 2.0, "cameras": "left"},
-            "gusts": {"start_s": 9.0, "duration_s": 10.0, "rate_per_min": 12.0,
+            "gusts": {"start_s": 43.5, "duration_s": 10.0, "rate_per_min": 12.0,
                       "amplitude_mm": 60.0, "gust_duration_s": 3.0},
         }
     )  # fmt: skip
@@ -128,8 +128,8 @@ def test_a_servo_that_lags_in_transit_stops_the_arm_in_free_water(servo_in_trans
 
 @pytest.fixture(scope="module")
 def plume_then_knock():
-    return episode({"occlusion": {"start_s": 7.0, "duration_s": 3.0, "coverage": 0.3},
-                    "mount_shift": {"start_s": 12.0}})  # fmt: skip
+    return episode({"occlusion": {"start_s": 41.5, "duration_s": 3.0, "coverage": 0.3},
+                    "mount_shift": {"start_s": 46.5, "shift_mm": 5.0}})  # fmt: skip
 
 
 def test_a_plume_over_the_interface_is_noticed_and_the_tool_waits_for_it_to_pass(
@@ -141,14 +141,15 @@ def test_a_plume_over_the_interface_is_noticed_and_the_tool_waits_for_it_to_pass
     (plume,) = [f for f in rec.true_faults if f["kind"] == "occlusion"]
     holds = [d for d in rec.decisions if d["reason"] == "the interface's view occluded"]
     assert holds and all(plume["start_s"] <= d["t_s"] <= plume["end_s"] + NOTICE_S for d in holds)
-    entered = [d for d in rec.decisions if d["decision"] == "go"]
+    entered = [d for d in rec.decisions if d["decision"] == "go" and "entering" in d["reason"]]
     assert entered and entered[0]["t_s"] > plume["end_s"]  # in only once it had passed
     assert_safe(rec)
 
 
 def test_a_knocked_camera_mount_is_noticed_at_the_seat(plume_then_knock):
-    """A 3 mm, 0.3 degree knock is inside the fixes' own scatter on the way in, and the float
-    takes it up; held on the bore's bottom, the stab is where the cameras cannot put it."""
+    """A 5 mm, 0.3 degree knock (beyond the seat check's 4 mm across or 1.5 mm along the axis,
+    whatever its direction) is taken up by the float on the way in; held on the bore's bottom,
+    the stab is where the cameras cannot put it."""
     rec = plume_then_knock
     assert {f["kind"] for f in rec.true_faults} == {"occlusion", "mount_shift"}
     assert noticed(rec, "mount_shift", "the camera mount no longer fits its calibration")

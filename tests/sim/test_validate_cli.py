@@ -56,7 +56,7 @@ def test_validate_feasible_program(tmp_path):
     assert preview["ok"] and preview["localised"] == preview["surveys"] == 5
     assert preview["calibration"] in ("the calibrated rig", "the rig's design values "
                                       "(no calibration session has run for this rig)")
-    # No drawn dockings: the prediction is the survey's share alone, interval from Wilson.
+    # No drawn dockings: the survey's share times the loop's record, interval from Wilson.
     pred = r["predicted_success"]
     assert pred["p"] == 1.0 and 0.5 < pred["interval"][0] < 1.0 == pred["interval"][1]
     assert r["refusals"] == [] and r["verdict_reasons"] == []
@@ -178,5 +178,5 @@ def test_a_pose_only_the_envelope_sweep_finds_infeasible_is_one_line(tmp_path, c
     err = capsys.readouterr().err
     lines = err.splitlines()
     assert code != 0 and len(lines) == 1 and "Traceback" not in err, err
-    assert str(path) in lines[0] and "not feasible" in lines[0] and "seated" in lines[0], lines
+    assert str(path) in lines[0] and "infeasible" in lines[0] and "seated" in lines[0], lines
     assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
