@@ -6,7 +6,7 @@ oceanic, coastal 1C and turbid 5C water. Every session is then scored against th
 the sweep counts the sessions the gate accepted although they are bad (reprojection rms over
 ``--max-rms-px`` or hand-eye error over ``--max-handeye-mm``) and the refusals with their reasons.
 
-    python scripts/sweep_calibration.py --fleet 31313 --rigs 20 --workers 2 --out runs/calsweep.jsonl
+    python scripts/sweep_calibration.py --fleet 31313 --rigs 20 --out runs/calsweep.jsonl
 
 One JSON line per session is appended to ``--out`` (a rerun skips the sessions already there);
 the summary is printed as JSON.
@@ -30,8 +30,11 @@ def _session(job: tuple[int, int, str]) -> dict:
     fleet, i, water = job
     from ta40_task.apps.sites import draw_rig
     from ta40_task.config import load_env
-    from ta40_task.sim.calibration_site import CalibrationRefusedError, CalibrationSiteError
-    from ta40_task.sim.calibration_site import run_calibration
+    from ta40_task.sim.calibration_site import (
+        CalibrationRefusedError,
+        CalibrationSiteError,
+        run_calibration,
+    )
 
     base = load_env("subsea_panel")
     rig = draw_rig(np.random.default_rng([fleet, 1, i]), base)

@@ -292,10 +292,14 @@ def _run_local(jobs: list[Job], workers: int) -> Iterator[EpisodeRecord]:
             yield run_job(job)
         return
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    try:
         futures = [pool.submit(run_job_on_one_core, job) for job in jobs]
         for fut in as_completed(futures):
             yield fut.result()
+    finally:
+        # An episode that raised ends the campaign now, not after every other queued episode.
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _run_ray(jobs: list[Job], workers: int, address: str | None) -> Iterator[EpisodeRecord]:

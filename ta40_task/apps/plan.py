@@ -313,10 +313,12 @@ def render_plan(plan: dict, images: dict[str, str]) -> str:
                                           f"{_num(lim['alpha'])}, DNV-ST-N001)"),
                     ("first level that failed", _num(lim["first_failing"])),
                     ("the site's own value", _num(lim["site_value"])),
-                    ("episodes searched; damaged", f"{lim['episodes']}; {lim['damaged']}")]  # fmt: skip
+                    ("episodes searched; damaged",
+                     f"{lim['episodes']}; {lim['damaged']}")]  # fmt: skip
             parts.append(f"<h4>{_e(lim['axis'])}</h4>")
             parts.append(_table(("figure", "value"), [(_e(a), _e(b)) for a, b in rows]))
-            parts.append(_img(images, lim["chart"], f"success of {p['task']} against {lim['axis']}"))
+            alt = f"success of {p['task']} against {lim['axis']}"
+            parts.append(_img(images, lim["chart"], alt))
     parts.append("<h2>Calibration</h2>")
     cal = plan["calibration"]
     gate = cal["report"].get("gate") if cal["accepted"] else cal.get("gate")

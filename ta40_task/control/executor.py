@@ -353,7 +353,8 @@ class Executor:
                     q, T_pb, verdict, back = entry.q, entry.T_panel_base, entry.verdict, entry.back
                     if back is not None:
                         t_back_off = self.robot.time_s
-                        got = self._back_off_and_decide(back, program, retry_from, mode, i)
+                        got = self._back_off_and_decide(back, program, retry_from, mode, i,
+                                                        p_work)  # fmt: skip
                         if isinstance(got, ExecutionResult):
                             return got
                         q, T_pb = got
@@ -393,7 +394,7 @@ class Executor:
                 if isinstance(result, BackOff):
                     t_back_off = self.robot.time_s
                     got = self._back_off_and_decide(
-                        result, program, retry_from, mode, i, turned=isinstance(seg, Turn)
+                        result, program, retry_from, mode, i, p_work, turned=isinstance(seg, Turn)
                     )
                     if isinstance(got, ExecutionResult):
                         return got
@@ -440,10 +441,11 @@ class Executor:
 
     def _back_off_and_decide(
         self, back: BackOff, program: TaskProgram, retry_from: int | None, mode: Mode, i: int,
-        turned: bool = False,
+        p_work: np.ndarray, turned: bool = False,
     ):  # fmt: skip
         """Retreat to the stand-off, then retry or abort: ``(q, T_pb)`` re-localised at the
-        stand-off for a retry from ``retry_from + 1``, or the aborted result."""
+        stand-off for a retry from ``retry_from + 1``, or the aborted result. ``p_work`` (3,),
+        panel frame, m, is the step's working point, where the sea state is judged."""
         got = self._retreat(back.q, back.T_panel_base, program, retry_from, mode, i,
                             keep_rotation=turned, qd=back.qd,
                             closing_m_s=back.closing_m_s)  # fmt: skip
@@ -451,7 +453,6 @@ class Executor:
             return got
         q, T_pb = got
         c = self.config.supervisor
-        p_work = _end_in_panel(program.segments[i], program, self.cad)[:3, 3]
         sea = self.fix_source.sea_state(p_work, c)
         if turned or retry_from is None:
             why = f"{back.reason} (not retried: the interface may have moved)"

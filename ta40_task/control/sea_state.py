@@ -9,9 +9,9 @@ lag grows with the speed it follows (``FloatFollowConfig``).
 
 The speed of the working point between consecutive fixes (as the base sees it) is taken as a
 series; a gust is a run of it above the calm level, and gusts are told apart by the time
-between runs. The sea's gust speed is the median peak: robust to one gust that overlapped another, and
-to one bad fix. Every good localisation counts, the ones the innovation gate turned away too
-(a gust that outruns the gate is precisely what must be seen).
+between runs. The sea's gust speed is the median peak: robust to one gust that overlapped
+another, and to one bad fix. Every good localisation counts, the ones the innovation gate
+turned away too (a gust that outruns the gate is precisely what must be seen).
 """
 
 from __future__ import annotations

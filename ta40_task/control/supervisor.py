@@ -429,7 +429,8 @@ class Supervisor:
         if fast > c.sea_survivable_m_s:
             return Verdict(Decision.BACK_OFF,
                            f"sea state: {_speed(sea)}, faster than the "
-                           f"{1e3 * c.sea_survivable_m_s:.0f} mm/s an engagement survives")  # fmt: skip
+                           f"{1e3 * c.sea_survivable_m_s:.0f} mm/s an engagement "
+                           "survives")  # fmt: skip
         return GO
 
 

@@ -61,4 +61,5 @@ def test_a_small_search_then_the_dive_plan(tmp_path):
     # An envelope of another site is refused, naming the flag.
     other = run("plan", "subsea_panel_turbid", "--task", "hot_stab", "--envelope", str(out),
                 "--out", str(tmp_path / "p2"))  # fmt: skip
-    assert other.returncode == 1 and "--envelope" in other.stderr and "Traceback" not in other.stderr
+    assert other.returncode == 1 and "--envelope" in other.stderr
+    assert "Traceback" not in other.stderr

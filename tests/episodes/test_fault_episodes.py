@@ -5,8 +5,9 @@ read of the ground truth by the closed loop would fail it, through every fault, 
 and abort, and only the simulator's own scoring opens the truth.
 
 Onsets are placed on seed 1's timeline (survey fix at 0.7 s, at the stand-off from 6.4 s, where
-the sea is watched until 40.9 s; entered at about 47 s, seated by about 53.5 s). Faults whose windows do not overlap share
-an episode, to keep the suite short; each is checked in its own window.
+the sea is watched until 40.9 s; entered at about 47 s, seated by about 53.5 s). Faults whose
+windows do not overlap share an episode, to keep the suite short; each is checked in its own
+window.
 """
 
 from __future__ import annotations
@@ -28,9 +29,9 @@ SIMULATOR = {"env.step"}
 pytestmark = pytest.mark.slow
 
 
-def episode(faults: dict, seed: int = 1) -> EpisodeRecord:
-    """One closed-loop hot stab on the reference site with ``faults``, under the truth seal."""
-    with episode_runner(ENV.with_overrides({"faults": faults}), "hot_stab") as runner:
+def episode(faults: dict, seed: int = 1, task: str = "hot_stab") -> EpisodeRecord:
+    """One closed-loop ``task`` on the reference site with ``faults``, under the truth seal."""
+    with episode_runner(ENV.with_overrides({"faults": faults}), task) as runner:
         rec = runner.run(seed, Mode.CLOSED)
         if set(runner.truth_reads) != SIMULATOR:
             pytest.fail(f"the truth was opened by {sorted(set(runner.truth_reads) - SIMULATOR)}")
@@ -167,3 +168,16 @@ def test_the_honest_executor_went_through_back_offs_retries_and_aborts(
     decisions = {d["decision"] for rec in episodes for d in rec.decisions}
     assert {"hold", "back_off", "retry"} <= decisions, decisions
     assert {rec.outcome_class for rec in episodes} == {OutcomeClass.SUCCESS, OutcomeClass.ABORTED}
+
+
+def test_a_fault_in_the_turn_backs_off_and_is_not_retried():
+    """The valve half turned when joint 1's encoder jumps (seed 1: entered at 45.9 s, turning
+    from about 55 s): the torque tool backs out and the run aborts with the arm clear, since a
+    retry would meet a valve that may have moved."""
+    rec = episode({"encoder_glitch": {"start_s": 56.0, "duration_s": 1.0, "joint": 1,
+                                      "mode": "jump"}}, task="valve_turn")  # fmt: skip
+    backs = noticed(rec, "encoder_glitch", "joint 1 does not follow")
+    assert backs and backs[0]["decision"] == "back_off" and backs[0]["phase"] == "turn", backs
+    assert rec.outcome_class is OutcomeClass.ABORTED and rec.reason == "back_off", rec
+    assert "not retried: the interface may have moved" in rec.detail and rec.retries == 0
+    assert_safe(rec)
