@@ -398,14 +398,18 @@ def run_campaign(
 
 
 def wilson95(successes: int, n: int) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion, 95 %."""
+    """Wilson score interval of a binomial proportion, 95 %: ``(lo, hi)`` with
+    ``0 <= lo <= successes / n <= hi <= 1`` (exactly, rounding aside: 1.0 when every trial
+    succeeded, 0.0 when none did)."""
     if n == 0:
         return (0.0, 1.0)
     z = 1.959963984540054
     p = successes / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    lo = 0.0 if successes == 0 else min(p, max(0.0, centre - half))
+    hi = 1.0 if successes == n else max(p, min(1.0, centre + half))
+    return (lo, hi)
 
 
 def summary_stats(values: list[float]) -> dict:

@@ -7,6 +7,8 @@ import time
 
 import pytest
 from campaign_helpers import make_record
+from hypothesis import given
+from hypothesis import strategies as st
 
 from ta40_task.apps.campaign import wilson95
 from ta40_task.apps.records import FixScore
@@ -17,6 +19,14 @@ def test_wilson_interval():
     lo, hi = wilson95(196, 200)
     assert 0.949 < lo < 0.951 and 0.99 < hi < 1.0
     assert wilson95(0, 10)[0] == 0.0 and wilson95(10, 10)[1] == pytest.approx(1.0)
+
+
+@given(st.integers(1, 5000), st.data())
+def test_the_wilson_interval_holds_the_rate_and_stays_in_0_1(n, data):
+    k = data.draw(st.integers(0, n))
+    lo, hi = wilson95(k, n)
+    assert 0.0 <= lo <= k / n <= hi <= 1.0  # the error bars drawn from it are never negative
+    assert (lo == 0.0) == (k == 0) and (hi == 1.0) == (k == n)
 
 
 def test_the_summary_counts_the_seats_that_doubted_the_camera_mount():
