@@ -305,6 +305,7 @@ class Executor:
             T_pb = found
         else:
             T_pb = self._measure(mode, T_pb)
+        q_clear = q  # in free water, far from the panel: where a sea too fast is waited out
 
         # 2. The segments, step by step, under the supervisor.
         spans = program.spans
@@ -331,7 +332,8 @@ class Executor:
             seg = program.segments[i]
             if i == watch and mode is Mode.CLOSED and retry_from is not None:
                 # From the stand-off: not before the sea allows it.
-                got = self._watch_sea(q, T_pb, p_work, not watched, i)
+                got = self._watch_sea(q, T_pb, p_work, not watched, i, q_clear, program,
+                                      retry_from, mode)  # fmt: skip
                 if isinstance(got, ExecutionResult):
                     return got
                 q, T_pb = got
@@ -408,18 +410,50 @@ class Executor:
         return self._result(Cause.NONE, "", T_pb, len(program.segments))
 
     def _watch_sea(
-        self, q: np.ndarray, T_pb: np.ndarray, p_work: np.ndarray, first: bool, i: int
-    ) -> tuple[np.ndarray, np.ndarray] | ExecutionResult:
+        self, q: np.ndarray, T_pb: np.ndarray, p_work: np.ndarray, first: bool, i: int,
+        q_clear: np.ndarray, program: TaskProgram, retry_from: int, mode: Mode,
+    ) -> tuple[np.ndarray, np.ndarray] | ExecutionResult:  # fmt: skip
         """Hold at the stand-off, re-localising, until the sea state allows an approach
         (``Supervisor.sea_watch``): ``(q, T_pb)`` to go on from, or the aborted result (cause
-        ``SEA_STATE``) once the watch's budget is spent."""
+        ``SEA_STATE``) once the watch's budget is spent.
+
+        While the gusts are faster than an engagement survives, the arm waits at ``q_clear``
+        (joints, rad: the survey pose, in free water), since a gust that strong can throw the
+        vehicle further than the stand-off's clearance; it comes back to the stand-off
+        (``program.segments[retry_from]``), re-localised, when the sea allows an approach.
+        """
         cfg, fs, sup, robot = self.config, self.fix_source, self._sup, self.robot
         c = cfg.supervisor
         t0 = robot.time_s
         last_reason = None
+        withdrawn = False
         while True:
             sea = fs.sea_state(p_work, c)
             verdict = sup.sea_watch(sea, robot.time_s - t0, first)
+            too_fast = verdict.reason.startswith("sea state")
+            if too_fast and not withdrawn and verdict.decision is not Decision.GO:
+                status = self._joint_move(q, q_clear, 0.5, T_pb, i)
+                if isinstance(status, ExecutionResult):
+                    return status
+                if status is MotionStatus.OK:
+                    why = "withdrawn to the survey pose while the sea is too fast"
+                    sup.note(robot.time_s, Phase.HOLD, Verdict(Decision.HOLD, why))
+                    q, withdrawn = q_clear, True
+            if verdict.decision is Decision.GO and withdrawn:
+                ref = program.poses[program.segments[retry_from].to]
+                T_goal = np.linalg.inv(T_pb) @ pose_in_panel(ref, self.cad)
+                sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
+                if not sol.ok:
+                    why = f"back to the stand-off: {sol.reason}"
+                    return self._result(Cause.UNREACHABLE, why, T_pb, i)
+                status = self._joint_move(q, sol.q, 0.5, T_pb, i)
+                if isinstance(status, ExecutionResult):
+                    return status
+                if status is not MotionStatus.OK:
+                    return self._result(Cause.LIMITS, f"back to the stand-off: {status.value}",
+                                        T_pb, i)  # fmt: skip
+                q, T_pb = self._checkpoint(sol.q, T_pb, pose_in_panel(ref, self.cad), mode)
+                withdrawn = False
             if verdict.decision is Decision.GO:
                 if robot.time_s > t0:
                     why = (f"sea watched {robot.time_s - t0:.1f} s: gusts of "

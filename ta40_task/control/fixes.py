@@ -506,7 +506,7 @@ class FixSource:
         p = T_base_panel[:, :3, :3] @ p_work + T_base_panel[:, :3, 3]
         c = config
         return sea_state(t, p, self.robot.time_s, c.sea_memory_s, c.sea_calm_m_s,
-                         c.sea_max_gap_s, c.sea_separation_s)  # fmt: skip
+                         c.sea_max_gap_s, c.sea_separation_s, c.sea_min_gusts)  # fmt: skip
 
     def drift_at(
         self, p_work: np.ndarray, window_s: float, min_fixes: int

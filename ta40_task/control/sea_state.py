@@ -8,10 +8,12 @@ tool's float takes up what the arm's float follower has not yet followed, and th
 lag grows with the speed it follows (``FloatFollowConfig``).
 
 The speed of the working point between consecutive fixes (as the base sees it) is taken as a
-series; a gust is a run of it above the calm level, and gusts are told apart by the time
-between runs. The sea's gust speed is the median peak: robust to one gust that overlapped
-another, and to one bad fix. Every good localisation counts, the ones the innovation gate
-turned away too (a gust that outruns the gate is precisely what must be seen).
+series; a gust is a run of it above the calm level, and gusts are told apart by the time between
+runs. The sea's gust speed is the median peak once a few gusts are seen (robust to one gust that
+overlapped another, and to one bad fix), and the fastest before: a median of one or two peaks,
+some of them read from fixes thinned by the gust itself, says too little. Every good
+localisation counts, the ones the innovation gate turned away too (a gust that outruns the gate
+is precisely what must be seen).
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ class SeaState:
         observed_s: Time spanned by the observations the estimate uses, seconds.
         gusts: Whole gusts seen (runs of the working point's speed above the calm level that
             began and ended within the observations).
-        gust_speed_m_s: The median peak speed of the whole gusts seen, m/s; 0 without one.
+        gust_speed_m_s: The median peak speed of the whole gusts seen, m/s, or the fastest while
+            fewer than ``min_gusts`` are; 0 without one.
         current_m_s: The peak speed so far of a gust still going on at the last observation,
             m/s; 0 if none is.
         peak_speed_m_s: The fastest the working point moved between two fixes, m/s.
@@ -57,6 +60,7 @@ def sea_state(
     calm_m_s: float,
     max_gap_s: float,
     separation_s: float,
+    min_gusts: int,
 ) -> SeaState:
     """The sea state from the working point's positions over time.
 
@@ -69,6 +73,7 @@ def sea_state(
         max_gap_s: Consecutive observations further apart than this give no speed (a gust's
             peak would be averaged away).
         separation_s: Speeds above calm less than this apart in time are one gust.
+        min_gusts: Whole gusts needed for their median; with fewer, the fastest is taken.
 
     Returns:
         The estimate (``SeaState.unobserved`` without two observations).
@@ -97,6 +102,8 @@ def sea_state(
     start_s, end_s = t_mid[0], t_mid[-1]
     going = bool(runs) and end_s - runs[-1][1] <= separation_s
     whole = [r[2] for r in (runs[:-1] if going else runs) if r[0] - start_s > separation_s]
-    gust = float(np.median(whole)) if whole else 0.0
+    gust = 0.0
+    if whole:
+        gust = float(np.median(whole) if len(whole) >= min_gusts else max(whole))
     current = runs[-1][2] if going else 0.0
     return SeaState(float(t[-1] - t[0]), len(whole), gust, current, float(speed.max()), len(t))

@@ -22,7 +22,8 @@ CONTROL_DT_S = 1 / 60
 
 
 def _read(t: np.ndarray, p: np.ndarray, memory_s: float = C.sea_memory_s) -> SeaState:
-    return sea_state(t, p, t[-1], memory_s, C.sea_calm_m_s, C.sea_max_gap_s, C.sea_separation_s)
+    return sea_state(t, p, t[-1], memory_s, C.sea_calm_m_s, C.sea_max_gap_s, C.sea_separation_s,
+                     C.sea_min_gusts)
 
 
 def _gust(t: np.ndarray, t0: float, amplitude_m: float, duration_s: float,
@@ -144,3 +145,12 @@ def test_a_gust_cut_by_the_first_fix_or_still_going_on_is_not_whole():
     assert got.gust_speed_m_s == pytest.approx(_read(t, whole).gust_speed_m_s)
     assert got.current_m_s > 0.12  # the one rising at the last fix, 0.3 m over 3 s
     assert _read(t, whole).current_m_s == 0.0
+
+
+def test_with_few_gusts_seen_the_fastest_counts_then_their_median():
+    t = np.arange(0.0, 80.0, 0.5)
+    slow, fast = _gust(t, 10.0, 0.06, 3.0), _gust(t, 25.0, 0.15, 3.0, (0.0, 1.0, 0.0))
+    two = _read(t, slow + fast)
+    assert two.gusts == 2 and two.gust_speed_m_s > 0.12  # the fastest: pi 150 mm / 3 s is 157
+    three = _read(t, slow + fast + _gust(t, 45.0, 0.06, 3.0, (0.0, 0.0, 1.0)))
+    assert three.gusts == C.sea_min_gusts == 3 and three.gust_speed_m_s < 0.07  # the median
