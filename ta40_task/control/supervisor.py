@@ -416,8 +416,8 @@ class Supervisor:
         hopeless = (sea.gusts >= c.sea_min_gusts
                     and sea.gust_speed_m_s > c.sea_abort_factor * c.sea_survivable_m_s)  # fmt: skip
         if hopeless or held_s >= c.sea_hold_budget_s:
-            return Verdict(Decision.ABORT, f"{why} ({_speed(sea)}); held {held_s:.0f} s at the "
-                                           "stand-off")  # fmt: skip
+            return Verdict(Decision.ABORT, f"{why} ({_speed(sea)}); held {held_s:.0f} s for "
+                                           "it")  # fmt: skip
         return Verdict(Decision.HOLD, why)
 
     def engaged_sea(self, sea: SeaState) -> Verdict:
