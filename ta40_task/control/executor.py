@@ -441,7 +441,8 @@ class Executor:
                     q, withdrawn = q_clear, True
             if verdict.decision is Decision.GO and withdrawn:
                 ref = program.poses[program.segments[retry_from].to]
-                T_goal = np.linalg.inv(T_pb) @ pose_in_panel(ref, self.cad)
+                T_panel_standoff = pose_in_panel(ref, self.cad)
+                T_goal = np.linalg.inv(T_pb) @ T_panel_standoff
                 sol = ik(T_goal @ np.linalg.inv(self.model.tool), q, self.model)
                 if not sol.ok:
                     why = f"back to the stand-off: {sol.reason}"
@@ -452,7 +453,7 @@ class Executor:
                 if status is not MotionStatus.OK:
                     return self._result(Cause.LIMITS, f"back to the stand-off: {status.value}",
                                         T_pb, i)  # fmt: skip
-                q, T_pb = self._checkpoint(sol.q, T_pb, pose_in_panel(ref, self.cad), mode)
+                q, T_pb = self._checkpoint(sol.q, T_pb, T_panel_standoff, mode)
                 withdrawn = False
             if verdict.decision is Decision.GO:
                 if robot.time_s > t0:
