@@ -48,7 +48,7 @@ from ta40_task.control.execution import (
 )
 from ta40_task.control.fixes import FixSource
 from ta40_task.control.plan_check import Collision, PlanChecker
-from ta40_task.control.segment import engages, run_fine_segment
+from ta40_task.control.segment import engages, run_fine_segment, shifted_by_float
 from ta40_task.control.supervisor import (
     Decision,
     EngagementMonitor,
@@ -181,12 +181,17 @@ class Executor:
                     return Streamed(verdict, traj.q[k], traj.qd[k])
         return Streamed(Verdict(Decision.GO), traj.q[-1])
 
-    def _stop(self, q: np.ndarray, qd: np.ndarray | None) -> np.ndarray:
+    def _stop(self, q: np.ndarray, qd: np.ndarray | None, follow: bool = False) -> np.ndarray:
         """Brake from the last command (positions (6,) rad, velocities (6,) rad/s; None is at
         rest) to rest, the joints in phase and within the servos' acceleration (``plan_stop``),
         so that the servos follow it and are at rest when it ends: a motion planned from rest
         while the arm still moves is one they cannot follow joint for joint (a gust back-off
         swung the tool 77 mm off its line). The joints' goal where it ends.
+
+        With ``follow`` (engaged: the attempt's float follower is working), what is braked is
+        the plan's motion; the float goes on being followed at every step, holding the press
+        the attempt left, since a vehicle that carries the interface across does not stop
+        with the arm.
 
         A joint that lags its command brakes from where its encoder has it (unless the
         encoders have jumped): it would otherwise go on pushing the tool into what stopped it.
@@ -201,10 +206,22 @@ class Executor:
             plan = plan_stop(q, qd, self.model, dt)
             if plan.ok:
                 traj = plan.trajectory
+                att = self._attempt if follow else None
+                offset0 = att.follower.offset_base_m.copy() if att is not None else None
+                q_prev = traj.q[0]
                 for k in range(1, len(traj.q)):
-                    self.robot.command_joints(traj.q[k], traj.qd[k])
+                    q_k, qd_k = traj.q[k], traj.qd[k]
+                    if att is not None:
+                        T_bt = fk(q_k, self.model) @ self.model.tool
+                        stroke = np.asarray(self.robot.read_tool().stroke_m, dtype=float)
+                        shifted = shifted_by_float(self.model, att.follower, stroke, T_bt, q_k,
+                                                   q_prev, offset0, att.press_m, None)  # fmt: skip
+                        if shifted is not q_k:
+                            q_k, qd_k = shifted, (shifted - q_prev) / dt
+                    self.robot.command_joints(q_k, qd_k)
                     self.robot.advance(dt)
-                q = traj.q[-1]
+                    q_prev = q_k
+                q = q_prev
         self.robot.command_joints(q)
         return q
 
@@ -396,8 +413,9 @@ class Executor:
                 if isinstance(result, BackOff):
                     t_back_off = self.robot.time_s
                     got = self._back_off_and_decide(
-                        result, program, retry_from, mode, i, p_work, turned=isinstance(seg, Turn)
-                    )
+                        result, program, retry_from, mode, i, p_work,
+                        turned=isinstance(seg, Turn), engaged=engaged,
+                    )  # fmt: skip
                     if isinstance(got, ExecutionResult):
                         return got
                     q, T_pb = got
@@ -476,14 +494,15 @@ class Executor:
 
     def _back_off_and_decide(
         self, back: BackOff, program: TaskProgram, retry_from: int | None, mode: Mode, i: int,
-        p_work: np.ndarray, turned: bool = False,
+        p_work: np.ndarray, turned: bool = False, engaged: bool = False,
     ):  # fmt: skip
         """Retreat to the stand-off, then retry or abort: ``(q, T_pb)`` re-localised at the
         stand-off for a retry from ``retry_from + 1``, or the aborted result. ``p_work`` (3,),
-        panel frame, m, is the step's working point, where the sea state is judged."""
+        panel frame, m, is the step's working point, where the sea state is judged;
+        ``engaged``: the back-off came from an engaged segment (see ``_retreat``)."""
         got = self._retreat(back.q, back.T_panel_base, program, retry_from, mode, i,
                             keep_rotation=turned, qd=back.qd,
-                            closing_m_s=back.closing_m_s)  # fmt: skip
+                            closing_m_s=back.closing_m_s, engaged=engaged)  # fmt: skip
         if isinstance(got, ExecutionResult):
             return got
         q, T_pb = got
@@ -515,13 +534,14 @@ class Executor:
 
     def _retreat(self, q, T_pb, program: TaskProgram, retry_from: int | None, mode: Mode,
                  i: int, keep_rotation: bool = False, qd=None,
-                 closing_m_s: float = 0.0):  # fmt: skip
+                 closing_m_s: float = 0.0, engaged: bool = False):  # fmt: skip
         """Stop (from the last command ``q``, ``qd``; see ``_stop``), then back off
         along the interface axis to the stand-off (the pose the attempt started from),
         jerk-limited, following the float, faster than the interface closes in
-        (``closing_m_s``): ``(q, T_pb)`` or a failed result."""
+        (``closing_m_s``): ``(q, T_pb)`` or a failed result. ``engaged``: the back-off came
+        from an engaged segment, whose float is followed while the arm brakes."""
         cfg = self.config
-        q = self._stop(q, qd)
+        q = self._stop(q, qd, follow=engaged)
         hold(self.robot, q, 2 * cfg.control_dt_s)
         to = program.segments[retry_from].to if retry_from is not None else None
         if to is None:

@@ -29,9 +29,10 @@ from scipy.spatial.transform import Rotation
 
 from ta40_task.control.execution import BackOff, Cause, Failure, LoopContext, Mode
 from ta40_task.control.supervisor import Decision, Phase, Verdict
-from ta40_task.kinematics import fk, ik
+from ta40_task.kinematics import RobotDescription, fk, ik
 from ta40_task.motion.blend import BLEND_HORIZON_STEPS, blend_weights, held
 from ta40_task.motion.cartesian import ik_path, plan_line
+from ta40_task.motion.compliance import FloatFollower
 from ta40_task.motion.trajectory import MotionStatus
 from ta40_task.panel.cad import PanelCAD
 from ta40_task.robot_interface import ToolReading
@@ -446,12 +447,8 @@ class _Follow:
             # to follow until it lifts off. In a bore or a funnel, the walls hold it: followed,
             # or the vehicle drags the float to its stops.
             stroke[:2] = 0.0
-        shift = self.follower.update(stroke, T_bt[:3, :3], press, realised) - self.offset0
-        if np.linalg.norm(shift) > 1e-6:
-            T_bt[:3, 3] += shift
-            sol = ik(T_bt @ self.tool_inv, self.q_prev, model)
-            if sol.ok:
-                q_cmd = sol.q
+        q_cmd = shifted_by_float(model, self.follower, stroke, T_bt, q_cmd, self.q_prev,
+                                 self.offset0, press, realised)  # fmt: skip
         # A retreat waits, the float follower working, while the interface holds the tool hard
         # across: pulling it out loaded is what jams it.
         across = float(np.hypot(*reading.stroke_m[:2]))
@@ -501,6 +498,31 @@ class _Follow:
                 self.ctx.supervisor.note(self.ctx.robot.time_s, self.phase, verdict)
                 return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
         return self.q_prev, self.T_pb
+
+
+def shifted_by_float(
+    model: RobotDescription,
+    follower: FloatFollower,
+    stroke_m: np.ndarray,
+    T_base_tool: np.ndarray,
+    q_cmd: np.ndarray,
+    q_prev: np.ndarray,
+    offset0_m: np.ndarray,
+    press_m: float | None,
+    realised_m: np.ndarray | None,
+) -> np.ndarray:
+    """The command ``q_cmd`` (6,) rad moved by what the float follower has taken up since
+    ``offset0_m`` (3,) m, base frame: its tool pose ``T_base_tool`` (4, 4) shifted by it and
+    solved near ``q_prev`` (6,) rad; ``q_cmd`` itself if the shifted pose has no solution.
+    ``stroke_m`` (3,) m, tool frame, ``press_m`` and ``realised_m`` are
+    ``FloatFollower.update``'s. ``T_base_tool`` is shifted in place."""
+    shift = follower.update(stroke_m, T_base_tool[:3, :3], press_m, realised_m) - offset0_m
+    if np.linalg.norm(shift) > 1e-6:
+        T_base_tool[:3, 3] += shift
+        sol = ik(T_base_tool @ np.linalg.inv(model.tool), q_prev, model)
+        if sol.ok:
+            return sol.q
+    return q_cmd
 
 
 def _in_interface(

@@ -8,6 +8,11 @@ across at 60 mm/s is followed within a few steps, where a camera fix lands 0.1 t
 Along the tool axis it acts only once the plan presses the tool against its stop, and then
 holds the float at the planned compression, within a band: the float's breakaway force, not the
 arm, keeps the tool seated while the vehicle moves.
+
+A float pushed far across (``surge_stroke_m``) means the vehicle is moving faster than the
+gentle law follows: a gust. The follower then takes a larger share each step, faster and with
+less smoothing (``surge_*``), so that its lag stays inside the float's travel up to gusts of
+about 0.2 m/s; below that stroke the gentle law alone acts.
 """
 
 from __future__ import annotations
@@ -31,6 +36,12 @@ class FloatFollowConfig:
             healthy servo lags its goal by a few millimetres at the tool).
         axial_band_m: Along the axis, stroke further than this from the planned press is
             corrected.
+        surge_stroke_m: A float pushed further than this across its axis is followed with the
+            surge settings below (the gentle ones lag a 0.2 m/s gust by 60 mm, past the float's
+            40 mm stop).
+        surge_gain: ... the share of the stroke taken up each step,
+        surge_max_speed_m_s: ... the fastest the goal may move,
+        surge_smoothing_s: ... and the time constant of each smoothing stage.
     """
 
     gain: float = 0.08
@@ -39,11 +50,17 @@ class FloatFollowConfig:
     smoothing_s: float = 0.05
     max_lead_m: float = 0.01
     axial_band_m: float = 0.006
+    surge_stroke_m: float = 0.012
+    surge_gain: float = 0.25
+    surge_max_speed_m_s: float = 0.4
+    surge_smoothing_s: float = 0.02
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.gain <= 1.0:
-            raise ValueError(f"gain: expected 0 < gain <= 1, got {self.gain}")
-        for name in ("deadband_m", "max_speed_m_s", "smoothing_s", "max_lead_m", "axial_band_m"):
+        for name in ("gain", "surge_gain"):
+            if not 0.0 < getattr(self, name) <= 1.0:
+                raise ValueError(f"{name}: expected 0 < {name} <= 1, got {getattr(self, name)}")
+        for name in ("deadband_m", "max_speed_m_s", "smoothing_s", "max_lead_m", "axial_band_m",
+                     "surge_stroke_m", "surge_max_speed_m_s", "surge_smoothing_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
 
@@ -89,8 +106,13 @@ class FloatFollower:
         c = self.config
         s = np.asarray(stroke_m, dtype=float)
         err = np.zeros(3)
-        if np.hypot(s[0], s[1]) > c.deadband_m:
+        across = float(np.hypot(s[0], s[1]))
+        if across > c.deadband_m:
             err[:2] = s[:2]
+        surge = across > c.surge_stroke_m
+        gain = c.surge_gain if surge else c.gain
+        speed = c.surge_max_speed_m_s if surge else c.max_speed_m_s
+        smoothing = c.surge_smoothing_s if surge else c.smoothing_s
         if press_m is not None:
             # Hold the planned compression: the float, not the arm, presses the tool on.
             off = s[2] + max(press_m, 0.0)
@@ -98,8 +120,8 @@ class FloatFollower:
                 err[2] = off - np.sign(off) * c.axial_band_m
         # An integrator on the stroke, rate-limited, then two first-order stages: the readings'
         # noise and quantum steps must not become jerks the arm's limits forbid.
-        step = c.gain * (np.asarray(R_base_tool, dtype=float) @ err)
-        limit = c.max_speed_m_s * self.dt_s
+        step = gain * (np.asarray(R_base_tool, dtype=float) @ err)
+        limit = speed * self.dt_s
         n = float(np.linalg.norm(step))
         if n > limit:
             step *= limit / n
@@ -109,7 +131,7 @@ class FloatFollower:
             n = float(np.linalg.norm(lead))
             if n > c.max_lead_m:
                 self._raw = self._raw - lead * (1.0 - c.max_lead_m / n)
-        k = 1.0 - np.exp(-self.dt_s / c.smoothing_s)
+        k = 1.0 - np.exp(-self.dt_s / smoothing)
         self._mid = self._mid + k * (self._raw - self._mid)
         self.offset_base_m = self.offset_base_m + k * (self._mid - self.offset_base_m)
         return self.offset_base_m.copy()

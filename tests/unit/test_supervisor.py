@@ -16,6 +16,7 @@ from ta40_task.control.supervisor import (
     drift_velocity,
 )
 from ta40_task.motion.compliance import FloatFollowConfig, FloatFollower
+from ta40_task.panel.interfaces import ToolCompliance
 from ta40_task.robot_interface import ToolReading
 
 CFG = SupervisorConfig()
@@ -268,19 +269,25 @@ def test_bad_rules_are_refused_by_name():
         Supervisor(CFG, retries=-1)
     with pytest.raises(ValueError, match="gain"):
         FloatFollowConfig(gain=1.5)
+    with pytest.raises(ValueError, match="surge_gain"):
+        FloatFollowConfig(surge_gain=0.0)
+    with pytest.raises(ValueError, match="surge_stroke_m"):
+        FloatFollowConfig(surge_stroke_m=-0.01)
 
 
 # --- the float follower -------------------------------------------------------------------------
 
 
-def _follow(true_offset_m: np.ndarray, press_m, steps: int, R=None):
-    """A stiff interface holding the tool at ``true_offset_m`` (base frame) from where the arm
-    put the float's centre: the stroke is what the follower has not yet taken up."""
+def _follow(true_offset_m, press_m, steps: int, R=None, cfg=None):
+    """A stiff interface holding the tool at ``true_offset_m`` (base frame; or a function of
+    the step giving it) from where the arm put the float's centre: the stroke is what the
+    follower has not yet taken up."""
     R = np.eye(3) if R is None else R
-    f = FloatFollower(FloatFollowConfig(), 1 / 60)
+    f = FloatFollower(FloatFollowConfig() if cfg is None else cfg, 1 / 60)
+    at = true_offset_m if callable(true_offset_m) else (lambda k: true_offset_m)
     strokes = []
-    for _ in range(steps):
-        stroke_tool = R.T @ (true_offset_m - f.offset_base_m)
+    for k in range(steps):
+        stroke_tool = R.T @ (at(k) - f.offset_base_m)
         strokes.append(stroke_tool)
         f.update(stroke_tool, R, press_m)
     return f, np.array(strokes)
@@ -302,8 +309,45 @@ def test_follower_centres_a_lateral_offset_smoothly():
 
 def test_follower_moves_no_faster_than_its_limit():
     cfg = FloatFollowConfig()
-    f, _ = _follow(np.array([0.3, 0.0, 0.0]), None, 10)
+    f, _ = _follow(np.array([0.3, 0.0, 0.0]), None, 10)  # far across: the surge settings
+    assert np.linalg.norm(f.offset_base_m) <= 10 * cfg.surge_max_speed_m_s / 60 + 1e-12
+    f, _ = _follow(np.array([0.0, 0.0, -0.3]), 0.0, 10)  # along the axis: the gentle ones
     assert np.linalg.norm(f.offset_base_m) <= 10 * cfg.max_speed_m_s / 60 + 1e-12
+
+
+def _gust(amplitude_m: float, duration_s: float):
+    """A raised-cosine gust across the tool (the drift model's pulse), as a function of the
+    control step: the base frame offset (3,) m the interface carries the tool to."""
+
+    def at(k: int) -> np.ndarray:
+        t = min(k / 60, duration_s)
+        return np.array([0.0, amplitude_m * 0.5 * (1 - np.cos(2 * np.pi * t / duration_s)), 0])
+
+    return at
+
+
+@pytest.mark.parametrize("amplitude_m", [0.06, 0.2])
+def test_follower_keeps_a_strong_gust_inside_the_float(amplitude_m):
+    """A 3 s gust of 200 mm peaks at 0.21 m/s: the gentle law alone lags it past the float's
+    40 mm stop; with the surge settings the float keeps a quarter of its travel spare."""
+    travel = ToolCompliance().lateral_travel_m
+    _, strokes = _follow(_gust(amplitude_m, 3.0), None, 240)
+    assert np.abs(strokes[:, 1]).max() < 0.75 * travel
+    gentle = FloatFollowConfig(surge_stroke_m=1.0)
+    _, strokes = _follow(_gust(amplitude_m, 3.0), None, 240, cfg=gentle)
+    if amplitude_m > 0.1:
+        assert np.abs(strokes[:, 1]).max() > travel
+
+
+def test_follower_surge_settings_act_only_far_across():
+    """Below ``surge_stroke_m`` the gentle law alone acts: the same offsets, bit for bit."""
+    cfg = FloatFollowConfig()
+    slow = FloatFollowConfig(surge_gain=0.5, surge_max_speed_m_s=1.0, surge_smoothing_s=0.01)
+    small = _gust(0.02, 6.0)  # peaks at 10 mm/s: a few millimetres of stroke
+    a, sa = _follow(small, None, 400, cfg=cfg)
+    b, _ = _follow(small, None, 400, cfg=slow)
+    assert np.hypot(sa[:, 0], sa[:, 1]).max() < cfg.surge_stroke_m
+    np.testing.assert_array_equal(a.offset_base_m, b.offset_base_m)
 
 
 def test_follower_holds_the_planned_press_both_ways():
