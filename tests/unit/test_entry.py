@@ -17,6 +17,7 @@ from ta40_task.control.supervisor import Decision, EngagementMonitor, Phase, Sup
 from ta40_task.kinematics import fk
 from ta40_task.kinematics.robot import TA40
 from ta40_task.motion.compliance import FloatFollower
+from ta40_task.motion.joint import plan_stop
 from ta40_task.robot_interface import ToolReading
 from ta40_task.tasks.survey_plan import Q_REF
 
@@ -142,3 +143,41 @@ def test_no_interface_is_entered_once_a_seat_has_shown_the_camera_mount_knocked(
     np.testing.assert_array_equal(got.q, Q_REF)
     assert robot.time_s == 0.0  # refused before anything moved or waited
     assert ex.supervisor_log[-1].decision is Decision.ABORT
+
+
+class _Carried(_Arm):
+    """Its tool held by an interface that the vehicle carries across at ``speed_m_s`` along the
+    base's y axis: the float's stroke is where the interface holds the tool, from the arm's
+    tool, in the tool frame."""
+
+    def __init__(self, speed_m_s: float):
+        super().__init__()
+        self.speed_m_s = speed_m_s
+        self.p0 = (fk(Q_REF, TA40) @ TA40.tool)[:3, 3]
+
+    def read_tool(self):
+        T_bt = fk(self.q, TA40) @ TA40.tool
+        p_held = self.p0 + np.array([0.0, self.speed_m_s * self.time_s, 0.0])
+        return ToolReading(T_bt[:3, :3].T @ (p_held - T_bt[:3, 3]), np.zeros(6), self.time_s)
+
+
+@pytest.mark.parametrize("follow", [False, True])
+def test_an_engaged_brake_goes_on_following_the_float(follow):
+    """Braking a turn (the wrist at 1 rad/s) while a gust carries the interface across at
+    0.15 m/s: engaged, the plan's motion is braked and the float still followed, so that it
+    takes up less than the vehicle moved; not engaged, the brake is the plan's alone."""
+    robot = _Carried(0.15)
+    _, ex = _context(robot, _Fixes(robot, np.eye(4)))
+    qd = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    q = ex._stop(Q_REF.copy(), qd, follow=follow)
+    moved_m = robot.speed_m_s * robot.time_s
+    assert moved_m > 0.03  # the brake takes long enough for the float to matter
+    across = float(np.hypot(*robot.read_tool().stroke_m[:2]))
+    np.testing.assert_array_equal(robot.q, q)
+    p_tool = (fk(q, TA40) @ TA40.tool)[:3, 3]
+    if follow:
+        assert across < 0.5 * moved_m and p_tool[1] - robot.p0[1] > 0.5 * moved_m
+    else:  # the arm ends where the plan's brake puts it, and the float took the gust up
+        stop = plan_stop(Q_REF, qd, TA40, ex.config.control_dt_s).trajectory
+        np.testing.assert_array_equal(q, stop.q[-1])
+        assert across > 0.7 * moved_m
