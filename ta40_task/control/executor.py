@@ -539,7 +539,9 @@ class Executor:
         along the interface axis to the stand-off (the pose the attempt started from),
         jerk-limited, following the float, faster than the interface closes in
         (``closing_m_s``): ``(q, T_pb)`` or a failed result. ``engaged``: the back-off came
-        from an engaged segment, whose float is followed while the arm brakes."""
+        from an engaged segment, whose float is followed while the arm brakes; if a gust has
+        pushed that float far across (``FloatFollower.surged``), the retreat goes at
+        ``retreat_max_speed_m_s``."""
         cfg = self.config
         q = self._stop(q, qd, follow=engaged)
         hold(self.robot, q, 2 * cfg.control_dt_s)
@@ -549,7 +551,11 @@ class Executor:
         T_goal = pose_in_panel(program.poses[to], self.cad)
         if keep_rotation:  # a turned tool leaves as it is: turning back would turn the valve
             T_goal[:3, :3] = (T_pb @ fk(q, self.model) @ self.model.tool)[:3, :3]
-        seg = Line(type="line", to=to, speed_m_s=cfg.retreat_speed(closing_m_s),
+        speed = cfg.retreat_speed(closing_m_s)
+        if engaged and self._attempt.follower.surged:
+            # A gust has carried the interface across: out before the next one comes.
+            speed = cfg.retreat_max_speed_m_s
+        seg = Line(type="line", to=to, speed_m_s=speed,
                    accel_m_s2=cfg.retreat_accel_m_s2, jerk_m_s3=cfg.retreat_jerk_m_s3,
                    track_period_s=0.6 if mode is Mode.CLOSED else 0.0)  # fmt: skip
         got = self._fine_segment(i, seg, program, q, T_pb, mode, retreat=True, T_goal=T_goal)

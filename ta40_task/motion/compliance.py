@@ -78,6 +78,9 @@ class FloatFollower:
         self.dt_s = dt_s
         self.offset_base_m = np.zeros(3)
         """The goal's offset so far, shape (3,), metres, base frame."""
+        self.surged = False
+        """Whether any reading so far was followed with the surge settings (a gust pushed the
+        float far across)."""
         self._raw = np.zeros(3)
         self._mid = np.zeros(3)
 
@@ -110,6 +113,7 @@ class FloatFollower:
         if across > c.deadband_m:
             err[:2] = s[:2]
         surge = across > c.surge_stroke_m
+        self.surged = self.surged or surge
         gain = c.surge_gain if surge else c.gain
         speed = c.surge_max_speed_m_s if surge else c.max_speed_m_s
         smoothing = c.surge_smoothing_s if surge else c.smoothing_s
