@@ -331,8 +331,9 @@ def test_follower_keeps_a_strong_gust_inside_the_float(amplitude_m):
     """A 3 s gust of 200 mm peaks at 0.21 m/s: the gentle law alone lags it past the float's
     40 mm stop; with the surge settings the float keeps a quarter of its travel spare."""
     travel = ToolCompliance().lateral_travel_m
-    _, strokes = _follow(_gust(amplitude_m, 3.0), None, 240)
+    f, strokes = _follow(_gust(amplitude_m, 3.0), None, 240)
     assert np.abs(strokes[:, 1]).max() < 0.75 * travel
+    assert f.surged  # what makes a back-off leave at once
     gentle = FloatFollowConfig(surge_stroke_m=1.0)
     _, strokes = _follow(_gust(amplitude_m, 3.0), None, 240, cfg=gentle)
     if amplitude_m > 0.1:
@@ -348,6 +349,7 @@ def test_follower_surge_settings_act_only_far_across():
     b, _ = _follow(small, None, 400, cfg=slow)
     assert np.hypot(sa[:, 0], sa[:, 1]).max() < cfg.surge_stroke_m
     np.testing.assert_array_equal(a.offset_base_m, b.offset_base_m)
+    assert not a.surged
 
 
 def test_follower_holds_the_planned_press_both_ways():
