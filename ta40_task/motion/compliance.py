@@ -9,10 +9,11 @@ Along the tool axis it acts only once the plan presses the tool against its stop
 holds the float at the planned compression, within a band: the float's breakaway force, not the
 arm, keeps the tool seated while the vehicle moves.
 
-A float pushed far across (``surge_stroke_m``) means the vehicle is moving faster than the
-gentle law follows: a gust. The follower then takes a larger share each step, faster and with
-less smoothing (``surge_*``), so that its lag stays inside the float's travel up to gusts of
-about 0.2 m/s; below that stroke the gentle law alone acts.
+A float pushed far from where it should be (``surge_stroke_m``: across, or along the axis
+beyond its band) means the vehicle is moving faster than the gentle law follows: a gust. The
+follower then takes a larger share each step, faster and with less smoothing (``surge_*``), so
+that its lag stays inside the float's travel up to gusts of about 0.2 m/s; below that stroke
+the gentle law alone acts.
 """
 
 from __future__ import annotations
@@ -36,8 +37,9 @@ class FloatFollowConfig:
             healthy servo lags its goal by a few millimetres at the tool).
         axial_band_m: Along the axis, stroke further than this from the planned press is
             corrected.
-        surge_stroke_m: A float pushed further than this across its axis is followed with the
-            surge settings below (the gentle ones lag a 0.2 m/s gust by 60 mm, past the float's
+        surge_stroke_m: A float further than this from where it should be (across its axis, and
+            along it past ``axial_band_m`` while a press is held) is followed with the surge
+            settings below (the gentle ones lag a 0.2 m/s gust by 60 mm, past the float's
             40 mm stop).
         surge_gain: ... the share of the stroke taken up each step,
         surge_max_speed_m_s: ... the fastest the goal may move,
@@ -112,16 +114,16 @@ class FloatFollower:
         across = float(np.hypot(s[0], s[1]))
         if across > c.deadband_m:
             err[:2] = s[:2]
-        surge = across > c.surge_stroke_m
-        self.surged = self.surged or surge
-        gain = c.surge_gain if surge else c.gain
-        speed = c.surge_max_speed_m_s if surge else c.max_speed_m_s
-        smoothing = c.surge_smoothing_s if surge else c.smoothing_s
         if press_m is not None:
             # Hold the planned compression: the float, not the arm, presses the tool on.
             off = s[2] + max(press_m, 0.0)
             if abs(off) > c.axial_band_m:
                 err[2] = off - np.sign(off) * c.axial_band_m
+        surge = float(np.linalg.norm(err)) > c.surge_stroke_m
+        self.surged = self.surged or surge
+        gain = c.surge_gain if surge else c.gain
+        speed = c.surge_max_speed_m_s if surge else c.max_speed_m_s
+        smoothing = c.surge_smoothing_s if surge else c.smoothing_s
         # An integrator on the stroke, rate-limited, then two first-order stages: the readings'
         # noise and quantum steps must not become jerks the arm's limits forbid.
         step = gain * (np.asarray(R_base_tool, dtype=float) @ err)

@@ -311,8 +311,11 @@ def test_follower_moves_no_faster_than_its_limit():
     cfg = FloatFollowConfig()
     f, _ = _follow(np.array([0.3, 0.0, 0.0]), None, 10)  # far across: the surge settings
     assert np.linalg.norm(f.offset_base_m) <= 10 * cfg.surge_max_speed_m_s / 60 + 1e-12
-    f, _ = _follow(np.array([0.0, 0.0, -0.3]), 0.0, 10)  # along the axis: the gentle ones
-    assert np.linalg.norm(f.offset_base_m) <= 10 * cfg.max_speed_m_s / 60 + 1e-12
+    f, _ = _follow(np.array([0.0, 0.0, -0.3]), 0.0, 10)  # along the axis, too
+    assert np.linalg.norm(f.offset_base_m) <= 10 * cfg.surge_max_speed_m_s / 60 + 1e-12
+    gentle = FloatFollowConfig(surge_stroke_m=1.0)
+    f, _ = _follow(np.array([0.3, 0.0, 0.0]), None, 10, cfg=gentle)
+    assert np.linalg.norm(f.offset_base_m) <= 10 * gentle.max_speed_m_s / 60 + 1e-12
 
 
 def _gust(amplitude_m: float, duration_s: float):
@@ -338,6 +341,17 @@ def test_follower_keeps_a_strong_gust_inside_the_float(amplitude_m):
     _, strokes = _follow(_gust(amplitude_m, 3.0), None, 240, cfg=gentle)
     if amplitude_m > 0.1:
         assert np.abs(strokes[:, 1]).max() > travel
+
+
+def test_a_float_pushed_far_along_the_axis_is_followed_with_the_surge_settings():
+    """A gust that closes the vehicle in on a held press compresses the float past its band:
+    that too is followed fast (the gentle law lets it reach the float's stop)."""
+    pushed = np.array([0.0, 0.0, -0.030 - FloatFollowConfig().axial_band_m])
+    f, strokes = _follow(pushed, 0.0, 30)
+    g, gentle = _follow(pushed, 0.0, 30, cfg=FloatFollowConfig(surge_stroke_m=1.0))
+    assert f.surged and not g.surged
+    # A tenth of a second on, the surge settings have taken up over twice what the gentle did.
+    assert 36.0 + 1e3 * strokes[6, 2] > 2 * (36.0 + 1e3 * gentle[6, 2])
 
 
 def test_follower_surge_settings_act_only_far_across():
