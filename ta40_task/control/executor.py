@@ -208,14 +208,16 @@ class Executor:
                 traj = plan.trajectory
                 att = self._attempt if follow else None
                 offset0 = att.follower.offset_base_m.copy() if att is not None else None
+                tool_inv = np.linalg.inv(self.model.tool)
                 q_prev = traj.q[0]
                 for k in range(1, len(traj.q)):
                     q_k, qd_k = traj.q[k], traj.qd[k]
                     if att is not None:
                         T_bt = fk(q_k, self.model) @ self.model.tool
                         stroke = np.asarray(self.robot.read_tool().stroke_m, dtype=float)
-                        shifted = shifted_by_float(self.model, att.follower, stroke, T_bt, q_k,
-                                                   q_prev, offset0, att.press_m, None)  # fmt: skip
+                        shifted = shifted_by_float(self.model, tool_inv, att.follower, stroke,
+                                                   T_bt, q_k, q_prev, offset0, att.press_m,
+                                                   None)  # fmt: skip
                         if shifted is not q_k:
                             q_k, qd_k = shifted, (shifted - q_prev) / dt
                     self.robot.command_joints(q_k, qd_k)

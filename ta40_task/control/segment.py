@@ -447,8 +447,8 @@ class _Follow:
             # to follow until it lifts off. In a bore or a funnel, the walls hold it: followed,
             # or the vehicle drags the float to its stops.
             stroke[:2] = 0.0
-        q_cmd = shifted_by_float(model, self.follower, stroke, T_bt, q_cmd, self.q_prev,
-                                 self.offset0, press, realised)  # fmt: skip
+        q_cmd = shifted_by_float(model, self.tool_inv, self.follower, stroke, T_bt, q_cmd,
+                                 self.q_prev, self.offset0, press, realised)  # fmt: skip
         # A retreat waits, the float follower working, while the interface holds the tool hard
         # across: pulling it out loaded is what jams it.
         across = float(np.hypot(*reading.stroke_m[:2]))
@@ -502,6 +502,7 @@ class _Follow:
 
 def shifted_by_float(
     model: RobotDescription,
+    tool_inv: np.ndarray,
     follower: FloatFollower,
     stroke_m: np.ndarray,
     T_base_tool: np.ndarray,
@@ -513,13 +514,15 @@ def shifted_by_float(
 ) -> np.ndarray:
     """The command ``q_cmd`` (6,) rad moved by what the float follower has taken up since
     ``offset0_m`` (3,) m, base frame: its tool pose ``T_base_tool`` (4, 4) shifted by it and
-    solved near ``q_prev`` (6,) rad; ``q_cmd`` itself if the shifted pose has no solution.
+    solved near ``q_prev`` (6,) rad; ``q_cmd`` itself (the same object) if nothing was taken
+    up or the shifted pose has no solution. ``tool_inv`` (4, 4) is ``inv(model.tool)``;
     ``stroke_m`` (3,) m, tool frame, ``press_m`` and ``realised_m`` are
-    ``FloatFollower.update``'s. ``T_base_tool`` is shifted in place."""
+    ``FloatFollower.update``'s."""
     shift = follower.update(stroke_m, T_base_tool[:3, :3], press_m, realised_m) - offset0_m
     if np.linalg.norm(shift) > 1e-6:
-        T_base_tool[:3, 3] += shift
-        sol = ik(T_base_tool @ np.linalg.inv(model.tool), q_prev, model)
+        T = T_base_tool.copy()
+        T[:3, 3] += shift
+        sol = ik(T @ tool_inv, q_prev, model)
         if sol.ok:
             return sol.q
     return q_cmd
