@@ -332,7 +332,7 @@ class Executor:
         first = retry_from = watch = None
         t_back_off: float | None = None
         p_work = None
-        watched = False  # the sea watched from a stand-off this run
+        watched = False  # the sea watched this run (from the survey pose, or a stand-off)
         i = 0
         while i < len(program.segments):
             if i == stop:  # a step begins: its own engagement, stand-off and retries
@@ -348,6 +348,17 @@ class Executor:
                     p_work = _end_in_panel(program.segments[first], program, self.cad)[:3, 3]
                 t_back_off = None
                 self._sup.new_step()
+                if i == 0 and first is not None and retry_from is not None and (
+                    mode is Mode.CLOSED
+                ):
+                    # Before the arm first moves towards the panel, from the survey pose: a
+                    # gust of an unknown sea can throw the vehicle further than a stand-off.
+                    got = self._watch_sea(q, T_pb, p_work, True, i, q_clear, program,
+                                          retry_from, mode, at_clear=True)  # fmt: skip
+                    if isinstance(got, ExecutionResult):
+                        return got
+                    q, T_pb = got
+                    watched = True
             seg = program.segments[i]
             if i == watch and mode is Mode.CLOSED and retry_from is not None:
                 # From the stand-off: not before the sea allows it.
@@ -432,8 +443,9 @@ class Executor:
     def _watch_sea(
         self, q: np.ndarray, T_pb: np.ndarray, p_work: np.ndarray, first: bool, i: int,
         q_clear: np.ndarray, program: TaskProgram, retry_from: int, mode: Mode,
+        at_clear: bool = False,
     ) -> tuple[np.ndarray, np.ndarray] | ExecutionResult:  # fmt: skip
-        """Hold at the stand-off, re-localising, until the sea state allows an approach
+        """Hold, re-localising, until the sea state allows an approach
         (``Supervisor.sea_watch``): ``(q, T_pb)`` to go on from, or the aborted result (cause
         ``SEA_STATE``) once the watch's budget is spent.
 
@@ -441,12 +453,14 @@ class Executor:
         (joints, rad: the survey pose, in free water), since a gust that strong can throw the
         vehicle further than the stand-off's clearance; it comes back to the stand-off
         (``program.segments[retry_from]``), re-localised, when the sea allows an approach.
+        ``at_clear``: the arm is at ``q_clear`` already and the program's own move takes it to
+        the stand-off once the sea allows (the first watch, before any move towards the panel).
         """
         cfg, fs, sup, robot = self.config, self.fix_source, self._sup, self.robot
         c = cfg.supervisor
         t0 = robot.time_s
         last_reason = None
-        withdrawn = False
+        withdrawn = at_clear
         while True:
             sea = fs.sea_state(p_work, c)
             verdict = sup.sea_watch(sea, robot.time_s - t0, first)
@@ -459,7 +473,7 @@ class Executor:
                     why = "withdrawn to the survey pose while the sea is too fast"
                     sup.note(robot.time_s, Phase.HOLD, Verdict(Decision.HOLD, why))
                     q, withdrawn = q_clear, True
-            if verdict.decision is Decision.GO and withdrawn:
+            if verdict.decision is Decision.GO and withdrawn and not at_clear:
                 ref = program.poses[program.segments[retry_from].to]
                 T_panel_standoff = pose_in_panel(ref, self.cad)
                 T_goal = np.linalg.inv(T_pb) @ T_panel_standoff

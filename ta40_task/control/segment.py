@@ -30,7 +30,13 @@ from scipy.spatial.transform import Rotation
 from ta40_task.control.execution import BackOff, Cause, Failure, LoopContext, Mode
 from ta40_task.control.supervisor import Decision, Phase, Verdict
 from ta40_task.kinematics import RobotDescription, fk, ik
-from ta40_task.motion.blend import BLEND_HORIZON_STEPS, blend_weights, held
+from ta40_task.motion.blend import (
+    BLEND_CHECK_SHARE,
+    BLEND_HORIZON_STEPS,
+    blend_model,
+    blend_weights,
+    held,
+)
 from ta40_task.motion.cartesian import ik_path, plan_line
 from ta40_task.motion.compliance import FloatFollower
 from ta40_task.motion.trajectory import MotionStatus
@@ -84,7 +90,8 @@ def run_fine_segment(
         ``(q, T_panel_base)`` where it ended, the back-off the supervisor called, or the
         failure.
     """
-    planned = _plan(ctx, i, seg, program, q, T_pb, mode, engaged or near, retreat, T_goal)
+    planned = _plan(ctx, i, seg, program, q, T_pb, mode, engaged or near, retreat, T_goal,
+                    shared=engaged and not retreat)
     if not isinstance(planned, _Planned):
         return planned
     return _Follow(ctx, i, seg, program, q, T_pb, mode, planned, engaged, near, retreat).run()
@@ -123,10 +130,18 @@ class _Planned:
     track_s: float
 
 
-def _plan(ctx, i, seg, program, q, T_pb, mode, touching_backs_off, retreat, T_goal):
+def _plan(ctx, i, seg, program, q, T_pb, mode, touching_backs_off, retreat, T_goal, *,
+          shared: bool):
     """The segment's ``_Planned``, checked against the site at the estimate; else the
-    back-off (touching at its start) or the failure."""
+    back-off (touching at its start) or the failure.
+
+    An engaged segment (``shared``: the float follower rides on it) is checked within the
+    blends' share of the joint limits (``blend_model``), so that the follower's corrections
+    keep the sum within them; a line's jerk and acceleration are first taken down by that
+    share (at an engagement's slow speeds the joints' jerk follows the tool's), so that it
+    keeps its speed. A retreat uses the whole of the limits: getting out comes first."""
     cad, model, dt = ctx.cad, ctx.model, ctx.config.control_dt_s
+    timing = blend_model(model) if shared else model
     T_base_tool0 = fk(q, model) @ model.tool
     T_panel_start = T_pb @ T_base_tool0
     if isinstance(seg, Line):
@@ -136,7 +151,9 @@ def _plan(ctx, i, seg, program, q, T_pb, mode, touching_backs_off, retreat, T_go
         if seg.press_m > 0:
             along = T_panel_goal[:3, 3] - T_panel_start[:3, 3]
             T_panel_goal[:3, 3] += seg.press_m * along / max(np.linalg.norm(along), 1e-9)
-        speed = dict(speed_m_s=seg.speed_m_s, accel_m_s2=seg.accel_m_s2, jerk_m_s3=seg.jerk_m_s3)
+        share = BLEND_CHECK_SHARE if shared else 1.0
+        speed = dict(speed_m_s=seg.speed_m_s, accel_m_s2=share * seg.accel_m_s2,
+                     jerk_m_s3=share * seg.jerk_m_s3)  # fmt: skip
         fixes = sorted(seg.relocalise_at_m) if mode is Mode.CLOSED else []
     elif isinstance(seg, ToolPath):
         T_panel_goal = path_in_panel(seg, cad)[-1]
@@ -152,9 +169,9 @@ def _plan(ctx, i, seg, program, q, T_pb, mode, touching_backs_off, retreat, T_go
         pose_dist = 0.0
     track = seg.track_period_s if mode is Mode.CLOSED else 0.0
     if isinstance(seg, ToolPath):  # re-mapped with this estimate, re-timed in the limits
-        plan = plan_tool_path(seg, cad, model, np.linalg.inv(T_pb), q, dt)
+        plan = plan_tool_path(seg, cad, timing, np.linalg.inv(T_pb), q, dt)
     else:
-        plan = plan_line(T_base_tool0, np.linalg.inv(T_pb) @ T_panel_goal, q, model, dt,
+        plan = plan_line(T_base_tool0, np.linalg.inv(T_pb) @ T_panel_goal, q, timing, dt,
                          **speed)  # fmt: skip
     if not plan.ok:
         cause = Cause.UNREACHABLE if plan.status is MotionStatus.UNREACHABLE else Cause.LIMITS

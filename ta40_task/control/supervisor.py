@@ -133,11 +133,11 @@ class SupervisorConfig:
             stop. (With the gate off, surge gusts of 120 mm, 126 mm/s at their peak, damaged 0
             of 10 episodes of ``hot_stab_surge``, and 160 mm gusts 4 of 10, seeds 7200: the
             float ran out of stroke across the axis.)
-        sea_watch_s: Before its first approach the arm watches the sea from the stand-off until
-            it has seen ``sea_min_gusts`` gusts or this long, re-localising: a gust's effect must
-            be seen before the tool is near.
+        sea_watch_s: Before the arm first moves towards the panel it watches the sea from the
+            survey pose until it has seen ``sea_min_gusts`` gusts or this long, re-localising:
+            a gust's effect must be seen before the tool is near.
         sea_min_gusts: ... the gusts that make the estimate (their median speed) worth trusting.
-        sea_hold_budget_s: Longest wait at the stand-off (watch included) for a survivable sea
+        sea_hold_budget_s: Longest wait (watch included) for a survivable sea
             before the task is aborted (cause ``sea_state``).
         sea_abort_factor: Gusts this many times faster than the survivable, seen in
             ``sea_min_gusts`` whole gusts, abort at once: no lull will do, and the arm is safer

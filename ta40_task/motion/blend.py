@@ -22,8 +22,8 @@ BLEND_STRETCH = 1.25
 BLEND_LIMIT_SHARE = 0.6
 """Share of each joint limit a correction may first plan to use (the path uses the rest)."""
 BLEND_CHECK_SHARE = 0.8
-"""Share of each joint limit a correction's blend may use in all (the float follower's
-corrections ride on top of it)."""
+"""Share of each joint limit a correction's blend, or an engaged segment's plan, may use in all
+(the float follower's corrections ride on top of it)."""
 BLEND_HORIZON_STEPS = 600
 """Steps ahead (10 s at 60 Hz) over which a correction's plan is laid out: past a path's end
 its last sample is held, so that a blend can run on there without stopping the arm dead."""
@@ -38,9 +38,9 @@ def held(q: np.ndarray, length: int) -> np.ndarray:
 
 
 def blend_model(model: RobotDescription) -> RobotDescription:
-    """The model with the limits a blend may use: a share (``BLEND_CHECK_SHARE``) of each is
-    kept free for the float follower, which rides on every command while the tool is
-    engaged."""
+    """The model with the limits a blend, or an engaged segment's plan, may use: a share
+    (``BLEND_CHECK_SHARE``) of each is kept free for the float follower, which rides on every
+    command while the tool is engaged."""
     m = model
     share = BLEND_CHECK_SHARE
     return dataclasses.replace(

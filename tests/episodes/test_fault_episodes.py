@@ -4,8 +4,9 @@ arm clear of the panel). Every episode runs under the world's truth seal (``sim/
 read of the ground truth by the closed loop would fail it, through every fault, back-off, retry
 and abort, and only the simulator's own scoring opens the truth.
 
-Onsets are placed on seed 1's timeline (survey fix at 0.7 s, at the stand-off from 6.4 s, where
-the sea is watched until 40.9 s; entered at about 47 s, seated by about 53.5 s). Faults whose
+Onsets are placed on seed 1's timeline (survey fix at 0.7 s; the sea watched from the survey
+pose from 1.1 s to 41.0 s; in transit to the stand-off until 44.7 s, re-localised there, then
+approaching from 46.5 s; entered at about 49.6 s, seated by about 56 s). Faults whose
 windows do not overlap share an episode, to keep the suite short; each is checked in its own
 window.
 """
@@ -62,8 +63,8 @@ def cameras_lamps_encoder() -> EpisodeRecord:
         {
             "camera_blackout": {"start_s": 6.5, "duration_s": 1.5, "cameras": "both"},
             "lamp_failure": {"start_s": 9.3, "side": "port"},
-            # Inside the engagement (entered at about 47 s, seated by about 53.5 s); at the
-            # stand-off the jump reads as a vehicle lurch, and the sea watch holds for it.
+            # Inside the engagement (entered at about 49.6 s, seated by about 56 s); during the
+            # watch the jump reads as a vehicle lurch, and the watch holds for it.
             "encoder_glitch": {"start_s": 52.0, "duration_s": 1.0, "joint": 1, "mode": "jump"},
         }
     )
@@ -73,7 +74,8 @@ def cameras_lamps_encoder() -> EpisodeRecord:
 def frozen_then_gusts() -> EpisodeRecord:
     return episode(
         {
-            "frozen_frame": {"start_s": 6.5, "duration_s": 2.0, "cameras": "left"},
+            # From the transit on: the stand-off's fix finds the frame of the survey pose.
+            "frozen_frame": {"start_s": 42.0, "duration_s": 3.5, "cameras": "left"},
             "gusts": {"start_s": 43.5, "duration_s": 10.0, "rate_per_min": 12.0,
                       "amplitude_mm": 60.0, "gust_duration_s": 3.0},
         }
@@ -116,7 +118,7 @@ def test_gusts_stop_the_entry_and_the_tool_leaves_before_it_is_loaded(frozen_the
 
 @pytest.fixture(scope="module")
 def servo_in_transit() -> EpisodeRecord:
-    return episode({"servo_degradation": {"start_s": 1.5, "duration_s": 4.0, "joint": 3,
+    return episode({"servo_degradation": {"start_s": 41.5, "duration_s": 4.0, "joint": 3,
                                           "gain_factor": 0.2}})  # fmt: skip
 
 
@@ -129,8 +131,8 @@ def test_a_servo_that_lags_in_transit_stops_the_arm_in_free_water(servo_in_trans
 
 @pytest.fixture(scope="module")
 def plume_then_knock():
-    return episode({"occlusion": {"start_s": 41.5, "duration_s": 3.0, "coverage": 0.3},
-                    "mount_shift": {"start_s": 46.5, "shift_mm": 5.0}})  # fmt: skip
+    return episode({"occlusion": {"start_s": 46.0, "duration_s": 3.0, "coverage": 0.3},
+                    "mount_shift": {"start_s": 49.2, "shift_mm": 5.0}})  # fmt: skip
 
 
 def test_a_plume_over_the_interface_is_noticed_and_the_tool_waits_for_it_to_pass(
@@ -171,10 +173,10 @@ def test_the_honest_executor_went_through_back_offs_retries_and_aborts(
 
 
 def test_a_fault_in_the_turn_backs_off_and_is_not_retried():
-    """The valve half turned when joint 1's encoder jumps (seed 1: entered at 45.9 s, turning
-    from about 55 s): the torque tool backs out and the run aborts with the arm clear, since a
+    """The valve half turned when joint 1's encoder jumps (seed 1: entered at 49.2 s, turning
+    from 57.3 s): the torque tool backs out and the run aborts with the arm clear, since a
     retry would meet a valve that may have moved."""
-    rec = episode({"encoder_glitch": {"start_s": 56.0, "duration_s": 1.0, "joint": 1,
+    rec = episode({"encoder_glitch": {"start_s": 58.0, "duration_s": 1.0, "joint": 1,
                                       "mode": "jump"}}, task="valve_turn")  # fmt: skip
     backs = noticed(rec, "encoder_glitch", "joint 1 does not follow")
     assert backs and backs[0]["decision"] == "back_off" and backs[0]["phase"] == "turn", backs

@@ -44,14 +44,14 @@ def test_the_first_approach_waits_for_the_sea_to_be_watched():
 
 
 def test_a_gust_that_meets_the_turn_unannounced_is_left_with_the_arm_clear():
-    """200 mm gusts six a minute, yet none in the first 52 s of seed 31600001: the watch sees a
-    still sea, the torque tool goes in and turns, and a gust (52.2 s, 0.21 m/s at its peak)
-    meets it there. The float is followed while the arm brakes, and the tool leaves the bucket
-    at the fastest retreat speed before the next gust (55.4 s). (Braking unfollowed, then
-    leaving at the gentle speed, damaged the bucket at 2.5 kN.)"""
-    cfg = load_env("subsea_panel_surge").with_overrides({"drift": {"gust_amplitude_mm": 200.0}})
+    """200 mm gusts at 1.5 a minute, yet none in the first 59 s of seed 31700973: the watch
+    sees a still sea, the torque tool goes in and turns, and a gust (from 59.7 s, 0.21 m/s at
+    its peak) meets it there. The float is followed while the arm brakes, and the tool leaves
+    the bucket with the arm clear. (Braking unfollowed damaged the bucket at 7.0 kN.)"""
+    cfg = load_env("subsea_panel_surge").with_overrides(
+        {"drift": {"gust_amplitude_mm": 200.0, "gust_rate_per_min": 1.5}})  # fmt: skip
     with episode_runner(cfg, "valve_turn") as runner:
-        r = runner.run(31600001, Mode.CLOSED)
+        r = runner.run(31700973, Mode.CLOSED)
     went = next(d for d in r.decisions if d["reason"].startswith("sea watched"))
     assert "0 seen" in went["reason"]  # the watch saw nothing
     backs = [d for d in r.decisions if d["decision"] == "back_off"]
