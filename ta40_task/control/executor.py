@@ -215,9 +215,17 @@ class Executor:
                     if att is not None:
                         T_bt = fk(q_k, self.model) @ self.model.tool
                         stroke = np.asarray(self.robot.read_tool().stroke_m, dtype=float)
+                        # Where the arm has the tool from the braking plan, as in a segment:
+                        # the offset leads it no further than a healthy servo lags.
+                        realised = None
+                        if self._sup.encoders_trusted:
+                            p_read = (fk(self.robot.read_joints(), self.model)
+                                      @ self.model.tool)[:3, 3]  # fmt: skip
+                            p_plan = (fk(traj.q[k - 1], self.model) @ self.model.tool)[:3, 3]
+                            realised = p_read - p_plan + offset0
                         shifted = shifted_by_float(self.model, tool_inv, att.follower, stroke,
                                                    T_bt, q_k, q_prev, offset0, att.press_m,
-                                                   None)  # fmt: skip
+                                                   realised)  # fmt: skip
                         if shifted is not q_k:
                             q_k, qd_k = shifted, (shifted - q_prev) / dt
                     self.robot.command_joints(q_k, qd_k)

@@ -2,9 +2,11 @@
 
 Once the nose is in a bore or a bucket, the interface holds the tool and the float's stroke
 measures, at every control step and with no camera latency, how far the arm is from where the
-interface wants it. ``FloatFollower`` moves the arm's goal towards the tool by a share of that
-stroke each step (an integrator on the stroke), rate-limited: a gust that carries the vehicle
-across at 60 mm/s is followed within a few steps, where a camera fix lands 0.1 to 0.3 s late.
+interface wants it. ``FloatFollower`` moves the arm's goal by a share of the way to where the
+stroke puts the interface each step (from where the encoders have the arm, where they are
+trusted; else by a share of the stroke, an integrator on it), rate-limited and braked: a gust
+that carries the vehicle across at 60 mm/s is followed within a few steps, where a camera fix
+lands 0.1 to 0.3 s late.
 Along the tool axis it acts only once the plan presses the tool against its stop, and then
 holds the float at the planned compression, within a band: the float's breakaway force, not the
 arm, keeps the tool seated while the vehicle moves.
@@ -33,8 +35,6 @@ class FloatFollowConfig:
             breakaway force, so a reading this small is noise or friction).
         max_speed_m_s: Fastest the goal may move for the float.
         smoothing_s: Time constant of each of two smoothing stages on the offset.
-        max_lead_m: Furthest the offset may run ahead of where the arm has the tool (a
-            healthy servo lags its goal by a few millimetres at the tool).
         axial_band_m: Along the axis, stroke further than this from the planned press is
             corrected.
         surge_stroke_m: A float further than this from where it should be (across its axis, and
@@ -44,25 +44,29 @@ class FloatFollowConfig:
         surge_gain: ... the share of the stroke taken up each step,
         surge_max_speed_m_s: ... the fastest the goal may move,
         surge_smoothing_s: ... and the time constant of each smoothing stage.
+        brake_m_s2: The goal moves no faster than it could stop from within the stroke left
+            to take up, at this deceleration: at the surge gain the arm, which brakes within
+            its acceleration limits, would otherwise run past the centre and the float swing
+            to its other stop.
     """
 
     gain: float = 0.08
     deadband_m: float = 0.0005
     max_speed_m_s: float = 0.12
     smoothing_s: float = 0.05
-    max_lead_m: float = 0.01
     axial_band_m: float = 0.006
     surge_stroke_m: float = 0.012
     surge_gain: float = 0.25
     surge_max_speed_m_s: float = 0.4
     surge_smoothing_s: float = 0.02
+    brake_m_s2: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("gain", "surge_gain"):
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"{name}: expected 0 < {name} <= 1, got {getattr(self, name)}")
-        for name in ("deadband_m", "max_speed_m_s", "smoothing_s", "max_lead_m", "axial_band_m",
-                     "surge_stroke_m", "surge_max_speed_m_s", "surge_smoothing_s"):
+        for name in ("deadband_m", "max_speed_m_s", "smoothing_s", "axial_band_m",
+                     "surge_stroke_m", "surge_max_speed_m_s", "surge_smoothing_s", "brake_m_s2"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
 
@@ -101,9 +105,12 @@ class FloatFollower:
             press_m: How far the plan now presses the tool past its stop, metres; None while
                 the tool should not touch a stop yet (nothing is corrected along the axis).
             realised_m: How far the arm, by its encoders, actually has the tool from its plan,
-                shape (3,), metres, base frame; None if not known. The offset is then kept
-                within ``max_lead_m`` of it, so that an arm that cannot keep up does not wind
-                it up past the interface (the float would then swing from stop to stop).
+                shape (3,), metres, base frame; None if not known. With it, the offset is
+                moved towards where the stroke puts the interface from where the arm is (the
+                encoders plus the stroke), along the axes being corrected, not by the stroke
+                alone: an arm that lags its command, or runs on past it, then adds nothing the
+                offset integrates (an integrator wound up while a surge outran the arm, and the
+                float swung from stop to stop), and nothing drags the goal after the arm.
 
         Returns:
             The offset, shape (3,), metres, base frame.
@@ -111,32 +118,40 @@ class FloatFollower:
         c = self.config
         s = np.asarray(stroke_m, dtype=float)
         err = np.zeros(3)
+        active = np.zeros(3, dtype=bool)  # the tool-frame axes corrected this step
         across = float(np.hypot(s[0], s[1]))
         if across > c.deadband_m:
             err[:2] = s[:2]
+            active[:2] = True
         if press_m is not None:
             # Hold the planned compression: the float, not the arm, presses the tool on.
             off = s[2] + max(press_m, 0.0)
             if abs(off) > c.axial_band_m:
                 err[2] = off - np.sign(off) * c.axial_band_m
+                active[2] = True
         surge = float(np.linalg.norm(err)) > c.surge_stroke_m
         self.surged = self.surged or surge
         gain = c.surge_gain if surge else c.gain
         speed = c.surge_max_speed_m_s if surge else c.max_speed_m_s
         smoothing = c.surge_smoothing_s if surge else c.smoothing_s
-        # An integrator on the stroke, rate-limited, then two first-order stages: the readings'
-        # noise and quantum steps must not become jerks the arm's limits forbid.
-        step = gain * (np.asarray(R_base_tool, dtype=float) @ err)
+        # A share of the way to the interface (from the arm, or from the goal), rate-limited and
+        # braked, then two first-order stages: the readings' noise and quantum steps must not
+        # become jerks the arm's limits forbid.
+        R = np.asarray(R_base_tool, dtype=float)
+        if realised_m is not None:
+            # Only along what is corrected: along the path the arm's lag behind its plan is
+            # the servo's, not the interface's.
+            behind = R.T @ (np.asarray(realised_m, dtype=float) - self._raw)
+            err = err + np.where(active, behind, 0.0)
+        step = gain * (R @ err)
         limit = speed * self.dt_s
         n = float(np.linalg.norm(step))
+        brake = float(np.sqrt(2.0 * c.brake_m_s2 * n / gain)) * self.dt_s
+        if brake < limit:
+            limit = brake
         if n > limit:
             step *= limit / n
         self._raw = self._raw + step
-        if realised_m is not None:  # no further ahead of the arm than a healthy servo lags
-            lead = self._raw - np.asarray(realised_m, dtype=float)
-            n = float(np.linalg.norm(lead))
-            if n > c.max_lead_m:
-                self._raw = self._raw - lead * (1.0 - c.max_lead_m / n)
         k = 1.0 - np.exp(-self.dt_s / smoothing)
         self._mid = self._mid + k * (self._raw - self._mid)
         self.offset_base_m = self.offset_base_m + k * (self._mid - self.offset_base_m)

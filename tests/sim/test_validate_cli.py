@@ -57,8 +57,9 @@ def test_validate_feasible_program(tmp_path):
     assert preview["calibration"] in ("the calibrated rig", "the rig's design values "
                                       "(no calibration session has run for this rig)")
     # No drawn dockings: the survey's share times the loop's record, interval from Wilson.
-    pred = r["predicted_success"]
-    assert pred["p"] == 1.0 and 0.5 < pred["interval"][0] < 1.0 == pred["interval"][1]
+    pred, loop = r["predicted_success"], r["loop_record"]
+    assert pred["p"] == pytest.approx(preview["share"] * loop["successes"] / loop["episodes"])
+    assert 0.5 < pred["interval"][0] < pred["p"] <= pred["interval"][1] <= 1.0
     assert r["refusals"] == [] and r["verdict_reasons"] == []
 
 

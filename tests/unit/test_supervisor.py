@@ -378,3 +378,76 @@ def test_follower_holds_the_planned_press_both_ways():
 def test_follower_leaves_noise_alone():
     f, _ = _follow(np.array([0.0003, -0.0002, 0.0]), None, 60)
     np.testing.assert_array_equal(f.offset_base_m, np.zeros(3))
+
+
+
+def _follow_braking_arm(offset_m: float, arm_accel_m_s2: float, encoders: bool, steps=240):
+    """A stiff interface ``offset_m`` across from the arm, whose tool follows the follower's
+    goal as a servo does: the fastest approach that can still stop on it, within
+    ``arm_accel_m_s2`` and 0.5 m/s. The strokes read, (steps, 3) m; ``encoders``: the
+    follower is told where the arm has the tool."""
+    dt, sub = 1 / 60, 4
+    f = FloatFollower(FloatFollowConfig(), dt)
+    interface = np.array([0.0, offset_m, 0.0])
+    arm, v = np.zeros(3), np.zeros(3)
+    strokes = []
+    for _ in range(steps):
+        strokes.append(interface - arm)
+        goal = f.update(interface - arm, np.eye(3), None, arm.copy() if encoders else None)
+        for _ in range(sub):
+            h = dt / sub
+            e = goal - arm
+            n = float(np.linalg.norm(e))
+            v_want = np.zeros(3) if n < 1e-12 else e / n * min(
+                np.sqrt(2 * arm_accel_m_s2 * n), 0.5, n / h)  # fmt: skip
+            dv = v_want - v
+            m = float(np.linalg.norm(dv))
+            if m > arm_accel_m_s2 * h:
+                dv *= arm_accel_m_s2 * h / m
+            v = v + dv
+            arm = arm + v * h
+    return np.array(strokes)
+
+
+def test_follower_does_not_swing_an_arm_that_brakes_within_its_limits():
+    """A 30 mm surge across, taken up by an arm that brakes at twice ``brake_m_s2``: the goal
+    comes up no faster than it could stop in the stroke left, so the arm does not run past
+    the centre and swing the float to its other side (an integrator at the surge gain, unbraked,
+    did: 17 mm past). Told where the arm has the tool, the follower aims at where the stroke
+    puts the interface, and never runs past it."""
+    cfg = FloatFollowConfig()
+    blind = _follow_braking_arm(0.03, 2 * cfg.brake_m_s2, encoders=False)
+    assert blind[:, 1].min() > -0.005
+    assert np.abs(blind[-30:, 1]).max() < 0.001  # taken up within 3.5 s
+    told = _follow_braking_arm(0.03, cfg.brake_m_s2, encoders=True)
+    assert told[:, 1].min() > -cfg.deadband_m
+    assert np.abs(told[-30:, 1]).max() <= cfg.deadband_m
+
+
+def test_follower_leaves_the_servos_lag_along_a_free_axis_alone():
+    """In free water the float reads nothing: an arm lagging its plan along the path (the
+    servo's lag, 1 mm here) must not walk the goal after it, step by step."""
+    f = FloatFollower(FloatFollowConfig(), 1 / 60)
+    lag = np.array([0.0, 0.0, -0.001])  # base frame; the tool's axis is the base z here
+    for _ in range(180):
+        arm = f.offset_base_m + lag  # where the encoders have the tool, from its plan
+        f.update(np.zeros(3), np.eye(3), None, arm)
+    np.testing.assert_array_equal(f.offset_base_m, np.zeros(3))
+    # Pressed on its stop, the axis is corrected: the lag then counts, as a stroke would.
+    f = FloatFollower(FloatFollowConfig(), 1 / 60)
+    for _ in range(60):
+        f.update(np.array([0.0, 0.0, -0.030]), np.eye(3), 0.020, f.offset_base_m + lag)
+    assert f.offset_base_m[2] < -0.001
+
+
+def test_follower_keeps_the_goal_with_the_interface_when_the_arm_runs_off():
+    """Told where the arm has the tool, the goal goes where the stroke puts the interface: an
+    arm that runs on across (braking from a retreat's speed) does not drag the goal after it,
+    whose speed the servo would then take up and run on further."""
+    f = FloatFollower(FloatFollowConfig(), 1 / 60)
+    goal = []
+    for k in range(60):
+        arm = np.array([0.0, -0.2 * min(k, 12) / 60, 0.0])  # 40 mm off at 0.2 m/s, then held
+        goal.append(f.update(-arm, np.eye(3), None, arm.copy()))  # the interface stays at 0
+    goal = np.array(goal)
+    assert np.abs(goal[:, 1]).max() < 0.002
