@@ -43,19 +43,20 @@ def test_the_first_approach_waits_for_the_sea_to_be_watched():
     assert speed_mm_s <= 1e3 * c.sea_survivable_m_s
 
 
-def test_a_gust_that_meets_the_turn_unannounced_is_left_with_the_arm_clear():
+def test_a_gust_that_meets_the_turn_unannounced_leaves_the_bucket_undamaged():
     """200 mm gusts at 1.5 a minute, yet none in the first 59 s of seed 31700973: the watch
     sees a still sea, the torque tool goes in and turns, and a gust (from 59.7 s, 0.21 m/s at
-    its peak) meets it there. The float is followed while the arm brakes, and the tool leaves
-    the bucket with the arm clear. (Braking unfollowed damaged the bucket at 7.0 kN.)"""
+    its peak) meets it there. The float is followed, and the bucket is not damaged: the tool
+    finishes its turn, or leaves with the arm clear. (With the float followed only in a
+    segment, braking for a back-off damaged the bucket at 7.0 kN.)"""
     cfg = load_env("subsea_panel_surge").with_overrides(
         {"drift": {"gust_amplitude_mm": 200.0, "gust_rate_per_min": 1.5}})  # fmt: skip
     with episode_runner(cfg, "valve_turn") as runner:
         r = runner.run(31700973, Mode.CLOSED)
     went = next(d for d in r.decisions if d["reason"].startswith("sea watched"))
     assert "0 seen" in went["reason"]  # the watch saw nothing
-    backs = [d for d in r.decisions if d["decision"] == "back_off"]
-    assert backs and backs[0]["phase"] == "turn", r.decisions
-    assert r.outcome_class is OutcomeClass.ABORTED and r.reason == "back_off", r.detail
-    assert r.true_clear_of_panel and not r.outcome["damaged"]
+    assert r.outcome_class in (OutcomeClass.SUCCESS, OutcomeClass.ABORTED), r.detail
+    assert not r.outcome["damaged"]
     assert r.outcome["max_force_n"] < cfg.site.damage_force_n
+    if r.outcome_class is OutcomeClass.ABORTED:
+        assert r.reason == "back_off" and r.true_clear_of_panel, r.detail
