@@ -109,8 +109,7 @@ class FloatFollower:
                 moved towards where the stroke puts the interface from where the arm is (the
                 encoders plus the stroke), along the axes being corrected, not by the stroke
                 alone: an arm that lags its command, or runs on past it, then adds nothing the
-                offset integrates (an integrator wound up while a surge outran the arm, and the
-                float swung from stop to stop), and nothing drags the goal after the arm.
+                offset integrates, and nothing drags the goal after the arm.
 
         Returns:
             The offset, shape (3,), metres, base frame.
