@@ -48,7 +48,12 @@ from ta40_task.control.execution import (
 )
 from ta40_task.control.fixes import FixSource
 from ta40_task.control.plan_check import Collision, PlanChecker
-from ta40_task.control.segment import engages, run_fine_segment, shifted_by_float
+from ta40_task.control.segment import (
+    engages,
+    realised_offset,
+    run_fine_segment,
+    shifted_by_float,
+)
 from ta40_task.control.supervisor import (
     Decision,
     EngagementMonitor,
@@ -216,13 +221,11 @@ class Executor:
                         T_bt = fk(q_k, self.model) @ self.model.tool
                         stroke = np.asarray(self.robot.read_tool().stroke_m, dtype=float)
                         # Where the arm has the tool from the braking plan, as in a segment:
-                        # the offset leads it no further than a healthy servo lags.
+                        # the follower aims at the interface from there.
                         realised = None
                         if self._sup.encoders_trusted:
-                            p_read = (fk(self.robot.read_joints(), self.model)
-                                      @ self.model.tool)[:3, 3]  # fmt: skip
-                            p_plan = (fk(traj.q[k - 1], self.model) @ self.model.tool)[:3, 3]
-                            realised = p_read - p_plan + offset0
+                            realised = realised_offset(self.model, self.robot.read_joints(),
+                                                       traj.q[k - 1], offset0)  # fmt: skip
                         shifted = shifted_by_float(self.model, tool_inv, att.follower, stroke,
                                                    T_bt, q_k, q_prev, offset0, att.press_m,
                                                    realised)  # fmt: skip

@@ -452,9 +452,7 @@ class _Follow:
         T_bt = fk(q_cmd, model) @ model.tool
         realised = None
         if self.q_read is not None and ctx.supervisor.encoders_trusted:
-            p_read = (fk(self.q_read, model) @ model.tool)[:3, 3]
-            p_plan = (fk(self.q_plan_prev, model) @ model.tool)[:3, 3]
-            realised = p_read - p_plan + self.offset0
+            realised = realised_offset(model, self.q_read, self.q_plan_prev, self.offset0)
         stroke = np.array(reading.stroke_m, dtype=float)
         pressed = abs(stroke[2]) > RETREAT_PRESSED_M
         if self.retreat and pressed and not _in_interface(
@@ -515,6 +513,17 @@ class _Follow:
                 self.ctx.supervisor.note(self.ctx.robot.time_s, self.phase, verdict)
                 return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
         return self.q_prev, self.T_pb
+
+
+def realised_offset(
+    model: RobotDescription, q_read: np.ndarray, q_plan: np.ndarray, offset0_m: np.ndarray
+) -> np.ndarray:
+    """How far the encoders ``q_read`` (6,) rad have the tool from the plan's ``q_plan`` (6,)
+    rad, as a float follower's offset (3,) m, base frame, counted from ``offset0_m`` (3,) m:
+    ``FloatFollower.update``'s ``realised_m``."""
+    p_read = (fk(q_read, model) @ model.tool)[:3, 3]
+    p_plan = (fk(q_plan, model) @ model.tool)[:3, 3]
+    return p_read - p_plan + offset0_m
 
 
 def shifted_by_float(
