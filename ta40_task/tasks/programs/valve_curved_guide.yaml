@@ -8,7 +8,7 @@ description: Class-4 valve V-101, a quarter turn, approached along a curved guid
 tool: torque_tool
 poses:
   standoff: {frame: V-101, xyz_m: [0.0, 0.0, 0.20], rpy_deg: [180.0, 0.0, 0.0]}
-  seated: {frame: V-101, xyz_m: [0.0, 0.0, -0.117], rpy_deg: [180.0, 0.0, 0.0]}
+  seated: {frame: V-101, xyz_m: [0.0, 0.0, -0.110], rpy_deg: [180.0, 0.0, 0.0]}
 segments:
   - {type: joint_move, to: standoff, speed_scale: 0.5, checkpoint: true}
   - {type: path, frame: V-101, file: paths/v101_curved_guide.csv, track_period_s: 0.6}

@@ -9,11 +9,11 @@ tool: torque_tool
 poses:
   standoff_12: {frame: V-12, xyz_m: [0.0, 0.0, 0.20], rpy_deg: [180.0, 0.0, 0.0]}
   mouth_12: {frame: V-12, xyz_m: [0.0, 0.0, 0.04], rpy_deg: [180.0, 0.0, 0.0]}
-  seated_12: {frame: V-12, xyz_m: [0.0, 0.0, -0.117], rpy_deg: [180.0, 0.0, 0.0]}
+  seated_12: {frame: V-12, xyz_m: [0.0, 0.0, -0.110], rpy_deg: [180.0, 0.0, 0.0]}
   clear_12: {frame: V-12, xyz_m: [0.0, 0.0, 0.20], rpy_deg: [180.0, 0.0, -90.0]}
   standoff_13: {frame: V-13, xyz_m: [0.0, 0.0, 0.20], rpy_deg: [180.0, 0.0, 0.0]}
   mouth_13: {frame: V-13, xyz_m: [0.0, 0.0, 0.04], rpy_deg: [180.0, 0.0, 0.0]}
-  seated_13: {frame: V-13, xyz_m: [0.0, 0.0, -0.117], rpy_deg: [180.0, 0.0, 0.0]}
+  seated_13: {frame: V-13, xyz_m: [0.0, 0.0, -0.110], rpy_deg: [180.0, 0.0, 0.0]}
 steps:
   - name: close V-12
     success: {kind: valve, interface: V-12, angle_deg: -90.0}
