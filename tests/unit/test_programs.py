@@ -226,3 +226,39 @@ def test_a_path_is_refused_when_its_times_do_not_increase():
     T = _arc(5, T_START, 0.0, 0.05)
     plan = plan_path(T, Q_START, ROBOT, DT, speed_m_s=0.05, times_s=np.array([0, 1, 1, 2, 3.0]))
     assert plan.status is MotionStatus.INVALID_INPUT
+
+
+# --- the shipped torque-tool programs --------------------------------------------------------
+
+AXIAL_ERROR_BUDGET_M = 0.008
+"""How far along the tool axis an engaged estimate may be off: a fix is 0.3 to 0.5 s old when
+it lands, and the station-keeping drift moves the panel 3 to 5 mm in that time."""
+
+
+@pytest.mark.parametrize("name", ["valve_turn", "valve_curved_guide", "valves_v12_v13"])
+def test_a_shipped_valve_program_turns_with_the_tool_clear_of_the_rim_and_over_the_paddle(name):
+    """Seated for its turn, the torque tool's wide body stays clear of the bucket's rim by the
+    estimate's axial error, so that a deep estimate does not press it on the rim (where the
+    turn's friction loads the tool across), and its jaws still hold most of the paddle."""
+    from ta40_task.panel.interfaces import Cyl
+    from ta40_task.tasks.schema import Line, Turn
+
+    p = load_task(name)
+    cfg = MANIFOLD if name == "valves_v12_v13" else REF
+    cad = PanelCAD.from_config(cfg)
+    turns = [i for i, s in enumerate(p.segments) if isinstance(s, Turn)]
+    assert turns
+    for i in turns:
+        seat = p.segments[i - 1]
+        assert isinstance(seat, Line)
+        pose = p.poses[seat.to]
+        spec = cad.interfaces[pose.frame].spec
+        T_iface_tool = pose.T
+        wide = [s for s in spec.tool_solids()
+                if isinstance(s, Cyl) and s.radius_m > spec.bucket_radius_m]  # fmt: skip
+        assert wide
+        for s in wide:  # the face towards the jaw tips (tool z = 0)
+            face = T_iface_tool @ np.array([0.0, 0.0, s.T[2, 3] + s.length_m / 2, 1.0])
+            assert face[2] >= AXIAL_ERROR_BUDGET_M, f"{seat.to}: {1e3 * face[2]:.1f} mm"
+        over_paddle = -T_iface_tool[2, 3] - spec.bucket_depth_m
+        assert over_paddle >= spec.paddle_height_m / 2 + AXIAL_ERROR_BUDGET_M
