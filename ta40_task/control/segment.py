@@ -406,7 +406,14 @@ class _Follow:
         z_base_in = None  # watched (the approach on): no drift carried on into the interface
         if self.monitor is not None and self.T_iface_panel is not None:
             z_base_in = _inward_axis(T_upd, self.T_iface_panel)
-        self.T_pb = fs.extrapolated(T_upd, t_capture, p_goal, z_base_in)
+        T_pb = fs.extrapolated(T_upd, t_capture, p_goal, z_base_in)
+        if self.turning:
+            # A turn does not advance: along the axis the float measures the seat, and the
+            # follower holds it. A fix, a drift's latency old, would push the tool in or out
+            # by millimetres, onto a bucket's bottom where its friction loads the turn across.
+            z_base_tool = (fk(self.q_prev, ctx.model) @ ctx.model.tool)[:3, 2]
+            T_pb = _held_along(T_pb, self.T_pb, p_goal, z_base_tool)
+        self.T_pb = T_pb
         q_new, bad = ik_path(
             np.linalg.inv(self.T_pb) @ self.plan.T_panel_path[k:] @ self.tool_inv, self.q_prev,
             ctx.model,
@@ -462,8 +469,12 @@ class _Follow:
             # to follow until it lifts off. In a bore or a funnel, the walls hold it: followed,
             # or the vehicle drags the float to its stops.
             stroke[:2] = 0.0
+        push = None
+        if self.turning and self.monitor is not None:
+            # A turn pushes on nothing along the axis: a load there is the tool bottoming.
+            push = -float(self.monitor.load(reading)[2])
         q_cmd = shifted_by_float(model, self.tool_inv, self.follower, stroke, T_bt, q_cmd,
-                                 self.q_prev, self.offset0, press, realised)  # fmt: skip
+                                 self.q_prev, self.offset0, press, realised, push)  # fmt: skip
         # A retreat waits, the float follower working, while the interface holds the tool hard
         # across: pulling it out loaded is what jams it.
         across = float(np.hypot(*reading.stroke_m[:2]))
@@ -537,14 +548,15 @@ def shifted_by_float(
     offset0_m: np.ndarray,
     press_m: float | None,
     realised_m: np.ndarray | None,
+    push_n: float | None = None,
 ) -> np.ndarray:
     """The command ``q_cmd`` (6,) rad moved by what the float follower has taken up since
     ``offset0_m`` (3,) m, base frame: its tool pose ``T_base_tool`` (4, 4) shifted by it and
     solved near ``q_prev`` (6,) rad; ``q_cmd`` itself (the same object) if nothing was taken
     up or the shifted pose has no solution. ``tool_inv`` (4, 4) is ``inv(model.tool)``;
-    ``stroke_m`` (3,) m, tool frame, ``press_m`` and ``realised_m`` are
+    ``stroke_m`` (3,) m, tool frame, ``press_m``, ``realised_m`` and ``push_n`` are
     ``FloatFollower.update``'s."""
-    shift = follower.update(stroke_m, T_base_tool[:3, :3], press_m, realised_m) - offset0_m
+    shift = follower.update(stroke_m, T_base_tool[:3, :3], press_m, realised_m, push_n) - offset0_m
     if np.linalg.norm(shift) > 1e-6:
         T = T_base_tool.copy()
         T[:3, 3] += shift
@@ -566,6 +578,20 @@ def _in_interface(
     if T_iface_panel is None:
         return False
     return bool((T_iface_panel @ T_panel_tool)[2, 3] < doubt_m)
+
+
+def _held_along(
+    T_panel_base: np.ndarray, T_panel_base_was: np.ndarray, p_panel: np.ndarray,
+    z_base: np.ndarray,
+) -> np.ndarray:
+    """The estimate ``T_panel_base`` (4, 4), translated in the base frame so that the point
+    ``p_panel`` (3,) m, panel frame, has not moved along the unit axis ``z_base`` (3,), base
+    frame, from where ``T_panel_base_was`` (4, 4) has it."""
+    p = np.append(np.asarray(p_panel, dtype=float), 1.0)
+    moved = (np.linalg.inv(T_panel_base) @ p)[:3] - (np.linalg.inv(T_panel_base_was) @ p)[:3]
+    T_base_panel = np.linalg.inv(T_panel_base)
+    T_base_panel[:3, 3] -= float(moved @ z_base) * z_base
+    return np.linalg.inv(T_base_panel)
 
 
 def _inward_axis(T_panel_base: np.ndarray, T_iface_panel: np.ndarray) -> np.ndarray:

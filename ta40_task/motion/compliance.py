@@ -37,6 +37,11 @@ class FloatFollowConfig:
         smoothing_s: Time constant of each of two smoothing stages on the offset.
         axial_band_m: Along the axis, stroke further than this from the planned press is
             corrected.
+        free_load_n: Where the tool should push on nothing along its axis (a turn), a load
+            pushing it back harder than this backs the goal out: the float is rigid below its
+            axial breakaway force, so its stroke does not show such a push.
+        load_compliance_m_per_n: ... by this much per newton over ``free_load_n`` (the share
+            ``gain`` of it each step).
         surge_stroke_m: A float further than this from where it should be (across its axis, and
             along it past ``axial_band_m`` while a press is held) is followed with the surge
             settings below (the gentle ones lag a 0.2 m/s gust by 60 mm, past the float's
@@ -55,6 +60,8 @@ class FloatFollowConfig:
     max_speed_m_s: float = 0.12
     smoothing_s: float = 0.05
     axial_band_m: float = 0.006
+    free_load_n: float = 150.0
+    load_compliance_m_per_n: float = 2.5e-5
     surge_stroke_m: float = 0.012
     surge_gain: float = 0.25
     surge_max_speed_m_s: float = 0.4
@@ -66,6 +73,7 @@ class FloatFollowConfig:
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"{name}: expected 0 < {name} <= 1, got {getattr(self, name)}")
         for name in ("deadband_m", "max_speed_m_s", "smoothing_s", "axial_band_m",
+                     "free_load_n", "load_compliance_m_per_n",
                      "surge_stroke_m", "surge_max_speed_m_s", "surge_smoothing_s", "brake_m_s2"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
@@ -96,6 +104,7 @@ class FloatFollower:
         R_base_tool: np.ndarray,
         press_m: float | None,
         realised_m: np.ndarray | None = None,
+        push_n: float | None = None,
     ) -> np.ndarray:
         """Take one stroke reading.
 
@@ -110,6 +119,9 @@ class FloatFollower:
                 encoders plus the stroke), along the axes being corrected, not by the stroke
                 alone: an arm that lags its command, or runs on past it, then adds nothing the
                 offset integrates, and nothing drags the goal after the arm.
+            push_n: Where the tool should push on nothing along its axis, the load pushing it
+                back along the axis, N (negative if pulling it on); None elsewhere. Over
+                ``free_load_n`` the goal backs out (with ``press_m``'s band, if any).
 
         Returns:
             The offset, shape (3,), metres, base frame.
@@ -128,6 +140,9 @@ class FloatFollower:
             if abs(off) > c.axial_band_m:
                 err[2] = off - np.sign(off) * c.axial_band_m
                 active[2] = True
+        if push_n is not None and push_n > c.free_load_n:
+            err[2] -= (push_n - c.free_load_n) * c.load_compliance_m_per_n
+            active[2] = True
         surge = float(np.linalg.norm(err)) > c.surge_stroke_m
         self.surged = self.surged or surge
         gain = c.surge_gain if surge else c.gain

@@ -209,6 +209,29 @@ def test_the_inward_axis_points_from_the_mouth_into_the_interface():
         assert _in_interface(T_panel_tool, T_iface_panel)
 
 
+def test_a_turns_fix_moves_the_working_point_across_the_tool_axis_only():
+    """Held along the axis, the working point takes the fix's move across it, and the
+    estimate's rotation is the fix's."""
+    from scipy.spatial.transform import Rotation
+
+    from ta40_task.control.segment import _held_along
+
+    rng = np.random.default_rng(31)
+    for _ in range(20):
+        T_was, T_new = np.eye(4), np.eye(4)
+        for T in (T_was, T_new):
+            T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+            T[:3, 3] = rng.uniform(-2.0, 2.0, 3)
+        p = np.append(rng.uniform(-0.5, 0.5, 3), 1.0)
+        z = Rotation.random(random_state=rng).as_matrix()[:, 2]
+        T_held = _held_along(T_new, T_was, p[:3], z)
+        at_was, at_new = np.linalg.inv(T_was) @ p, np.linalg.inv(T_new) @ p
+        at_held = np.linalg.inv(T_held) @ p
+        moved = (at_new - at_was)[:3]
+        np.testing.assert_allclose((at_held - at_was)[:3], moved - (moved @ z) * z, atol=1e-12)
+        np.testing.assert_allclose(T_held[:3, :3], T_new[:3, :3], atol=1e-12)
+
+
 def test_a_bad_camera_frame_is_logged_by_the_supervisor_of_the_run():
     """The fix source reports a bad frame to the executor, which logs it with the supervisor
     of the run under way (``run`` replaces it), as the cameras' HOLD."""

@@ -318,6 +318,29 @@ def test_follower_moves_no_faster_than_its_limit():
     assert np.linalg.norm(f.offset_base_m) <= 10 * gentle.max_speed_m_s / 60 + 1e-12
 
 
+def test_a_tool_pushed_back_where_it_should_push_on_nothing_backs_out_to_a_light_touch():
+    """A turn's tool bottomed 4 mm deep on a stiff stop, the float rigid (its stroke reads 0):
+    the goal backs out until the load is under ``free_load_n``, and not off the stop."""
+    cfg = FloatFollowConfig()
+    stiffness_n_m, breakaway_n = 1e5, 400.0  # the arm's servo against the stop, the float's yield
+    f = FloatFollower(cfg, 1 / 60)
+    loads = []
+    for _ in range(180):
+        depth = 0.004 + f.offset_base_m[2]  # tool z = base z, into the stop
+        push = min(breakaway_n, stiffness_n_m * max(depth, 0.0))
+        loads.append(push)
+        f.update(np.zeros(3), np.eye(3), 0.0, None, push)
+    assert loads[0] == breakaway_n and loads[-1] <= cfg.free_load_n
+    assert 0.004 + f.offset_base_m[2] > 0.0  # still touching: backed out to a light push
+    assert np.allclose(f.offset_base_m[:2], 0.0)  # nothing across
+    # A light touch, and no load reading: nothing along the axis.
+    for push in (cfg.free_load_n, None):
+        g = FloatFollower(cfg, 1 / 60)
+        for _ in range(60):
+            g.update(np.zeros(3), np.eye(3), 0.0, None, push)
+        assert np.allclose(g.offset_base_m, 0.0)
+
+
 def _gust(amplitude_m: float, duration_s: float):
     """A raised-cosine gust across the tool (the drift model's pulse), as a function of the
     control step: the base frame offset (3,) m the interface carries the tool to."""
