@@ -408,9 +408,10 @@ class _Follow:
             z_base_in = _inward_axis(T_upd, self.T_iface_panel)
         T_pb = fs.extrapolated(T_upd, t_capture, p_goal, z_base_in)
         if self.turning:
-            # A turn does not advance: along the axis the float measures the seat, and the
-            # follower holds it. A fix, a drift's latency old, would push the tool in or out
-            # by millimetres, onto a bucket's bottom where its friction loads the turn across.
+            # A turn does not advance: along the axis the tool's own load tells the seat, and
+            # the follower holds it. A fix, a drift's latency old, would push the tool in or
+            # out by millimetres, its body onto the bucket's rim, whose friction loads the
+            # turn across.
             z_base_tool = (fk(self.q_prev, ctx.model) @ ctx.model.tool)[:3, 2]
             T_pb = _held_along(T_pb, self.T_pb, p_goal, z_base_tool)
         self.T_pb = T_pb
@@ -588,8 +589,8 @@ def _held_along(
     ``p_panel`` (3,) m, panel frame, has not moved along the unit axis ``z_base`` (3,), base
     frame, from where ``T_panel_base_was`` (4, 4) has it."""
     p = np.append(np.asarray(p_panel, dtype=float), 1.0)
-    moved = (np.linalg.inv(T_panel_base) @ p)[:3] - (np.linalg.inv(T_panel_base_was) @ p)[:3]
     T_base_panel = np.linalg.inv(T_panel_base)
+    moved = (T_base_panel @ p)[:3] - (np.linalg.inv(T_panel_base_was) @ p)[:3]
     T_base_panel[:3, 3] -= float(moved @ z_base) * z_base
     return np.linalg.inv(T_base_panel)
 

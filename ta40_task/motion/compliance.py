@@ -9,7 +9,9 @@ that carries the vehicle across at 60 mm/s is followed within a few steps, where
 lands 0.1 to 0.3 s late.
 Along the tool axis it acts only once the plan presses the tool against its stop, and then
 holds the float at the planned compression, within a band: the float's breakaway force, not the
-arm, keeps the tool seated while the vehicle moves.
+arm, keeps the tool seated while the vehicle moves. Where the tool should push on nothing
+along its axis (a turn), a load that pushes it back backs the goal out instead: the float is
+rigid below its breakaway force, so its stroke does not show that push.
 
 A float pushed far from where it should be (``surge_stroke_m``: across, or along the axis
 beyond its band) means the vehicle is moving faster than the gentle law follows: a gust. The

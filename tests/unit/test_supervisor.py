@@ -403,7 +403,6 @@ def test_follower_leaves_noise_alone():
     np.testing.assert_array_equal(f.offset_base_m, np.zeros(3))
 
 
-
 def _follow_braking_arm(offset_m: float, arm_accel_m_s2: float, encoders: bool, steps=240):
     """A stiff interface ``offset_m`` across from the arm, whose tool follows the follower's
     goal as a servo does: the fastest approach that can still stop on it, within
