@@ -247,6 +247,7 @@ class _Follow:
         self.q_prev = q
         self.history = [q, q, q]  # the last commands: a correction must join them smoothly
         self.qd_sent = np.zeros(6)  # the velocity sent with the last command
+        self.qd_plan = np.zeros(6)  # ... its plan's part (without the float follower's motion)
         self.pending: list[_Pending] = []  # fixes being processed, oldest first
         self.track_steps = max(1, round(plan.track_s / dt)) if plan.track_s > 0 else 0
         self.last_capture: int | None = None  # step of the last on-the-fly capture
@@ -365,7 +366,7 @@ class _Follow:
             verdict = self.ctx.supervisor.engaged_sea(sea)
             if verdict.decision is Decision.BACK_OFF:
                 self.ctx.supervisor.note(self.ctx.robot.time_s, self.phase, verdict)
-                return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
+                return BackOff(self.q_prev, self.T_pb, verdict.reason, self._braked_qd())
         if not self.watch_jumps:
             return fix, t_capture
         if fix is None:
@@ -377,7 +378,7 @@ class _Follow:
         verdict = self.monitor.fix(jump, turned_away=fix is None)
         if verdict.decision is Decision.BACK_OFF:
             self.ctx.supervisor.note(self.ctx.robot.time_s, self.phase, verdict)
-            return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
+            return BackOff(self.q_prev, self.T_pb, verdict.reason, self._braked_qd())
         return fix, t_capture
 
     def _check_seat(self, pending: _Pending) -> None:
@@ -490,7 +491,7 @@ class _Follow:
             verdict = monitor.update(reading, self.att.press_m + allowance)
             if verdict.decision is Decision.BACK_OFF:
                 ctx.supervisor.note(ctx.robot.time_s, self.phase, verdict)
-                return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent,
+                return BackOff(self.q_prev, self.T_pb, verdict.reason, self._braked_qd(),
                                monitor.closing_m_s)  # fmt: skip
         return q_cmd
 
@@ -499,6 +500,7 @@ class _Follow:
         follow it (not watched while retreating)."""
         ctx, sup = self.ctx, self.ctx.supervisor
         self.qd_sent = (q_cmd - self.q_prev) / self.dt
+        self.qd_plan = (q_plan_now - self.q_plan_prev) / self.dt
         ctx.robot.command_joints(q_cmd, self.qd_sent)
         ctx.robot.advance(self.dt)
         self.q_prev = q_cmd
@@ -511,9 +513,15 @@ class _Follow:
             return None
         sup.note(ctx.robot.time_s, self.phase, verdict)
         if self.engaged or self.near:
-            return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
+            return BackOff(self.q_prev, self.T_pb, verdict.reason, self._braked_qd())
         ctx.stop(self.q_prev, self.qd_sent)
         return Failure.stopped(self.i, verdict.reason, self.T_pb)
+
+    def _braked_qd(self) -> np.ndarray:
+        """The joint velocities (6,) rad/s a back-off brakes from: with the float followed
+        through the stop (``Executor._stop``), only the plan's, since the follower's own
+        motion goes on there; else the command's."""
+        return self.qd_plan if self.follower is not None else self.qd_sent
 
     def _end(self) -> tuple[np.ndarray, np.ndarray] | BackOff:
         """At the end of a line that presses past its pose, the tool must be seated."""
@@ -523,7 +531,7 @@ class _Follow:
             verdict = monitor.seated(self.last_reading, seg.press_m)
             if verdict.decision is Decision.BACK_OFF:
                 self.ctx.supervisor.note(self.ctx.robot.time_s, self.phase, verdict)
-                return BackOff(self.q_prev, self.T_pb, verdict.reason, self.qd_sent)
+                return BackOff(self.q_prev, self.T_pb, verdict.reason, self._braked_qd())
         return self.q_prev, self.T_pb
 
 
