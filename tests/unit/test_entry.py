@@ -13,7 +13,7 @@ from ta40_task.control.execution import Attempt, ExecutorConfig
 from ta40_task.control.executor import Executor
 from ta40_task.control.fixes import FixKind, FixRecord
 from ta40_task.control.sea_state import SeaState
-from ta40_task.control.supervisor import Decision, EngagementMonitor, Phase, Supervisor
+from ta40_task.control.supervisor import Decision, EngagementMonitor, Phase, Supervisor, Verdict
 from ta40_task.kinematics import fk
 from ta40_task.kinematics.robot import TA40
 from ta40_task.motion.compliance import FloatFollower
@@ -181,3 +181,96 @@ def test_an_engaged_brake_goes_on_following_the_float(follow):
         stop = plan_stop(Q_REF, qd, TA40, ex.config.control_dt_s).trajectory
         np.testing.assert_array_equal(q, stop.q[-1])
         assert across > 0.7 * moved_m
+
+
+class _HeldAcross:
+    """Follows every command exactly; its tool is in a bore that the vehicle carries across at
+    ``speed_m_s`` along the base's y axis from the start. The float reads where the bore holds
+    the nose across, in the tool frame; along the axis the nose is free (it has not reached the
+    bottom)."""
+
+    def __init__(self, model, q0: np.ndarray, speed_m_s: float):
+        self.model, self.speed_m_s = model, speed_m_s
+        self.time_s, self.q = 0.0, q0.copy()
+        self.p0 = (fk(q0, model) @ model.tool)[:3, 3]
+        self.sent: list[np.ndarray] = []
+
+    def command_joints(self, q, qd=None):
+        self.q = np.array(q, dtype=float)
+
+    def advance(self, dt_s):
+        self.time_s += dt_s
+        self.sent.append(self.q.copy())
+
+    def read_joints(self):
+        return self.q.copy()
+
+    def read_tool(self):
+        T_bt = fk(self.q, self.model) @ self.model.tool
+        p_held = self.p0 + np.array([0.0, self.speed_m_s * self.time_s, 0.0])
+        stroke = T_bt[:3, :3].T @ (p_held - T_bt[:3, 3])
+        stroke[2] = 0.0
+        return ToolReading(stroke, np.zeros(6), self.time_s)
+
+
+class _BacksOffAt(EngagementMonitor):
+    """The real monitor, that calls a back-off at ``t_s``."""
+
+    def __init__(self, config, tare, t_s: float):
+        super().__init__(config, tare)
+        self.t_s = t_s
+
+    def update(self, reading, expected_compression_m):
+        if reading.time_s >= self.t_s:
+            return Verdict(Decision.BACK_OFF, "called by the test")
+        return super().update(reading, expected_compression_m)
+
+
+def test_a_back_off_brakes_the_plans_motion_and_the_float_is_followed_on_through_the_stop():
+    """A hot stab going in at 25 mm/s while a gust carries its bore across at 0.15 m/s: the
+    follower carries the arm with the bore. A back-off brakes the plan's own motion, and the
+    follower goes on through the stop: the follower's motion is not braked a second time on
+    top of it, so the tool never moves much faster than the bore does."""
+    from ta40_task.config import load_env
+    from ta40_task.control.execution import Mode
+    from ta40_task.control.segment import run_fine_segment
+    from ta40_task.kinematics import ik
+    from ta40_task.panel.cad import PanelCAD
+    from ta40_task.panel.interfaces import ToolKind
+    from ta40_task.sim.urdf import robot_with_tool
+    from ta40_task.tasks.plan import pose_in_panel
+    from ta40_task.tasks.schema import load_task
+
+    env = load_env("subsea_panel")
+    cad, program = PanelCAD.from_config(env), load_task("hot_stab")
+    model = robot_with_tool(ToolKind.HOT_STAB)
+    T_pb = np.linalg.inv(env.site.panel.T_world_panel.T) @ env.rov.T_world_dock.T
+    T_panel_mouth = pose_in_panel(program.poses["mouth"], cad)
+    q0 = ik(np.linalg.inv(T_pb) @ T_panel_mouth @ np.linalg.inv(model.tool), Q_REF, model).q
+    speed = 0.15
+    robot = _HeldAcross(model, q0, speed)
+    ex = Executor(robot, model, None, cad, None, np.eye(4), 0.5)
+    cfg, dt = ex.config, ex.config.control_dt_s
+    ex._sup = Supervisor(cfg.supervisor, 0)
+    ex._attempt = Attempt(_BacksOffAt(cfg.supervisor, robot.read_tool(), 1.5),
+                          FloatFollower(cfg.follow, dt))  # fmt: skip
+    seg = program.segments[2]  # mouth to seated, pressed on
+    back = run_fine_segment(ex._context(), 2, seg, program, q0, T_pb, Mode.OPEN, engaged=True)
+    assert back.reason == "called by the test"
+
+    def tool_speeds(q: np.ndarray) -> np.ndarray:
+        p = (fk(q, model) @ model.tool)[..., :3, 3]
+        return np.linalg.norm(np.diff(p, axis=0), axis=-1) / dt
+
+    # Before the back-off the arm moved with the bore: the follower's motion, not the plan's.
+    before = tool_speeds(np.stack(robot.sent[-31:]))
+    assert before.mean() > 0.7 * speed
+    # The brake starts from the plan's own velocity, about the line's speed (its joint
+    # velocities, taken where the follower has moved the arm, are a little off its line's).
+    braked = tool_speeds(np.stack([back.q, back.q + back.qd * dt]))[0]
+    assert 0.5 * seg.speed_m_s < braked < 1.5 * seg.speed_m_s
+    n = len(robot.sent)
+    ex._stop(back.q, back.qd, follow=True)
+    during = tool_speeds(np.stack(robot.sent[n - 1:]))
+    assert during.max() < 1.2 * np.hypot(speed, seg.speed_m_s)
+    assert float(np.hypot(*robot.read_tool().stroke_m[:2])) < 0.02
