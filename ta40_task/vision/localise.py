@@ -71,6 +71,12 @@ class LocaliserConfig:
         guided_max_matches: Keep at most this many guided matches per image, the closest first:
             beyond a few hundred well spread points the pose gains little and costs time.
         prior_radius_px: Search radius around the map points a prior estimate projects.
+        prior_min_inliers: A pose found from a prior with fewer inliers than this (both images
+            together) is checked against a search of the whole map, and the one with more
+            inliers kept: from a prior further off than ``prior_radius_px``, the candidates
+            near where it projects can still agree on a pose close to the prior, with tens of
+            inliers where the right pose has hundreds, and the innovation gate, which compares
+            a fix with that same prior, would pass it.
         guided_passes: Most rounds of guided matching and refinement.
         guided_converged_px: Guided matching stops once a round moves the matched map points
             by less than this in the left image, pixels.
@@ -85,14 +91,16 @@ class LocaliserConfig:
     guided_max_distance: float = 0.45
     guided_max_matches: int = 700
     prior_radius_px: float = 60.0
+    prior_min_inliers: int = 400
     guided_passes: int = 3
     guided_converged_px: float = 0.5
 
     def __post_init__(self) -> None:
-        if self.min_features < 0 or self.guided_max_matches < 1 or self.guided_passes < 1:
+        if (self.min_features < 0 or self.prior_min_inliers < 0 or self.guided_max_matches < 1
+                or self.guided_passes < 1):  # fmt: skip
             raise LocaliserConfigError(
-                "LocaliserConfig: min_features must be >= 0, guided_max_matches and "
-                "guided_passes >= 1"
+                "LocaliserConfig: min_features and prior_min_inliers must be >= 0, "
+                "guided_max_matches and guided_passes >= 1"
             )
         for name in ("max_sigma_base_m", "guided_max_distance", "prior_radius_px",
                      "guided_converged_px"):  # fmt: skip
@@ -236,7 +244,9 @@ class Localiser:
                 the base's rotation poorly known, but a point near the view is still well placed.
             prior_T_panel_base: A recent estimate, (4, 4): matching starts from the map points
                 it projects (within ``prior_radius_px``) instead of a search of the whole map;
-                faster, and robust when little of the panel is in view.
+                faster, and robust when little of the panel is in view. A pose found so with
+                fewer than ``prior_min_inliers`` inliers, or none, is checked against a search
+                of the whole map.
 
         Returns:
             The estimate, or a failure with its reason; never a silent wrong pose when the
@@ -270,11 +280,20 @@ class Localiser:
                 undistort_px(fr.uv_px[gr[0]], self.calib, "right"), self.map.points_panel[gr[1]],
                 self.calib, cfg.pose,
             )  # fmt: skip
-            fix = self._finish(panel, fl, fr, counts, 0, T_base_left, p_check_panel,
-                               (t0, t1, t2))  # fmt: skip
-            if fix.ok:
-                return fix
-            # A prior too far off: search the whole map after all.
+            guided = self._finish(panel, fl, fr, counts, 0, T_base_left, p_check_panel,
+                                  (t0, t1, t2))  # fmt: skip
+            if guided.ok and _inliers(guided) >= cfg.prior_min_inliers:
+                return guided
+            # A prior too far off, or a pose few points support: search the whole map as well.
+            whole = self._localise_whole(fl, fr, T_base_left, p_check_panel, rng, t0, t1)
+            if guided.ok and (not whole.ok or _inliers(whole) <= _inliers(guided)):
+                return guided
+            return whole
+        return self._localise_whole(fl, fr, T_base_left, p_check_panel, rng, t0, t1)
+
+    def _localise_whole(self, fl, fr, T_base_left, p_check_panel, rng, t0, t1) -> Localisation:
+        """``localise``'s search of the whole map, from the images' features ``fl``, ``fr``."""
+        cfg = self.config
         ratio = cfg.features.ratio
         il, ml = self._index.match(fl.descriptors, ratio)
         # PnP needs the left image's map matches only: guided matching then finds the matches
@@ -519,6 +538,11 @@ class Localiser:
             status, nan, np.full((6, 6), np.nan), panel or PanelPose.failure(status),
             (len(fl), len(fr)), counts, n_stereo, stage_timings(times),
         )  # fmt: skip
+
+
+def _inliers(fix: Localisation) -> int:
+    """A localisation's inlier matches, both images together."""
+    return fix.panel.inliers_left + fix.panel.inliers_right
 
 
 def _first_minimum_per_run(key: np.ndarray, d: np.ndarray) -> np.ndarray:
