@@ -111,6 +111,35 @@ def test_guided_matching_recovers_from_a_first_pose_a_degree_off(survey):
     assert final(one_pass) > 0.01
 
 
+def test_a_prior_further_off_than_its_search_does_not_pull_the_fix_to_it(survey):
+    """A prior 80 mm off, as a gust leaves the estimate: the candidates near where its map
+    points project can agree on a wrong pose close to it, with a few dozen inliers, that the
+    innovation gate (comparing the fix with that same prior) would pass. Such a weak pose is
+    checked against a search of the whole map, which finds the right one."""
+    import dataclasses
+
+    from ta40_task.vision.localise import Localiser
+
+    loc, frame, q, T_world_panel, T_world_base = survey
+    T_prior = np.linalg.inv(T_world_panel) @ T_world_base
+    T_prior[:3, 3] += (0.08, 0.0, 0.0)
+
+    def localised(localiser):
+        res = localiser.localise(frame.left.rgb, frame.right.rgb, q, prior_T_panel_base=T_prior)
+        assert res.ok, res.reason
+        error_m = np.linalg.norm((T_world_panel @ res.T_panel_base)[:3, 3] - T_world_base[:3, 3])
+        return error_m, res.panel.inliers_left + res.panel.inliers_right
+
+    error_m, inliers = localised(loc)
+    assert error_m < 0.003 and inliers >= loc.config.prior_min_inliers
+    # Trusting every pose the prior's search finds, the fix lands near the prior.
+    trusting = Localiser(
+        loc.calib, loc.map, loc.robot, dataclasses.replace(loc.config, prior_min_inliers=0)
+    )
+    error_m, inliers = localised(trusting)
+    assert error_m > 0.05 and inliers < loc.config.prior_min_inliers
+
+
 @pytest.mark.parametrize("one_thread", [False, True])
 def test_detect_pair_equals_two_detections(survey, one_thread):
     import cv2
