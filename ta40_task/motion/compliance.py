@@ -9,9 +9,12 @@ that carries the vehicle across at 60 mm/s is followed within a few steps, where
 lands 0.1 to 0.3 s late.
 Along the tool axis it acts only once the plan presses the tool against its stop, and then
 holds the float at the planned compression, within a band: the float's breakaway force, not the
-arm, keeps the tool seated while the vehicle moves. Where the tool should push on nothing
-along its axis (a turn), a load that pushes it back backs the goal out instead: the float is
-rigid below its breakaway force, so its stroke does not show that push.
+arm, keeps the tool seated while the vehicle moves. A float at its free length has not met the
+stop yet (or has lost it): how far off the stop is, it cannot tell, so towards it the
+goal creeps only at ``free_inward_speed_m_s``, and never with the surge settings below. Where
+the tool should push on nothing along its axis (a turn), a load that pushes it back backs the
+goal out instead: the float is rigid below its breakaway force, so its stroke does not show
+that push.
 
 A float pushed far from where it should be (``surge_stroke_m``: across, or along the axis
 beyond its band) means the vehicle is moving faster than the gentle law follows: a gust. The
@@ -39,6 +42,13 @@ class FloatFollowConfig:
         smoothing_s: Time constant of each of two smoothing stages on the offset.
         axial_band_m: Along the axis, stroke further than this from the planned press is
             corrected.
+        contact_compression_m: A float compressed or drawn out less than this along its axis
+            is touching nothing there.
+        free_inward_speed_m_s: ... and the goal then moves on towards the stop no faster than
+            this (an engagement's own approach speed), with the gentle settings: a press the
+            plan holds against a stop the nose has not met (the vehicle carrying the interface
+            away, or the estimate a few millimetres short) would otherwise drive the arm in at
+            the surge speed, and the nose would meet the stop at up to 0.3 m/s.
         free_load_n: Where the tool should push on nothing along its axis (a turn), a load
             pushing it back harder than this backs the goal out: the float is rigid below its
             axial breakaway force, so its stroke does not show such a push.
@@ -62,6 +72,8 @@ class FloatFollowConfig:
     max_speed_m_s: float = 0.12
     smoothing_s: float = 0.05
     axial_band_m: float = 0.006
+    contact_compression_m: float = 0.003
+    free_inward_speed_m_s: float = 0.025
     free_load_n: float = 150.0
     load_compliance_m_per_n: float = 2.5e-5
     surge_stroke_m: float = 0.012
@@ -75,6 +87,7 @@ class FloatFollowConfig:
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"{name}: expected 0 < {name} <= 1, got {getattr(self, name)}")
         for name in ("deadband_m", "max_speed_m_s", "smoothing_s", "axial_band_m",
+                     "contact_compression_m", "free_inward_speed_m_s",
                      "free_load_n", "load_compliance_m_per_n",
                      "surge_stroke_m", "surge_max_speed_m_s", "surge_smoothing_s", "brake_m_s2"):
             if not getattr(self, name) > 0:
@@ -136,12 +149,15 @@ class FloatFollower:
         if across > c.deadband_m:
             err[:2] = s[:2]
             active[:2] = True
+        creep = 0.0  # towards a stop the nose has not met: apart, and slowly
         if press_m is not None:
             # Hold the planned compression: the float, not the arm, presses the tool on.
             off = s[2] + max(press_m, 0.0)
             if abs(off) > c.axial_band_m:
                 err[2] = off - np.sign(off) * c.axial_band_m
                 active[2] = True
+            if err[2] > 0.0 and abs(s[2]) < c.contact_compression_m:
+                creep, err[2], active[2] = err[2], 0.0, False
         if push_n is not None and push_n > c.free_load_n:
             err[2] -= (push_n - c.free_load_n) * c.load_compliance_m_per_n
             active[2] = True
@@ -167,6 +183,8 @@ class FloatFollower:
             limit = brake
         if n > limit:
             step *= limit / n
+        if creep > 0.0:
+            step = step + R[:, 2] * min(c.gain * creep, c.free_inward_speed_m_s * self.dt_s)
         self._raw = self._raw + step
         k = 1.0 - np.exp(-self.dt_s / smoothing)
         self._mid = self._mid + k * (self._raw - self._mid)
