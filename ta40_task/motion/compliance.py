@@ -65,6 +65,11 @@ class FloatFollowConfig:
             to take up, at this deceleration: at the surge gain the arm, which brakes within
             its acceleration limits, would otherwise run past the centre and the float swing
             to its other stop.
+        accel_m_s2: The goal's speed changes by at most this much a second (at least
+            ``brake_m_s2``, so that it can always brake as the rule above assumes): the servos
+            accelerate each joint within its own limit (about 1.5 m/s^2 at the tool), and a goal
+            that jumped to the surge speed in one step (12 m/s^2) was followed joint by joint,
+            out of phase, the tool leaving its path by 60 mm across a bore.
     """
 
     gain: float = 0.08
@@ -81,6 +86,7 @@ class FloatFollowConfig:
     surge_max_speed_m_s: float = 0.4
     surge_smoothing_s: float = 0.02
     brake_m_s2: float = 1.0
+    accel_m_s2: float = 2.0
 
     def __post_init__(self) -> None:
         for name in ("gain", "surge_gain"):
@@ -89,9 +95,13 @@ class FloatFollowConfig:
         for name in ("deadband_m", "max_speed_m_s", "smoothing_s", "axial_band_m",
                      "contact_compression_m", "free_inward_speed_m_s",
                      "free_load_n", "load_compliance_m_per_n",
-                     "surge_stroke_m", "surge_max_speed_m_s", "surge_smoothing_s", "brake_m_s2"):
+                     "surge_stroke_m", "surge_max_speed_m_s", "surge_smoothing_s", "brake_m_s2",
+                     "accel_m_s2"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
+        if self.accel_m_s2 < self.brake_m_s2:
+            raise ValueError(f"accel_m_s2: expected >= brake_m_s2 ({self.brake_m_s2}), "
+                             f"got {self.accel_m_s2}")  # fmt: skip
 
 
 class FloatFollower:
@@ -111,6 +121,7 @@ class FloatFollower:
         """Whether any reading so far was followed with the surge settings (a gust pushed the
         float far across)."""
         self._raw = np.zeros(3)
+        self._raw_speed = np.zeros(3)  # of ``_raw``, m/s, base frame
         self._mid = np.zeros(3)
 
     def update(
@@ -185,7 +196,13 @@ class FloatFollower:
             step *= limit / n
         if creep > 0.0:
             step = step + R[:, 2] * min(c.gain * creep, c.free_inward_speed_m_s * self.dt_s)
-        self._raw = self._raw + step
+        change = step / self.dt_s - self._raw_speed
+        most = c.accel_m_s2 * self.dt_s
+        n = float(np.linalg.norm(change))
+        if n > most:
+            change *= most / n
+        self._raw_speed = self._raw_speed + change
+        self._raw = self._raw + self._raw_speed * self.dt_s
         k = 1.0 - np.exp(-self.dt_s / smoothing)
         self._mid = self._mid + k * (self._raw - self._mid)
         self.offset_base_m = self.offset_base_m + k * (self._mid - self.offset_base_m)
