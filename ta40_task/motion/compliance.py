@@ -29,6 +29,9 @@ import dataclasses
 
 import numpy as np
 
+SMOOTHING_SWITCH_SHARE = 0.2
+"""Share of the way the smoothing stages' coefficient moves each step towards its setting's."""
+
 
 @dataclasses.dataclass(frozen=True)
 class FloatFollowConfig:
@@ -121,8 +124,9 @@ class FloatFollower:
         """Whether any reading so far was followed with the surge settings (a gust pushed the
         float far across)."""
         self._raw = np.zeros(3)
-        self._raw_speed = np.zeros(3)  # of ``_raw``, m/s, base frame
         self._mid = np.zeros(3)
+        self._speed = np.zeros(3)  # of ``_raw``, m/s, base frame
+        self._k = 1.0 - np.exp(-dt_s / config.smoothing_s)  # the smoothing stages' share
 
     def update(
         self,
@@ -196,14 +200,17 @@ class FloatFollower:
             step *= limit / n
         if creep > 0.0:
             step = step + R[:, 2] * min(c.gain * creep, c.free_inward_speed_m_s * self.dt_s)
-        change = step / self.dt_s - self._raw_speed
+        change = step / self.dt_s - self._speed
         most = c.accel_m_s2 * self.dt_s
         n = float(np.linalg.norm(change))
         if n > most:
             change *= most / n
-        self._raw_speed = self._raw_speed + change
-        self._raw = self._raw + self._raw_speed * self.dt_s
-        k = 1.0 - np.exp(-self.dt_s / smoothing)
+        self._speed = self._speed + change
+        self._raw = self._raw + self._speed * self.dt_s
+        # The stages' time constant moves between the gentle and the surge settings over a few
+        # steps: switched at once, it changed the goal's speed by half in one step (7 m/s^2).
+        self._k += SMOOTHING_SWITCH_SHARE * (1.0 - np.exp(-self.dt_s / smoothing) - self._k)
+        k = self._k
         self._mid = self._mid + k * (self._raw - self._mid)
         self.offset_base_m = self.offset_base_m + k * (self._mid - self.offset_base_m)
         return self.offset_base_m.copy()

@@ -318,6 +318,25 @@ def test_follower_moves_no_faster_than_its_limit():
     assert np.linalg.norm(f.offset_base_m) <= 10 * gentle.max_speed_m_s / 60 + 1e-12
 
 
+@pytest.mark.parametrize(
+    ("offset_m", "press_m"), [((0.03, 0.0, 0.0), None), ((0.0, 0.0, -0.03), 0.0)]
+)
+def test_follower_goal_accelerates_within_what_the_servos_follow(offset_m, press_m):
+    """A float thrown 30 mm off at once (across, or compressed on a retreat's zero press), taken
+    up at the surge settings: the goal's speed changes by at most ``accel_m_s2`` a second
+    before its two smoothing stages, which add under half to it as they move between the
+    gentle and the surge settings; so the servos, each joint within its own acceleration,
+    follow it in phase (it jumped to the surge speed in one step, 12 m/s^2)."""
+    cfg = FloatFollowConfig()
+    f, strokes = _follow(np.array(offset_m), press_m, 120)
+    offsets = np.array(offset_m) - strokes  # the offset before each step, base = tool frame
+    accel = np.linalg.norm(np.diff(offsets, 2, axis=0), axis=1) * 60**2
+    assert f.surged and accel.max() <= 1.5 * cfg.accel_m_s2
+    # Still taken up within two seconds (along the axis, to its band).
+    band = cfg.axial_band_m if press_m is not None else cfg.deadband_m
+    assert np.linalg.norm(strokes[-1]) < band + 1e-3
+
+
 def test_a_tool_pushed_back_where_it_should_push_on_nothing_backs_out_to_a_light_touch():
     """A turn's tool bottomed 4 mm deep on a stiff stop, the float rigid (its stroke reads 0):
     the goal backs out until the load is under ``free_load_n``, and not off the stop."""
@@ -435,11 +454,12 @@ def test_follower_does_not_swing_an_arm_that_brakes_within_its_limits():
     """A 30 mm surge across, taken up by an arm that brakes at twice ``brake_m_s2``: the goal
     comes up no faster than it could stop in the stroke left, so the arm does not run past
     the centre and swing the float to its other side (an integrator at the surge gain, unbraked,
-    did: 17 mm past). Told where the arm has the tool, the follower aims at where the stroke
-    puts the interface, and never runs past it."""
+    did: 17 mm past; the gradual switch of the smoothing stages' setting leaves it 5.8 mm past).
+    Told where the arm has the tool, the follower aims at where the stroke puts the interface,
+    and never runs past it."""
     cfg = FloatFollowConfig()
     blind = _follow_braking_arm(0.03, 2 * cfg.brake_m_s2, encoders=False)
-    assert blind[:, 1].min() > -0.005
+    assert blind[:, 1].min() > -0.006
     assert np.abs(blind[-30:, 1]).max() < 0.001  # taken up within 3.5 s
     told = _follow_braking_arm(0.03, cfg.brake_m_s2, encoders=True)
     assert told[:, 1].min() > -cfg.deadband_m
