@@ -337,6 +337,25 @@ def test_follower_goal_accelerates_within_what_the_servos_follow(offset_m, press
     assert np.linalg.norm(strokes[-1]) < band + 1e-3
 
 
+def test_a_press_on_a_stop_the_nose_has_not_met_creeps_in():
+    """The plan presses 20 mm past a stop that the nose has not met (the float at its free
+    length: the vehicle carrying the interface away, or the estimate short): the goal moves in
+    along the axis no faster than ``free_inward_speed_m_s``, with the gentle settings, so that
+    the nose meets the stop at about an engagement's own speed. Once the float is compressed,
+    the press is held as before."""
+    cfg = FloatFollowConfig()
+    f = FloatFollower(cfg, 1 / 60)
+    for _ in range(60):
+        f.update(np.zeros(3), np.eye(3), 0.020)
+    assert 0.0 < f.offset_base_m[2] <= cfg.free_inward_speed_m_s * 1.0 + 1e-12
+    assert not f.surged and np.array_equal(f.offset_base_m[:2], np.zeros(2))
+    # In contact (3.5 mm), a shortfall under the press is taken up at the follower's speed.
+    f = FloatFollower(cfg, 1 / 60)
+    for _ in range(60):
+        f.update(np.array([0.0, 0.0, -0.0035]), np.eye(3), 0.020)
+    assert f.offset_base_m[2] > 1.5 * cfg.free_inward_speed_m_s * 1.0
+
+
 def test_a_tool_pushed_back_where_it_should_push_on_nothing_backs_out_to_a_light_touch():
     """A turn's tool bottomed 4 mm deep on a stiff stop, the float rigid (its stroke reads 0):
     the goal backs out until the load is under ``free_load_n``, and not off the stop."""
