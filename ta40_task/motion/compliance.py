@@ -164,7 +164,7 @@ class FloatFollower:
         if across > c.deadband_m:
             err[:2] = s[:2]
             active[:2] = True
-        creep = 0.0  # towards a stop the nose has not met: apart, and slowly
+        creep = 0.0  # the axial shortfall towards a stop the nose has not met (taken slowly)
         if press_m is not None:
             # Hold the planned compression: the float, not the arm, presses the tool on.
             off = s[2] + max(press_m, 0.0)
@@ -202,9 +202,9 @@ class FloatFollower:
             step = step + R[:, 2] * min(c.gain * creep, c.free_inward_speed_m_s * self.dt_s)
         change = step / self.dt_s - self._speed
         most = c.accel_m_s2 * self.dt_s
-        n = float(np.linalg.norm(change))
-        if n > most:
-            change *= most / n
+        size = float(np.linalg.norm(change))
+        if size > most:
+            change *= most / size
         self._speed = self._speed + change
         self._raw = self._raw + self._speed * self.dt_s
         # The stages' time constant moves between the gentle and the surge settings over a few
