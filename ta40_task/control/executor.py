@@ -527,13 +527,19 @@ class Executor:
         stand-off for a retry from ``retry_from + 1``, or the aborted result. ``p_work`` (3,),
         panel frame, m, is the step's working point, where the sea state is judged;
         ``engaged``: the back-off came from an engaged segment (see ``_retreat``)."""
+        c = self.config.supervisor
+        closing_m_s = back.closing_m_s
+        if not engaged:
+            # Out of the interface, nothing follows the vehicle: the tool leaves faster than
+            # the gusts seen can bring the interface after it, though the float read no rate.
+            before = self.fix_source.sea_state(p_work, c)
+            closing_m_s = max(closing_m_s, before.current_m_s, before.gust_speed_m_s)
         got = self._retreat(back.q, back.T_panel_base, program, retry_from, mode, i,
                             keep_rotation=turned, qd=back.qd,
-                            closing_m_s=back.closing_m_s, engaged=engaged)  # fmt: skip
+                            closing_m_s=closing_m_s, engaged=engaged)  # fmt: skip
         if isinstance(got, ExecutionResult):
             return got
         q, T_pb = got
-        c = self.config.supervisor
         sea = self.fix_source.sea_state(p_work, c)
         if turned or retry_from is None:
             why = f"{back.reason} (not retried: the interface may have moved)"

@@ -288,6 +288,44 @@ def test_a_back_off_outruns_what_closes_in_on_the_tool(closing_mm_s, expected_mm
     assert speed >= min(1e-3 * closing_mm_s, cfg.retreat_max_speed_m_s)
 
 
+@pytest.mark.parametrize(
+    ("engaged", "gust_mm_s", "current_mm_s", "expected_mm_s"),
+    [(False, 0.0, 0.0, 50.0), (False, 99.0, 0.0, 148.5), (False, 40.0, 110.0, 165.0),
+     (True, 99.0, 110.0, 50.0)],
+)  # fmt: skip
+def test_a_touch_out_of_the_interface_is_left_faster_than_the_gusts_seen(
+    engaged, gust_mm_s, current_mm_s, expected_mm_s
+):
+    """Out of the interface (a touch while holding or approaching), the float reads no rate
+    of closing, but the vehicle the gusts move brings the interface after the tool: the
+    back-off leaves faster than the gusts seen (the median one, and one going on). Engaged,
+    the float follows the vehicle and its own rate decides."""
+    import types
+
+    from ta40_task.control.execution import BackOff, Cause, ExecutionResult
+    from ta40_task.control.executor import Executor
+    from ta40_task.control.sea_state import SeaState
+    from ta40_task.robot_interface import ToolReading
+
+    tool = ToolReading(np.zeros(3), np.zeros(6), 3.0)
+    robot = types.SimpleNamespace(time_s=3.0, read_tool=lambda: tool)
+    ex = Executor(robot, None, None, None, None, np.eye(4), 0.5)
+    ex._new_run(0)  # as a run starts
+    sea = SeaState(20.0, 3, 1e-3 * gust_mm_s, 1e-3 * current_mm_s, 0.15, 30)
+    ex.fix_source.sea_state = lambda p_work, config: sea
+    seen = {}
+
+    def retreat(*args, closing_m_s=0.0, **kw):
+        seen["speed"] = ex.config.retreat_speed(closing_m_s)
+        return ex._result(Cause.BACK_OFF, "stopped", np.eye(4), 0, aborted=True)
+
+    ex._retreat = retreat
+    back = BackOff(np.zeros(6), np.eye(4), "touched in free water (186 N, float 0 mm)")
+    got = ex._back_off_and_decide(back, None, 0, None, 1, np.zeros(3), engaged=engaged)
+    assert isinstance(got, ExecutionResult)
+    assert seen["speed"] == pytest.approx(1e-3 * expected_mm_s)
+
+
 class _ArmThrownOnThePanel:
     """A fake arm that follows every command exactly; from ``touch_step`` on, its float is
     pushed in 2 mm more every control step (a surge throwing the vehicle at the interface)."""
