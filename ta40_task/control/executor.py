@@ -571,7 +571,8 @@ class Executor:
         """Stop (from the last command ``q``, ``qd``; see ``_stop``), then back off
         along the interface axis to the stand-off (the pose the attempt started from),
         jerk-limited, following the float, faster than the interface closes in
-        (``closing_m_s``): ``(q, T_pb)`` or a failed result. ``engaged``: the back-off came
+        (``closing_m_s``, m/s; out of the interface, the caller counts the gusts seen in it):
+        ``(q, T_pb)`` or a failed result. ``engaged``: the back-off came
         from an engaged segment, whose float is followed while the arm brakes; if a gust has
         pushed that float far across (``FloatFollower.surged``), the retreat goes at
         ``retreat_max_speed_m_s``."""
