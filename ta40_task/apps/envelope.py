@@ -273,6 +273,29 @@ def search_axis(spec: EnvelopeSpec, axis: Axis) -> dict:
     }  # fmt: skip
 
 
+def grid_limit(levels: dict[float, tuple[int, int, int]], min_success: float) -> float | None:
+    """The design limit a brute-force grid gives, by the rule the search ends with.
+
+    Each level holds a fixed campaign (``(successes, episodes, damaged)``): it passes if
+    nothing was damaged and its success rate reaches ``min_success``. The limit is the highest
+    level that passed below the lowest that failed; None if the lowest level failed.
+
+    Raises:
+        EnvelopeError: For an empty grid, or a level without episodes.
+    """
+    if not levels:
+        raise EnvelopeError("grid: expected at least one level")
+    limit = None
+    for value in sorted(levels):
+        k, n, damaged = levels[value]
+        if n <= 0:
+            raise EnvelopeError(f"grid level {value:g}: expected episodes, got {n}")
+        if damaged or k / n < min_success:
+            break
+        limit = value
+    return limit
+
+
 def run_envelope(spec: EnvelopeSpec) -> dict:
     """Search every axis and write ``envelope.json`` and the charts into ``spec.out``.
 

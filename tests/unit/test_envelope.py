@@ -16,6 +16,7 @@ from ta40_task.apps.envelope import (
     EnvelopeSpec,
     LevelDecision,
     StoppingRule,
+    grid_limit,
     search_axis,
 )
 
@@ -104,3 +105,13 @@ def test_a_damaged_level_fails_and_the_ends_of_the_grid(tmp_path, monkeypatch):
     monkeypatch.setattr(env_mod, "probe_level", probe)
     low = search_axis(_spec(tmp_path, axis), axis)
     assert low["below_grid"] is True and low["design_limit"] is None
+
+
+def test_a_grid_limit_is_the_last_level_passed_before_the_first_that_failed():
+    grid = {40.0: (50, 50, 0), 80.0: (46, 50, 0), 120.0: (1, 50, 0), 160.0: (48, 50, 0)}
+    assert grid_limit(grid, 0.9) == 80.0  # a pass above the first failure does not count
+    assert grid_limit({**grid, 80.0: (49, 50, 1)}, 0.9) == 40.0  # damaged fails a level
+    assert grid_limit({**grid, 80.0: (44, 50, 0)}, 0.9) == 40.0  # 0.88 < 0.9
+    assert grid_limit({40.0: (40, 50, 0)}, 0.9) is None
+    with pytest.raises(EnvelopeError, match="grid level 40"):
+        grid_limit({40.0: (0, 0, 0)}, 0.9)
