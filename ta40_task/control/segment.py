@@ -261,13 +261,27 @@ class _Follow:
         self.q_read: np.ndarray | None = None  # the encoders after the last command
         self.q_plan_prev = q  # the plan's part of the last command (without the float's offset)
         self.hold_path = False
+        # A retreat's progress along its path, in samples: its rate (samples per control step)
+        # eases to 0 while it waits and back to 1, at the retreat's acceleration at the path's
+        # top speed. Stopped and started dead, the servos overran the wait and lagged the
+        # restart joint by joint, dragging a nose 30 mm in its bore across.
+        self.progress, self.rate, self.frac = -1.0, 1.0, 0.0
+        top_m_s = float(np.diff(plan.travelled).max(initial=0.0)) / dt
+        self.rate_step = min(1.0, cfg.retreat_accel_m_s2 * dt / top_m_s) if top_m_s > 0 else 1.0
         self.last_reading: ToolReading | None = None  # the tool's sensors at the last step
 
     def run(self) -> tuple[np.ndarray, np.ndarray] | BackOff | Failure:
         n = len(self.plan.q_ref)
         step = -1
         while True:
-            step += 0 if self.hold_path else 1
+            if self.retreat:
+                goal = 0.0 if self.hold_path else 1.0
+                self.rate += float(np.clip(goal - self.rate, -self.rate_step, self.rate_step))
+                self.progress += self.rate
+                step = int(np.floor(self.progress + 1e-9))
+                self.frac = max(0.0, self.progress - step)
+            else:
+                step += 1
             blending = step - self.blend_start < len(self.weights) - 1
             if step >= n + self.hold and not blending:
                 break
@@ -314,6 +328,13 @@ class _Follow:
             failed = self._correct(fix, t_capture, step, k)
             if failed is not None:
                 return failed
+        q = self._commanded_at(step)
+        if self.frac > 1e-9:  # a retreat easing into or out of a wait: between two samples
+            q = q + self.frac * (self._commanded_at(step + 1) - q)
+        return q
+
+    def _commanded_at(self, step: int) -> np.ndarray:
+        """The plan's command (6,) rad at ``step``, with the blend under way."""
         w = self.weights[min(step - self.blend_start, len(self.weights) - 1)]
         at = min(step, len(self.q_ref) - 1)  # corrected plans run on past the path's end
         return self.q_from[at] + w * (self.q_ref[at] - self.q_from[at])

@@ -274,3 +274,80 @@ def test_a_back_off_brakes_the_plans_motion_and_the_float_is_followed_on_through
     during = tool_speeds(np.stack(robot.sent[n - 1:]))
     assert during.max() < 1.2 * np.hypot(speed, seg.speed_m_s)
     assert float(np.hypot(*robot.read_tool().stroke_m[:2])) < 0.02
+
+
+class _PushedAcrossFor:
+    """Follows every command exactly; its float reads ``across_m`` across (tool x) while
+    ``t0_s <= t < t1_s``, and nothing otherwise (the interface holding the nose hard across
+    for a while)."""
+
+    def __init__(self, q0: np.ndarray, across_m: float, t0_s: float, t1_s: float):
+        self.time_s, self.q = 0.0, q0.copy()
+        self.across_m, self.t0_s, self.t1_s = across_m, t0_s, t1_s
+        self.sent: list[np.ndarray] = []
+
+    def command_joints(self, q, qd=None):
+        self.q = np.array(q, dtype=float)
+
+    def advance(self, dt_s):
+        self.time_s += dt_s
+        self.sent.append(self.q.copy())
+
+    def read_joints(self):
+        return self.q.copy()
+
+    def read_tool(self):
+        held = self.t0_s <= self.time_s < self.t1_s
+        stroke = np.array([self.across_m if held else 0.0, 0.0, 0.0])
+        return ToolReading(stroke, np.zeros(6), self.time_s)
+
+
+def test_a_retreat_eases_into_its_wait_for_the_float_and_out_of_it():
+    """A seated hot stab backing off at 0.2 m/s (slowed by the joints to 0.13 m/s) while its
+    bore holds the nose 15 mm across for 0.5 s: the retreat waits (the nose is not pulled out
+    loaded), and both its stop and its restart keep the tool's acceleration along the axis
+    within the retreat's own (stopped dead, 7.7 m/s^2 at the wait's start). It still ends on
+    its goal along the axis."""
+    from ta40_task.config import load_env
+    from ta40_task.control.execution import Mode
+    from ta40_task.control.segment import run_fine_segment
+    from ta40_task.kinematics import ik
+    from ta40_task.panel.cad import PanelCAD
+    from ta40_task.panel.interfaces import ToolKind
+    from ta40_task.sim.urdf import robot_with_tool
+    from ta40_task.tasks.plan import pose_in_panel
+    from ta40_task.tasks.schema import Line, load_task
+
+    env = load_env("subsea_panel")
+    cad, program = PanelCAD.from_config(env), load_task("hot_stab")
+    model = robot_with_tool(ToolKind.HOT_STAB)
+    T_pb = np.linalg.inv(env.site.panel.T_world_panel.T) @ env.rov.T_world_dock.T
+    T_panel_seated = pose_in_panel(program.poses["seated"], cad)
+    q0 = ik(np.linalg.inv(T_pb) @ T_panel_seated @ np.linalg.inv(model.tool), Q_REF, model).q
+    robot = _PushedAcrossFor(q0, 0.015, 0.6, 1.1)
+    ex = Executor(robot, model, None, cad, None, np.eye(4), 0.5)
+    cfg, dt = ex.config, ex.config.control_dt_s
+    ex._sup = Supervisor(cfg.supervisor, 0)
+    ex._attempt = Attempt(EngagementMonitor(cfg.supervisor, robot.read_tool()),
+                          FloatFollower(cfg.follow, dt))  # fmt: skip
+    to = program.segments[0].to  # the stand-off, where the attempt started from
+    seg = Line(type="line", to=to, speed_m_s=cfg.retreat_max_speed_m_s,
+               accel_m_s2=cfg.retreat_accel_m_s2, jerk_m_s3=cfg.retreat_jerk_m_s3)  # fmt: skip
+    T_goal = pose_in_panel(program.poses[to], cad)
+    got = run_fine_segment(ex._context(), 1, seg, program, q0, T_pb, Mode.OPEN, retreat=True,
+                           T_goal=T_goal)  # fmt: skip
+    q_end, _ = got
+    # Along the axis it ends on its goal (across, the follower took up the reading).
+    axis_panel = T_panel_seated[:3, 2]
+    T_panel_end = T_pb @ fk(q_end, model) @ model.tool
+    assert abs((T_panel_end[:3, 3] - T_goal[:3, 3]) @ axis_panel) < 1e-3
+    p = (fk(np.stack(robot.sent), model) @ model.tool)[:, :3, 3]
+    axis = (fk(q0, model) @ model.tool)[:3, 2]
+    along = p @ axis
+    speed = np.diff(along) / dt
+    accel = np.diff(speed) / dt
+    t = dt * np.arange(1, len(speed) + 1)
+    waiting = (t > 0.9) & (t < 1.1)
+    assert np.abs(speed[waiting]).max() < 0.01  # it did wait
+    assert np.abs(speed[t < 0.6]).max() > 0.1  # at speed before (the joints slow the line)
+    assert np.abs(accel).max() < 1.25 * cfg.retreat_accel_m_s2
