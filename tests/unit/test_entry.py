@@ -183,16 +183,12 @@ def test_an_engaged_brake_goes_on_following_the_float(follow):
         assert across > 0.7 * moved_m
 
 
-class _HeldAcross:
-    """Follows every command exactly; its tool is in a bore that the vehicle carries across at
-    ``speed_m_s`` along the base's y axis from the start. The float reads where the bore holds
-    the nose across, in the tool frame; along the axis the nose is free (it has not reached the
-    bottom)."""
+class _FollowsExactly:
+    """Follows every command exactly from ``q0`` (6,) rad, keeping the commands it ran
+    (``sent``, one per control step)."""
 
-    def __init__(self, model, q0: np.ndarray, speed_m_s: float):
-        self.model, self.speed_m_s = model, speed_m_s
+    def __init__(self, q0: np.ndarray):
         self.time_s, self.q = 0.0, q0.copy()
-        self.p0 = (fk(q0, model) @ model.tool)[:3, 3]
         self.sent: list[np.ndarray] = []
 
     def command_joints(self, q, qd=None):
@@ -204,6 +200,38 @@ class _HeldAcross:
 
     def read_joints(self):
         return self.q.copy()
+
+
+def _hot_stab_at(pose: str):
+    """The reference site's hot stab, docked where designed, its tool at the program's
+    ``pose``: ``(cad, program, model, T_panel_base, T_panel_pose, q)``."""
+    from ta40_task.config import load_env
+    from ta40_task.kinematics import ik
+    from ta40_task.panel.cad import PanelCAD
+    from ta40_task.panel.interfaces import ToolKind
+    from ta40_task.sim.urdf import robot_with_tool
+    from ta40_task.tasks.plan import pose_in_panel
+    from ta40_task.tasks.schema import load_task
+
+    env = load_env("subsea_panel")
+    cad, program = PanelCAD.from_config(env), load_task("hot_stab")
+    model = robot_with_tool(ToolKind.HOT_STAB)
+    T_pb = np.linalg.inv(env.site.panel.T_world_panel.T) @ env.rov.T_world_dock.T
+    T_panel_pose = pose_in_panel(program.poses[pose], cad)
+    q = ik(np.linalg.inv(T_pb) @ T_panel_pose @ np.linalg.inv(model.tool), Q_REF, model).q
+    return cad, program, model, T_pb, T_panel_pose, q
+
+
+class _HeldAcross(_FollowsExactly):
+    """Follows every command exactly; its tool is in a bore that the vehicle carries across at
+    ``speed_m_s`` along the base's y axis from the start. The float reads where the bore holds
+    the nose across, in the tool frame; along the axis the nose is free (it has not reached the
+    bottom)."""
+
+    def __init__(self, model, q0: np.ndarray, speed_m_s: float):
+        super().__init__(q0)
+        self.model, self.speed_m_s = model, speed_m_s
+        self.p0 = (fk(q0, model) @ model.tool)[:3, 3]
 
     def read_tool(self):
         T_bt = fk(self.q, self.model) @ self.model.tool
@@ -231,22 +259,10 @@ def test_a_back_off_brakes_the_plans_motion_and_the_float_is_followed_on_through
     follower carries the arm with the bore. A back-off brakes the plan's own motion, and the
     follower goes on through the stop: the follower's motion is not braked a second time on
     top of it, so the tool never moves much faster than the bore does."""
-    from ta40_task.config import load_env
     from ta40_task.control.execution import Mode
     from ta40_task.control.segment import run_fine_segment
-    from ta40_task.kinematics import ik
-    from ta40_task.panel.cad import PanelCAD
-    from ta40_task.panel.interfaces import ToolKind
-    from ta40_task.sim.urdf import robot_with_tool
-    from ta40_task.tasks.plan import pose_in_panel
-    from ta40_task.tasks.schema import load_task
 
-    env = load_env("subsea_panel")
-    cad, program = PanelCAD.from_config(env), load_task("hot_stab")
-    model = robot_with_tool(ToolKind.HOT_STAB)
-    T_pb = np.linalg.inv(env.site.panel.T_world_panel.T) @ env.rov.T_world_dock.T
-    T_panel_mouth = pose_in_panel(program.poses["mouth"], cad)
-    q0 = ik(np.linalg.inv(T_pb) @ T_panel_mouth @ np.linalg.inv(model.tool), Q_REF, model).q
+    cad, program, model, T_pb, _, q0 = _hot_stab_at("mouth")
     speed = 0.15
     robot = _HeldAcross(model, q0, speed)
     ex = Executor(robot, model, None, cad, None, np.eye(4), 0.5)
@@ -276,25 +292,14 @@ def test_a_back_off_brakes_the_plans_motion_and_the_float_is_followed_on_through
     assert float(np.hypot(*robot.read_tool().stroke_m[:2])) < 0.02
 
 
-class _PushedAcrossFor:
+class _PushedAcrossFor(_FollowsExactly):
     """Follows every command exactly; its float reads ``across_m`` across (tool x) while
     ``t0_s <= t < t1_s``, and nothing otherwise (the interface holding the nose hard across
     for a while)."""
 
     def __init__(self, q0: np.ndarray, across_m: float, t0_s: float, t1_s: float):
-        self.time_s, self.q = 0.0, q0.copy()
+        super().__init__(q0)
         self.across_m, self.t0_s, self.t1_s = across_m, t0_s, t1_s
-        self.sent: list[np.ndarray] = []
-
-    def command_joints(self, q, qd=None):
-        self.q = np.array(q, dtype=float)
-
-    def advance(self, dt_s):
-        self.time_s += dt_s
-        self.sent.append(self.q.copy())
-
-    def read_joints(self):
-        return self.q.copy()
 
     def read_tool(self):
         held = self.t0_s <= self.time_s < self.t1_s
@@ -308,22 +313,12 @@ def test_a_retreat_eases_into_its_wait_for_the_float_and_out_of_it():
     loaded), and both its stop and its restart keep the tool's acceleration along the axis
     within the retreat's own (stopped dead, 7.7 m/s^2 at the wait's start). It still ends on
     its goal along the axis."""
-    from ta40_task.config import load_env
     from ta40_task.control.execution import Mode
     from ta40_task.control.segment import run_fine_segment
-    from ta40_task.kinematics import ik
-    from ta40_task.panel.cad import PanelCAD
-    from ta40_task.panel.interfaces import ToolKind
-    from ta40_task.sim.urdf import robot_with_tool
     from ta40_task.tasks.plan import pose_in_panel
-    from ta40_task.tasks.schema import Line, load_task
+    from ta40_task.tasks.schema import Line
 
-    env = load_env("subsea_panel")
-    cad, program = PanelCAD.from_config(env), load_task("hot_stab")
-    model = robot_with_tool(ToolKind.HOT_STAB)
-    T_pb = np.linalg.inv(env.site.panel.T_world_panel.T) @ env.rov.T_world_dock.T
-    T_panel_seated = pose_in_panel(program.poses["seated"], cad)
-    q0 = ik(np.linalg.inv(T_pb) @ T_panel_seated @ np.linalg.inv(model.tool), Q_REF, model).q
+    cad, program, model, T_pb, T_panel_seated, q0 = _hot_stab_at("seated")
     robot = _PushedAcrossFor(q0, 0.015, 0.6, 1.1)
     ex = Executor(robot, model, None, cad, None, np.eye(4), 0.5)
     cfg, dt = ex.config, ex.config.control_dt_s
