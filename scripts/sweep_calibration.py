@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ta40_task.apps.campaign import exit_with_parent
+
 WATERS = ("clear_oceanic", "coastal_1c", "turbid_5c")
 
 
@@ -75,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [(args.fleet, i, w) for i in range(args.rigs) for w in WATERS]
     todo = [j for j in jobs if j not in done]
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    with mp.get_context("spawn").Pool(args.workers) as pool, args.out.open("a") as f:
+    pool = mp.get_context("spawn").Pool(args.workers, initializer=exit_with_parent)
+    with pool, args.out.open("a") as f:
         for row in pool.imap_unordered(_session, todo):
             f.write(json.dumps(row) + "\n")
             f.flush()

@@ -213,6 +213,29 @@ def run_job_on_one_core(job: Job) -> EpisodeRecord:
     return run_job(job)
 
 
+def exit_with_parent(poll_s: float = 0.5) -> None:
+    """Make this worker process exit once the process that started it is gone.
+
+    A pool's worker whose parent was killed (``kill PID``, not Ctrl-C, which reaches the whole
+    process group) would otherwise finish the episodes already queued to it and then wait on
+    its queue for ever. Meant as a pool's ``initializer``: a daemon thread polls the parent's
+    process id and ends the process when it changes (the orphan is re-parented).
+
+    Args:
+        poll_s: Seconds between polls.
+    """
+    import threading
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _key(seed: int, sweep_value: float | None) -> tuple[int, float | None]:
     return (int(seed), None if sweep_value is None else float(sweep_value))
 
@@ -292,7 +315,7 @@ def _run_local(jobs: list[Job], workers: int) -> Iterator[EpisodeRecord]:
             yield run_job(job)
         return
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=exit_with_parent)
     try:
         futures = [pool.submit(run_job_on_one_core, job) for job in jobs]
         for fut in as_completed(futures):

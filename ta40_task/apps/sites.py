@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ta40_task.apps.campaign import wilson95
+from ta40_task.apps.campaign import exit_with_parent, wilson95
 from ta40_task.config import EnvConfig, TaskName, load_env
 from ta40_task.errors import TA40Error
 from ta40_task.fileio import write_atomic
@@ -407,7 +407,7 @@ def run_trial(trial: SiteTrial, out: Path) -> dict:
         else:
             import multiprocessing as mp
 
-            pool = mp.get_context("spawn").Pool(trial.workers)
+            pool = mp.get_context("spawn").Pool(trial.workers, initializer=exit_with_parent)
             pool.map(_calibrate, todo, chunksize=1)
             results = pool.imap_unordered(_trial, jobs)
         for rec in results:
