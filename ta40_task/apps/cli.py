@@ -622,6 +622,9 @@ def _print_verdict(report: dict) -> None:
     if preview is not None:
         print(f"  survey preview: {preview['localised']} of {preview['surveys']} localised, "
               f"{preview['water']} water, {preview['calibration']}")  # fmt: skip
+    loop = p["factors"]["loop"]
+    print(f"  the loop's record on the reference site: {loop['passed']} of {loop['of']}, "
+          f"{loop['share']:.3f} for its next episode")  # fmt: skip
     for why in report["verdict_reasons"]:
         print(f"  - {why}")
     for why in report["warnings"]:

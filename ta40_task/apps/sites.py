@@ -203,6 +203,8 @@ def trial_site(path: Path, params: dict, task: str, seed: int, closed: int, open
         report = validate_program(task, str(path), seed=seed)
         rec["verdict"] = report["verdict"]
         rec["predicted_success"] = report["predicted_success"]["p"]
+        rec["predicted_factors"] = {k: None if f is None else f["share"]
+                                    for k, f in report["predicted_success"]["factors"].items()}
         rec["docking_box_scale"] = report["docking_box"]["scale"]
         rec["validate_reasons"] = report["verdict_reasons"][:5]
     except TA40Error as e:

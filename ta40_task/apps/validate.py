@@ -16,9 +16,9 @@ before any calibration). The verdict (``Verdict``) is graded: feasible; feasible
 the docking box (the largest scaled copy of the envelope in which the executor can carry out
 every docking tried); or infeasible. The predicted closed-loop success for a docking drawn from
 the envelope is the share of drawn dockings the executor can carry out, times the share of
-surveys that localise, times the loop's own record with the tool on the reference site.
-Dockings that keep less than the margins are warnings, not refusals: the executor carries them
-out.
+surveys that localise, times the chance of the loop's next success from its own record with
+the tool on the reference site (``loop_factor``). Dockings that keep less than the margins are
+warnings, not refusals: the executor carries them out.
 """
 
 from __future__ import annotations
@@ -259,6 +259,24 @@ def _sea_warnings(cfg) -> list[str]:
     return out
 
 
+def loop_factor(loop: dict) -> dict:
+    """The loop's part of a predicted success: the chance that its next episode succeeds, from
+    its record of ``k`` successes in ``n`` episodes, ``(k + 1) / (n + 2)`` (Laplace's rule of
+    succession: a uniform prior on the loop's success). A record without a failure does not
+    promise certainty: 200 of 200 gives 0.995, not 1.
+
+    Args:
+        loop: The tool's record (``loop_record``).
+
+    Returns:
+        ``_share(k, n)`` with ``share`` that chance (None without episodes) and ``rate``
+        ``k / n``; ``wilson95`` is the rate's interval.
+    """
+    k, n = int(loop["successes"]), int(loop["episodes"])
+    out = _share(k, n)
+    return {**out, "rate": out["share"], "share": (k + 1) / (n + 2) if n else None}
+
+
 def _box_scale(norm: np.ndarray, good: np.ndarray) -> float:
     """The scale of the largest copy of the envelope (its ``norm``: each docking's largest
     offset as a share of the half-widths) that holds only ``good`` dockings: up to the largest
@@ -289,9 +307,10 @@ def validate_program(
     reachable, every segment planned within the limits, no collision: ``reach``), and whether
     it does so with the joint-limit and singularity margins (``pass``). The predicted
     success of a docking drawn from the envelope is the share of drawn dockings the executor
-    can carry out, times the share of simulated surveys that localise, times the loop's own
-    success with this tool on the reference site (``loop_record``); each share has its Wilson
-    interval, and the prediction the product of their bounds.
+    can carry out, times the share of simulated surveys that localise, times the chance of the
+    loop's next success from its record with this tool on the reference site (``loop_factor``);
+    each share has its Wilson interval (the loop's, of its rate), and the prediction the
+    product of their bounds.
 
     With ``trajectory_out`` (``.csv`` or ``.json``), the plan for the nominal dock is written
     there (``write_trajectory``), whether or not the program is feasible. With
@@ -411,11 +430,13 @@ def validate_program(
     reach_share = _share(int(reach[drawn].sum()), n - NOMINAL_INDEX - 1)
     pass_share = _share(int(ok[drawn].sum()), n - NOMINAL_INDEX - 1)
     loop = loop_record(tool)
+    loop_share = loop_factor(loop)
     warnings: list[str] = []
+    survey_share = None
     if preview is not None:
+        survey_share = _share(preview["localised"], preview["surveys"])
         # Independent factors: reached, localised, then carried out as the loop does.
-        shares = (reach_share, _share(preview["localised"], preview["surveys"]),
-                  _share(loop["successes"], loop["episodes"]))  # fmt: skip
+        shares = (reach_share, survey_share, loop_share)
         shares = [f for f in shares if f["share"] is not None]  # no trials: no factor
         p = math.prod(f["share"] for f in shares)
         interval = [math.prod(f["wilson95"][0] for f in shares),
@@ -472,8 +493,9 @@ def validate_program(
         "predicted_success": {
             "p": p, "interval": interval,
             "from": "share of drawn dockings the executor can carry out x share of simulated "
-                    "surveys that localise x the loop's success on the reference site "
-                    "(loop_record)",
+                    "surveys that localise x the chance of the loop's next success from its "
+                    "record on the reference site (loop_record: (k + 1) / (n + 2))",
+            "factors": {"reach": reach_share, "survey": survey_share, "loop": loop_share},
         },
         "loop_record": loop,
         "envelope_reach": reach_share,

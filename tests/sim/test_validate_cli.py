@@ -57,8 +57,11 @@ def test_validate_feasible_program(tmp_path):
     assert preview["calibration"] in ("the calibrated rig", "the rig's design values "
                                       "(no calibration session has run for this rig)")
     # No drawn dockings: the survey's share times the loop's record, interval from Wilson.
+    # The chance of the loop's next success from its record: (k + 1) / (n + 2).
     pred, loop = r["predicted_success"], r["loop_record"]
-    assert pred["p"] == pytest.approx(preview["share"] * loop["successes"] / loop["episodes"])
+    k, n = loop["successes"], loop["episodes"]
+    assert pred["p"] == pytest.approx(preview["share"] * (k + 1) / (n + 2)) and pred["p"] < 1.0
+    assert pred["factors"]["reach"]["share"] is None  # no drawn dockings: no factor
     assert 0.5 < pred["interval"][0] < pred["p"] <= pred["interval"][1] <= 1.0
     assert r["refusals"] == [] and r["verdict_reasons"] == []
 
@@ -76,7 +79,9 @@ def test_validate_refuses_a_site_where_the_cameras_cannot_find_the_panel(tmp_pat
     assert r["verdict"] == "infeasible" and r["feasible_fraction"] == 1.0  # reach everywhere
     preview = r["survey_preview"]
     assert not preview["ok"] and preview["localised"] < preview["surveys"] / 2
-    assert r["predicted_success"]["p"] == preview["share"] < 0.5
+    pred = r["predicted_success"]
+    assert pred["factors"]["survey"]["share"] == preview["share"] < 0.5
+    assert pred["p"] == pytest.approx(preview["share"] * pred["factors"]["loop"]["share"])
     (why,) = r["refusals"]
     assert why.startswith("predicted success") and "below 50%" in why
     assert "survey: the cameras localised the panel in only" in why and "turbid_5c" in why
