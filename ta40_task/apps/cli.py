@@ -623,7 +623,7 @@ def _print_verdict(report: dict) -> None:
         print(f"  survey preview: {preview['localised']} of {preview['surveys']} localised, "
               f"{preview['water']} water, {preview['calibration']}")  # fmt: skip
     loop = p["factors"]["loop"]
-    print(f"  the loop's record on the reference site: {loop['passed']} of {loop['of']}, "
+    print(f"  the loop's record: {loop['passed']} of {loop['of']} on {loop['source']}, "
           f"{loop['share']:.3f} for its next episode")  # fmt: skip
     for why in report["verdict_reasons"]:
         print(f"  - {why}")

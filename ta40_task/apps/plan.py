@@ -293,9 +293,9 @@ def render_plan(plan: dict, images: dict[str, str]) -> str:
                                      f"{r['envelope_pass']['of']} drawn"),
         ]  # fmt: skip
         loop = pred["factors"]["loop"]
-        rows.append(("the loop's record on the reference site",
-                     f"{loop['passed']} of {loop['of']}: {loop['share']:.3f} for its next "
-                     "episode"))  # fmt: skip
+        rows.append(("the loop's record", f"{loop['passed']} of {loop['of']} on "
+                                          f"{loop['source']}: {loop['share']:.3f} for its next "
+                                          "episode"))  # fmt: skip
         sp = r["survey_preview"]
         if sp is not None:
             rows.append(("survey preview", f"{sp['localised']} of {sp['surveys']} localised, "

@@ -205,6 +205,7 @@ def trial_site(path: Path, params: dict, task: str, seed: int, closed: int, open
         rec["predicted_success"] = report["predicted_success"]["p"]
         rec["predicted_factors"] = {k: None if f is None else f["share"]
                                     for k, f in report["predicted_success"]["factors"].items()}
+        rec["loop_source"] = report["predicted_success"]["factors"]["loop"]["source"]
         rec["docking_box_scale"] = report["docking_box"]["scale"]
         rec["validate_reasons"] = report["verdict_reasons"][:5]
     except TA40Error as e:
@@ -252,6 +253,46 @@ def _calibrate(path: Path) -> None:
         calibration_for_env(str(path), seed=0)
 
 
+def site_outcomes(record: dict) -> list[bool]:
+    """Each planned closed-loop episode of a site's record: succeeded or not. Episodes planned on
+    a site whose setup then refused did not run, and count as failures."""
+    got = [e["outcome"] == "success" for e in record["episodes"] if e["mode"] == "closed"]
+    return got + [False] * (record.get("closed_planned", len(got)) - len(got))
+
+
+def loop_on_sites(records: list[dict], trial: dict) -> dict:
+    """The closed loop's record over a trial's sites that ``validate`` called feasible (every
+    docking tried carried out, every simulated survey localised): what the loop achieves where
+    the arm reaches and the cameras localise, on sites like those the tool meets, in all and
+    by the face's texture style (``validate.loop_factor``).
+
+    Args:
+        records: The trial's site records (``sites.jsonl``).
+        trial: The trial's settings as its summary names them (``seed``, ``count``, ``rigs``,
+            ``closed_per_site``, ``task``).
+
+    Returns:
+        ``{"what", "trial", "sites", "episodes", "successes", "damaged", "wilson95",
+        "by_style"}``, JSON-ready.
+    """
+
+    def block(recs: list[dict]) -> dict:
+        ys = [y for r in recs for y in site_outcomes(r)]
+        damaged = sum(e["outcome"] == "damaged" for r in recs for e in r["episodes"]
+                      if e["mode"] == "closed")  # fmt: skip
+        return {"sites": len(recs), "episodes": len(ys), "successes": int(sum(ys)),
+                "damaged": damaged, "wilson95": list(wilson95(int(sum(ys)), len(ys)))}  # fmt: skip
+
+    feasible = [r for r in records if r["verdict"] == "feasible"]
+    styles = sorted({r["style"] for r in feasible})
+    return {
+        "what": "closed-loop episodes on the generated sites ta40 validate called feasible",
+        "trial": {k: trial[k] for k in ("seed", "count", "rigs", "closed_per_site", "task")},
+        **block(feasible),
+        "by_style": {st: block([r for r in feasible if r["style"] == st]) for st in styles},
+    }
+
+
 def summarise(records: list[dict]) -> dict:
     """The trial's figures: success by verdict and against the predicted success, damage,
     refusals, per class of site.
@@ -263,13 +304,8 @@ def summarise(records: list[dict]) -> dict:
     def rate(eps: list[dict], cls: str) -> float | None:
         return sum(e["outcome"] == cls for e in eps) / len(eps) if eps else None
 
-    def outcomes(r: dict) -> list[bool]:
-        """Each planned closed-loop episode of a site: succeeded or not."""
-        got = [e["outcome"] == "success" for e in r["episodes"] if e["mode"] == "closed"]
-        return got + [False] * (r.get("closed_planned", len(got)) - len(got))
-
     def judged(recs: list[dict]) -> dict:
-        ys = [y for r in recs for y in outcomes(r)]
+        ys = [y for r in recs for y in site_outcomes(r)]
         k, n = sum(ys), len(ys)
         lo, hi = wilson95(k, n)
         return {"sites": len(recs), "episodes": n, "successes": k,
@@ -306,7 +342,7 @@ def summarise(records: list[dict]) -> dict:
     for name, lo_p, hi_p in bins:
         sel = [r for r in records if lo_p <= r["predicted_success"] < hi_p]
         block_b = judged(sel)
-        ps = [r["predicted_success"] for r in sel for _ in outcomes(r)]
+        ps = [r["predicted_success"] for r in sel for _ in site_outcomes(r)]
         mean_p = float(np.mean(ps)) if ps else None
         lo, hi = block_b["wilson95"]
         block_b["mean_predicted"] = mean_p
@@ -314,7 +350,7 @@ def summarise(records: list[dict]) -> dict:
         block_b["prediction_inside_wilson95"] = (
             None if mean_p is None else bool(lo - 1e-9 <= mean_p <= hi + 1e-9))  # fmt: skip
         calibration[name] = block_b
-    pairs = [(r["predicted_success"], y) for r in records for y in outcomes(r)]
+    pairs = [(r["predicted_success"], y) for r in records for y in site_outcomes(r)]
     out["prediction"] = {
         "bins": calibration,
         "brier": float(np.mean([(p - y) ** 2 for p, y in pairs])) if pairs else None,

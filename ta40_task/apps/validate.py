@@ -17,8 +17,8 @@ the docking box (the largest scaled copy of the envelope in which the executor c
 every docking tried); or infeasible. The predicted closed-loop success for a docking drawn from
 the envelope is the share of drawn dockings the executor can carry out, times the share of
 surveys that localise, times the chance of the loop's next success from its own record with
-the tool on the reference site (``loop_factor``). Dockings that keep less than the margins are
-warnings, not refusals: the executor carries them out.
+the tool on the sites most like this one (``loop_factor``). Dockings that keep less than the
+margins are warnings, not refusals: the executor carries them out.
 """
 
 from __future__ import annotations
@@ -145,16 +145,23 @@ predicted success."""
 MIN_PREDICTED = 0.5
 """Below this predicted success a program is infeasible at the site."""
 LOOP_RECORD = Path(__file__).with_name("loop_record.json")
-"""The closed loop's record on the reference site, per tool (``scripts/measure_loop.py``)."""
-LOOP_RECORD_FORMAT = 1
+"""The closed loop's record per tool: on the reference site, and over generated sites
+(``scripts/measure_loop.py``)."""
+LOOP_RECORD_FORMAT = 2
+MIN_STYLE_EPISODES = 40
+"""Fewest episodes on generated sites with a face style for the loop's record there to be the
+prediction's factor for a site with that face (else the record over all generated sites)."""
 
 
 def loop_record(tool: ToolKind, path: Path = LOOP_RECORD) -> dict:
-    """The closed loop's record with ``tool`` on the reference site: what the loop itself
-    achieves where the arm reaches and the cameras localise (``scripts/measure_loop.py``).
+    """The closed loop's record with ``tool``: what the loop itself achieves where the arm
+    reaches and the cameras localise (``scripts/measure_loop.py``).
 
     Returns:
-        ``{"env", "task", "episodes", "successes", "damaged", "wilson95", "seeds", ...}``.
+        ``{"env", "task", "episodes", "successes", "damaged", "wilson95", "seeds", ...}`` on the
+        reference site, with ``"sites"`` where a site trial was folded in: the same counts over
+        the closed-loop episodes on the generated sites ``validate`` called feasible, in all
+        and ``"by_style"`` (the face's texture style).
 
     Raises:
         ValidateError: If the record is missing, of another format, or lacks the tool.
@@ -166,6 +173,11 @@ def loop_record(tool: ToolKind, path: Path = LOOP_RECORD) -> dict:
                                 f"{LOOP_RECORD_FORMAT} (run scripts/measure_loop.py)")  # fmt: skip
         entry = record["by_tool"][tool.value]
         int(entry["episodes"]), int(entry["successes"])
+        sites = entry.get("sites")
+        if sites is not None:
+            int(sites["trial"]["seed"])
+            for block in (sites, *sites["by_style"].values()):
+                int(block["episodes"]), int(block["successes"])
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         if isinstance(exc, ValidateError):
             raise
@@ -259,22 +271,40 @@ def _sea_warnings(cfg) -> list[str]:
     return out
 
 
-def loop_factor(loop: dict) -> dict:
-    """The loop's part of a predicted success: the chance that its next episode succeeds, from
-    its record of ``k`` successes in ``n`` episodes, ``(k + 1) / (n + 2)`` (Laplace's rule of
-    succession: a uniform prior on the loop's success). A record without a failure does not
-    promise certainty: 200 of 200 gives 0.995, not 1.
+def loop_factor(loop: dict, cfg) -> dict:
+    """The loop's part of a site's predicted success: the chance that its next episode there
+    succeeds, from the record of the sites most like it.
+
+    The record taken: the reference site's, for the reference site itself; elsewhere the
+    record on generated sites with the same face style (with at least
+    ``MIN_STYLE_EPISODES`` episodes), else over all generated sites, else (no site trial
+    folded in) the reference site's. From its ``k`` successes in ``n`` episodes the chance is
+    ``(k + 1) / (n + 2)`` (Laplace's rule of succession: a uniform prior on the loop's
+    success): a record without a failure does not promise certainty, 200 of 200 gives 0.995.
 
     Args:
         loop: The tool's record (``loop_record``).
+        cfg: The site's environment (its id, and its face's style from the CAD).
 
     Returns:
-        ``_share(k, n)`` with ``share`` that chance (None without episodes) and ``rate``
-        ``k / n``; ``wilson95`` is the rate's interval.
+        ``_share(k, n)`` of the record taken, with ``share`` that chance (None without
+        episodes), ``rate`` ``k / n`` (``wilson95`` is its interval) and ``source``, which
+        record it is.
     """
-    k, n = int(loop["successes"]), int(loop["episodes"])
+    sites = loop.get("sites")
+    block, source = loop, f"the reference site ({loop['env']})"
+    if sites is not None and cfg.id != load_env(loop["env"]).id:
+        style = cfg.site.panel.texture.style.value
+        trial = f"site trial seed {sites['trial']['seed']}"
+        same = sites["by_style"].get(style)
+        if same is not None and same["episodes"] >= MIN_STYLE_EPISODES:
+            block, source = same, f"generated sites with a {style} face ({trial})"
+        else:
+            block, source = sites, f"generated sites ({trial})"
+    k, n = int(block["successes"]), int(block["episodes"])
     out = _share(k, n)
-    return {**out, "rate": out["share"], "share": (k + 1) / (n + 2) if n else None}
+    return {**out, "rate": out["share"], "share": (k + 1) / (n + 2) if n else None,
+            "source": source}  # fmt: skip
 
 
 def _box_scale(norm: np.ndarray, good: np.ndarray) -> float:
@@ -308,9 +338,9 @@ def validate_program(
     it does so with the joint-limit and singularity margins (``pass``). The predicted
     success of a docking drawn from the envelope is the share of drawn dockings the executor
     can carry out, times the share of simulated surveys that localise, times the chance of the
-    loop's next success from its record with this tool on the reference site (``loop_factor``);
-    each share has its Wilson interval (the loop's, of its rate), and the prediction the
-    product of their bounds.
+    loop's next success from its record with this tool on the sites most like this one
+    (``loop_factor``); each share has its Wilson interval (the loop's, of its rate), and the
+    prediction the product of their bounds.
 
     With ``trajectory_out`` (``.csv`` or ``.json``), the plan for the nominal dock is written
     there (``write_trajectory``), whether or not the program is feasible. With
@@ -430,7 +460,7 @@ def validate_program(
     reach_share = _share(int(reach[drawn].sum()), n - NOMINAL_INDEX - 1)
     pass_share = _share(int(ok[drawn].sum()), n - NOMINAL_INDEX - 1)
     loop = loop_record(tool)
-    loop_share = loop_factor(loop)
+    loop_share = loop_factor(loop, cfg)
     warnings: list[str] = []
     survey_share = None
     if preview is not None:
@@ -494,7 +524,9 @@ def validate_program(
             "p": p, "interval": interval,
             "from": "share of drawn dockings the executor can carry out x share of simulated "
                     "surveys that localise x the chance of the loop's next success from its "
-                    "record on the reference site (loop_record: (k + 1) / (n + 2))",
+                    "record on the sites most like this one (loop_record: the reference "
+                    "site's for itself, else generated sites' with the same face; (k + 1) / "
+                    "(n + 2))",
             "factors": {"reach": reach_share, "survey": survey_share, "loop": loop_share},
         },
         "loop_record": loop,

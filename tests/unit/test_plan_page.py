@@ -16,7 +16,8 @@ def _plan() -> dict:
         "verdict_reasons": ["the executor cannot carry out 9 of 115 dockings tried"],
         "warnings": ["4 of 115 dockings tried keep less than the 5 deg margin"],
         "predicted_success": {"p": 0.86, "interval": [0.71, 0.94], "factors": {
-            "loop": {"passed": 200, "of": 200, "share": 201 / 202, "rate": 1.0}}},
+            "loop": {"passed": 200, "of": 200, "share": 201 / 202, "rate": 1.0,
+                     "source": "the reference site (subsea_panel)"}}},
         "docking_box": {"scale": 0.72, "half_widths_mm_deg": [108.0, 108.0, 108.0, 1.44, 1.44,
                                                                3.6]},
         "envelope_reach": {"passed": 43, "of": 50}, "envelope_pass": {"passed": 41, "of": 50},
@@ -87,7 +88,7 @@ def test_the_page_is_the_plan_and_needs_nothing_else():
     for needle in ("feasible if docked within BOX", "86 %", "71 %", "94 %", "108, 108, 108 mm",
                    "72% of the envelope", "43 of 50", "53.4", "alpha 0.89", "0.0689",
                    "re-solved by bundle adjustment", "out of reach from 14 %",
-                   "200 of 200: 0.995 for its next episode"):  # fmt: skip
+                   "200 of 200 on the reference site (subsea_panel): 0.995"):  # fmt: skip
         assert needle in text, needle
     # Every number on the page is one the plan holds (formatted), or a percentage of one.
     held = json.dumps(plan)

@@ -148,3 +148,31 @@ def test_a_calibration_site_that_does_not_exist_is_named(tmp_path):
     path.write_text("base: subsea_panel\nid: Mine-v0\ncameras:\n  calibrated_at: nowhere\n")
     with pytest.raises(EnvConfigError, match=r"site.yaml: cameras.calibrated_at: .*'nowhere'"):
         load_env(path)
+
+    path = tmp_path / "site.yaml"
+    path.write_text("base: subsea_panel\nid: Mine-v0\ncameras:\n  calibrated_at: nowhere\n")
+    with pytest.raises(EnvConfigError, match=r"site.yaml: cameras.calibrated_at: .*'nowhere'"):
+        load_env(path)
+
+
+def test_the_loops_record_on_sites_counts_the_feasible_sites_by_style():
+    from ta40_task.apps.sites import loop_on_sites
+
+    recs = [_rec("rich", True, ["success", "success"]), _rec("plain", True, ["success", "aborted"]),
+            _rec("plain", False, ["aborted", "aborted"]),  # not feasible: not the loop's
+            _rec("fouled", True, ["success", "success"], setup="the survey failed"),  # not run
+            _rec("rich", False, ["damaged"], verdict="feasible if docked within BOX")]  # fmt: skip
+    trial = {"seed": 7, "count": 5, "rigs": 2, "closed_per_site": 2, "task": "hot_stab",
+             "open_per_site": 1}  # fmt: skip
+    got = loop_on_sites(recs, trial)
+    assert got["trial"] == {"seed": 7, "count": 5, "rigs": 2, "closed_per_site": 2,
+                            "task": "hot_stab"}  # fmt: skip
+    assert (got["sites"], got["episodes"], got["successes"], got["damaged"]) == (3, 6, 3, 0)
+    by = got["by_style"]
+    assert set(by) == {"rich", "plain", "fouled"}
+    assert (by["rich"]["episodes"], by["rich"]["successes"]) == (2, 2)
+    assert (by["plain"]["episodes"], by["plain"]["successes"]) == (2, 1)
+    # A feasible site whose setup refused: its planned episodes are failures.
+    assert (by["fouled"]["episodes"], by["fouled"]["successes"]) == (2, 0)
+    lo, hi = by["plain"]["wilson95"]
+    assert lo < 0.5 < hi
