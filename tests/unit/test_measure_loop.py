@@ -57,7 +57,7 @@ def test_a_trial_is_folded_into_its_tools_record(tmp_path, measure_loop, capsys)
     assert sites["by_style"]["plain"]["successes"] == 1
     # The reference record is kept as it was, and the other tool has no site trial.
     ref = {k: v for k, v in got.items() if k not in ("sites", "commit", "command")}
-    assert ref == before["by_tool"]["hot_stab"]
+    assert ref == {k: v for k, v in before["by_tool"]["hot_stab"].items() if k != "sites"}
     assert "sites" not in loop_record(ToolKind.TORQUE_TOOL, record)
 
 
