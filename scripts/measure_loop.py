@@ -63,21 +63,18 @@ def main(argv: list[str] | None = None) -> int:
         trials = [_trial(d) for d in args.sites]
     except ValueError as exc:
         ap.error(str(exc))
-    old = None
-    if args.keep_reference:
-        try:
-            old = json.loads(args.record.read_text())
-            {t: dict(e) for t, e in old["by_tool"].items()}
-        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
-            ap.error(f"--keep-reference: {args.record} holds no loop record to keep "
-                     f"({type(exc).__name__})")  # fmt: skip
     tools = [t for t, _ in trials]
     if len(set(tools)) != len(tools):
         ap.error("--sites: two trials of the same tool's program")
     if args.keep_reference:
-        by_tool = {t: {k: v for k, v in e.items() if k != "sites"}
-                   for t, e in old["by_tool"].items()}  # fmt: skip
-        command, commit = old.get("command"), old.get("commit")
+        try:
+            old = json.loads(args.record.read_text())
+            by_tool = {t: {k: v for k, v in e.items() if k != "sites"}
+                       for t, e in old["by_tool"].items()}  # fmt: skip
+            command, commit = old.get("command"), old.get("commit")
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            ap.error(f"--keep-reference: {args.record} holds no loop record to keep "
+                     f"({type(exc).__name__})")  # fmt: skip
     else:
         by_tool = _reference(args)
         command = f"python scripts/measure_loop.py --episodes {args.episodes}"

@@ -260,6 +260,17 @@ def site_outcomes(record: dict) -> list[bool]:
     return got + [False] * (record.get("closed_planned", len(got)) - len(got))
 
 
+def _judged(recs: list[dict]) -> dict:
+    """The planned closed-loop episodes of some site records: how many succeeded, with the
+    Wilson interval, and the sites whose setup refused."""
+    ys = [y for r in recs for y in site_outcomes(r)]
+    k, n = sum(ys), len(ys)
+    lo, hi = wilson95(k, n)
+    return {"sites": len(recs), "episodes": n, "successes": k,
+            "success_rate": k / n if n else None, "wilson95": [lo, hi],
+            "setup_failed": sum(r["setup"] != "ok" for r in recs)}  # fmt: skip
+
+
 def loop_on_sites(records: list[dict], trial: dict) -> dict:
     """The closed loop's record over a trial's sites that ``validate`` called feasible (every
     docking tried carried out, every simulated survey localised): what the loop achieves where
@@ -277,11 +288,11 @@ def loop_on_sites(records: list[dict], trial: dict) -> dict:
     """
 
     def block(recs: list[dict]) -> dict:
-        ys = [y for r in recs for y in site_outcomes(r)]
+        j = _judged(recs)
         damaged = sum(e["outcome"] == "damaged" for r in recs for e in r["episodes"]
                       if e["mode"] == "closed")  # fmt: skip
-        return {"sites": len(recs), "episodes": len(ys), "successes": int(sum(ys)),
-                "damaged": damaged, "wilson95": list(wilson95(int(sum(ys)), len(ys)))}  # fmt: skip
+        return {"sites": j["sites"], "episodes": j["episodes"], "successes": j["successes"],
+                "damaged": damaged, "wilson95": j["wilson95"]}  # fmt: skip
 
     feasible = [r for r in records if r["verdict"] == "feasible"]
     styles = sorted({r["style"] for r in feasible})
@@ -303,14 +314,6 @@ def summarise(records: list[dict]) -> dict:
 
     def rate(eps: list[dict], cls: str) -> float | None:
         return sum(e["outcome"] == cls for e in eps) / len(eps) if eps else None
-
-    def judged(recs: list[dict]) -> dict:
-        ys = [y for r in recs for y in site_outcomes(r)]
-        k, n = sum(ys), len(ys)
-        lo, hi = wilson95(k, n)
-        return {"sites": len(recs), "episodes": n, "successes": k,
-                "success_rate": k / n if n else None, "wilson95": [lo, hi],
-                "setup_failed": sum(r["setup"] != "ok" for r in recs)}  # fmt: skip
 
     def block(recs: list[dict]) -> dict:
         feas = [r for r in recs if r["feasible"]]
@@ -336,12 +339,12 @@ def summarise(records: list[dict]) -> dict:
 
     out = {"all": block(records)}
     verdicts = ("feasible", "feasible if docked within BOX", "infeasible", "refused")
-    out["by_verdict"] = {v: judged([r for r in records if r["verdict"] == v]) for v in verdicts}
+    out["by_verdict"] = {v: _judged([r for r in records if r["verdict"] == v]) for v in verdicts}
     bins = (("p >= 0.9", 0.9, 1.01), ("0.5 <= p < 0.9", 0.5, 0.9), ("p < 0.5", -0.01, 0.5))
     calibration = {}
     for name, lo_p, hi_p in bins:
         sel = [r for r in records if lo_p <= r["predicted_success"] < hi_p]
-        block_b = judged(sel)
+        block_b = _judged(sel)
         ps = [r["predicted_success"] for r in sel for _ in site_outcomes(r)]
         mean_p = float(np.mean(ps)) if ps else None
         lo, hi = block_b["wilson95"]
